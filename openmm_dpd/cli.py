@@ -1,0 +1,117 @@
+"""The ``openmm-dpd`` command line: ``openmm-dpd fluid`` runs Groot & Warren's standard fluid
+and reports ⟨kT⟩ and the pressure with standard errors (``--json FILE`` writes them too)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+
+from .model import create_simulation, standard_fluid
+from .observables import ObservableReporter
+
+__all__ = ["main"]
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be a positive integer")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def _add_fluid(commands) -> None:
+    p = commands.add_parser(
+        "fluid",
+        help="run the standard DPD fluid and report <kT> and pressure",
+        description="Run Groot & Warren's standard DPD fluid (reduced units: r_c = m = 1) with "
+        "the lambda-predictor velocity Verlet and print <kT> and the pressure with standard "
+        "errors from the correlation time.",
+    )
+    p.add_argument("--box", type=float, default=10.0, help="cubic box edge L (default 10)")
+    p.add_argument("--density", type=float, default=3.0, help="bead density (default 3)")
+    p.add_argument("--a", type=float, default=25.0, help="repulsion a (default 25)")
+    p.add_argument("--gamma", type=float, default=4.5, help="friction gamma (default 4.5)")
+    p.add_argument("--kT", type=float, default=1.0, help="thermal energy kT (default 1)")
+    p.add_argument("--dt", type=float, default=0.04, help="time step (default 0.04)")
+    p.add_argument(
+        "--lambda", dest="lambda_", type=float, default=0.65, help="predictor lambda (0.65)"
+    )
+    p.add_argument("--steps", type=_positive_int, default=2000, help="production steps (2000)")
+    p.add_argument(
+        "--equilibrate", type=_non_negative_int, default=500, help="steps before sampling (500)"
+    )
+    p.add_argument("--seed", type=_non_negative_int, default=1, help="random seed (default 1)")
+    p.add_argument(
+        "--platform", default="CPU", help="OpenMM platform: CPU (default) or Reference"
+    )
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
+    p.set_defaults(run=_run_fluid)
+
+
+def _run_fluid(args: argparse.Namespace) -> int:
+    model = standard_fluid(
+        box=args.box, density=args.density, a=args.a, gamma=args.gamma, kT=args.kT, seed=args.seed
+    )
+    simulation = create_simulation(model, dt=args.dt, lambda_=args.lambda_, platform=args.platform)
+    print(
+        f"standard DPD fluid: N = {model.n_particles}, L = {args.box}, rho = {args.density}, "
+        f"a = {args.a}, gamma = {args.gamma}, kT = {args.kT}, dt = {args.dt}, "
+        f"lambda = {args.lambda_}, platform = {args.platform}"
+    )
+    simulation.step(args.equilibrate)
+    recorder = ObservableReporter(model, reportInterval=1, pressure=True)
+    simulation.reporters.append(recorder)
+    start = time.perf_counter()
+    simulation.step(args.steps)
+    ms_per_step = (time.perf_counter() - start) * 1e3 / args.steps
+    stats = recorder.summary()
+    kT, pressure = stats["kT"], stats["pressure"]
+    print(f"<kT>     = {kT.mean:.5f} +- {kT.stderr:.5f}   (g = {kT.inefficiency:.1f})")
+    print(f"pressure = {pressure.mean:.4f} +- {pressure.stderr:.4f}   (g = {pressure.inefficiency:.1f})")
+    print(f"{ms_per_step:.2f} ms/step over {args.steps} steps")
+    if args.json:
+        result = {
+            "kT": kT.mean,
+            "kT_stderr": kT.stderr,
+            "pressure": pressure.mean,
+            "pressure_stderr": pressure.stderr,
+            "ms_per_step": ms_per_step,
+            "n_particles": model.n_particles,
+            "dt": args.dt,
+            "lambda": args.lambda_,
+            "steps": args.steps,
+            "equilibrate": args.equilibrate,
+            "seed": args.seed,
+            "platform": args.platform,
+        }
+        with open(args.json, "w") as handle:
+            json.dump(result, handle, indent=2)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="openmm-dpd", description="Dissipative particle dynamics with OpenMM."
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+    _add_fluid(commands)
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except (ValueError, KeyError, TypeError, RuntimeError, FloatingPointError) as error:
+        print(f"openmm-dpd: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,274 @@
+"""The DPD forces as OpenMM Force objects.
+
+* :func:`conservative_force` — the soft repulsion a_ij w(r) e as a ``CustomNonbondedForce``
+  (periodic cutoff, per-type-pair a_ij and r_c,ij, optional exclusions).
+* :class:`PairForce` — the dissipative and random pair forces, which OpenMM's custom forces
+  cannot express (they depend on pair velocities and per-pair symmetric noise).  They run in an
+  ``openmm.PythonForce`` that reads the live mid-step velocities of its Context — during the
+  force evaluation of :class:`~openmm_dpd.integrator.DPDVerletIntegrator` those are the
+  predictor velocities ṽ — and calls the compiled kernel.  The noise is keyed on the context
+  parameters ``dpd_seed`` and ``dpd_step`` (so checkpoints carry the stream), σ on ``dpd_kT``
+  and the Δt^(-1/2) scaling on ``dpd_dt``, which the integrator sets.
+"""
+
+from __future__ import annotations
+
+import gc
+import weakref
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+import openmm
+
+from . import _kernels
+from .params import DPDParameters
+
+__all__ = ["PairForce", "conservative_force", "pair_force_of"]
+
+STEP_PARAMETER = "dpd_step"
+SEED_PARAMETER = "dpd_seed"
+KT_PARAMETER = "dpd_kT"
+DT_PARAMETER = "dpd_dt"
+SUPPORTED_PLATFORMS = ("Reference", "CPU")
+# The pair force has a force group of its own so that the integrator evaluates it alone: its
+# kernel then has every core, and it reads the velocities before anything else changes them.
+PAIR_FORCE_GROUP = 31
+
+
+def conservative_force(
+    params: DPDParameters,
+    bead_types: Sequence[str],
+    exclusions: Iterable[tuple[int, int]] = (),
+) -> openmm.CustomNonbondedForce:
+    """The conservative DPD repulsion, energy a_ij r_c,ij / 2 · (1 − r/r_c,ij)², periodic.
+
+    With one type pair the table lookups are left out of the expression.
+    """
+    used = sorted(set(bead_types))
+    tables = params.tables(used)
+    names = params.type_names
+    if len(used) == 1:
+        pair = params[used[0], used[0]]
+        expression = f"{0.5 * pair.a * pair.r_cut!r}*(1-r/{pair.r_cut!r})^2"
+        force = openmm.CustomNonbondedForce(expression)
+        for _ in bead_types:
+            force.addParticle([])
+    else:
+        expression = "0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r); a_ij=a(t1,t2); rc_ij=rc(t1,t2)"
+        force = openmm.CustomNonbondedForce(expression)
+        n = len(names)
+        force.addTabulatedFunction(
+            "a", openmm.Discrete2DFunction(n, n, tables["a"].ravel(order="F").tolist())
+        )
+        force.addTabulatedFunction(
+            "rc", openmm.Discrete2DFunction(n, n, tables["r_cut"].ravel(order="F").tolist())
+        )
+        force.addPerParticleParameter("t")
+        for k in params.type_index(bead_types):
+            force.addParticle([float(k)])
+    force.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffPeriodic)
+    force.setCutoffDistance(float(np.max(tables["r_cut"])))
+    force.setUseLongRangeCorrection(False)
+    force.setUseSwitchingFunction(False)
+    force.setName("DPD conservative")
+    for i, j in exclusions:
+        force.addExclusion(int(i), int(j))
+    return force
+
+
+class _PairComputation:
+    """The callable handed to ``openmm.PythonForce``; holds the kernel's tables and state.
+
+    It is not picklable with its Context (an XmlSerializer round trip keeps the tables only).
+    """
+
+    def __init__(self, gamma, a, r_cut, type_index, body_index):
+        self.gamma = gamma
+        self.a = a
+        self.r_cut = r_cut
+        self.type_index = type_index
+        self.body_index = body_index
+        self.compute_virial = False
+        self.last_virial: np.ndarray | None = None
+        self.last_step: int | None = None
+        self._context_ref = None
+        self._integrator_this: int | None = None
+        self._cache: tuple[int, np.ndarray, np.ndarray] | None = None
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.update(_context_ref=None, _integrator_this=None, _cache=None)
+        return state
+
+    # -- binding to a Context ---------------------------------------------------------------
+    def bind(self, context: openmm.Context) -> None:
+        platform = context.getPlatform().getName()
+        if platform not in SUPPORTED_PLATFORMS:
+            raise RuntimeError(
+                f"the DPD pair force runs on the {' and '.join(SUPPORTED_PLATFORMS)} platforms, "
+                f"not {platform}: its PythonForce reads the Context mid-step, which is only safe "
+                "where forces are computed synchronously; choose platform='CPU'"
+            )
+        self._context_ref = weakref.ref(context)
+
+    def _context(self) -> openmm.Context:
+        context = self._context_ref() if self._context_ref is not None else None
+        if context is None:
+            context = self._discover_context()
+            self.bind(context)
+        return context
+
+    def _discover_context(self) -> openmm.Context:
+        # A Context made by openmm.app.Simulation (or by hand) is found through its integrator,
+        # which an integrator may serve only once: the match is unique.
+        if self._integrator_this is None:
+            raise RuntimeError(
+                "the DPD pair force has no DPDVerletIntegrator: create the integrator with "
+                "DPDVerletIntegrator(system, ...) for the System that holds this force"
+            )
+        for obj in gc.get_objects():
+            if isinstance(obj, openmm.Context):
+                if int(obj.getIntegrator().this) == self._integrator_this:
+                    return obj
+        raise RuntimeError(
+            "no live Context found for this DPD pair force; call "
+            "integrator.bind(context) after creating the Context"
+        )
+
+    # -- the force evaluation ---------------------------------------------------------------
+    def __call__(self, state: openmm.State):
+        values = state.getParameters()
+        step = int(values[STEP_PARAMETER])
+        positions = state.getPositions(asNumpy=True)._value
+        cache = self._cache
+        if cache is not None and cache[0] == step and np.array_equal(cache[1], positions):
+            return 0.0, cache[2]  # a query between steps: the forces of the step itself
+        context = self._context()
+        velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+        box = state.getPeriodicBoxVectors(asNumpy=True)._value
+        box_lengths = np.diag(box).copy()
+        if np.count_nonzero(box - np.diag(box_lengths)):
+            raise ValueError("the DPD pair kernel needs a rectangular periodic box")
+        kT = float(values[KT_PARAMETER])
+        dt = float(values[DT_PARAMETER])
+        sigma = np.sqrt(2.0 * self.gamma * kT)
+        if dt <= 0.0:  # evaluated before any step: no step length, so no noise yet
+            sigma = np.zeros_like(sigma)
+            dt = 1.0
+        forces, virial = _kernels.pair_forces(
+            positions,
+            velocities,
+            self.type_index,
+            self.body_index,
+            box_lengths,
+            self.gamma,
+            sigma,
+            self.a,
+            self.r_cut,
+            int(values[SEED_PARAMETER]),
+            step,
+            dt,
+            self.compute_virial,
+        )
+        self.last_step = step
+        self.last_virial = virial
+        self._cache = (step, positions.copy(), forces)
+        return 0.0, forces
+
+
+_COMPUTATIONS: weakref.WeakValueDictionary[int, _PairComputation] = weakref.WeakValueDictionary()
+
+
+class PairForce:
+    """Dissipative + random DPD pair forces, computed by the compiled kernel.
+
+    Parameters
+    ----------
+    params : DPDParameters
+        Types, γ tables and k_BT (σ² = 2 γ k_BT is derived, never given).
+    bead_types : sequence of str
+        The bead type of every particle of the System, in order.
+    seed : int
+        Seed of the counter-based pair noise, 0 <= seed < 2**53.
+    body_index : sequence of int, optional
+        Rigid-body index per particle (−1 for free beads); pairs inside one body are skipped.
+
+    ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
+    have each evaluation also store the conservative and dissipative + random pair virials in
+    ``last_virial`` (shape (2, 3, 3)); it costs nothing when off.
+    """
+
+    def __init__(
+        self,
+        params: DPDParameters,
+        bead_types: Sequence[str],
+        seed: int,
+        body_index: Sequence[int] | None = None,
+    ) -> None:
+        if not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**53:
+            raise ValueError(f"seed = {seed!r} must be an integer with 0 <= seed < 2**53")
+        tables = params.tables(set(bead_types))
+        type_index = params.type_index(bead_types)
+        n = len(type_index)
+        if body_index is None:
+            bodies = np.full(n, -1, dtype=np.int64)
+        else:
+            bodies = np.asarray(body_index, dtype=np.int64)
+            if bodies.shape != (n,):
+                raise ValueError(f"body_index has {bodies.shape} entries, expected {n}")
+        self._computation = _PairComputation(
+            tables["gamma"], tables["a"], tables["r_cut"], type_index, bodies
+        )
+        self.force = openmm.PythonForce(
+            self._computation,
+            {
+                STEP_PARAMETER: 0.0,
+                SEED_PARAMETER: float(seed),
+                KT_PARAMETER: float(params.kT),
+                DT_PARAMETER: 0.0,
+            },
+        )
+        self.force.setUsesPeriodicBoundaryConditions(True)
+        self.force.setName("DPD dissipative+random")
+        self.force.setForceGroup(PAIR_FORCE_GROUP)
+        _COMPUTATIONS[int(self.force.this)] = self._computation
+
+    @property
+    def compute_virial(self) -> bool:
+        return self._computation.compute_virial
+
+    @compute_virial.setter
+    def compute_virial(self, value: bool) -> None:
+        self._computation.compute_virial = bool(value)
+
+    @property
+    def last_virial(self) -> np.ndarray | None:
+        """(2, 3, 3) conservative and dissipative + random virial of the last evaluation."""
+        return self._computation.last_virial
+
+    @property
+    def last_step(self) -> int | None:
+        """The ``dpd_step`` of the last evaluation (the step its virial belongs to)."""
+        return self._computation.last_step
+
+    def bind(self, context: openmm.Context) -> None:
+        """Tie the force to its Context explicitly (otherwise found on first evaluation)."""
+        self._computation.bind(context)
+
+
+def pair_force_of(system: openmm.System) -> PairForce | None:
+    """The :class:`PairForce` whose PythonForce is in ``system``, or None."""
+    found = []
+    for force in system.getForces():
+        computation = _COMPUTATIONS.get(int(force.this))
+        if computation is not None:
+            found.append(computation)
+    if len(found) > 1:
+        raise ValueError("a System may hold one DPD PairForce; merge the type tables into one")
+    if not found:
+        return None
+    view = PairForce.__new__(PairForce)
+    view._computation = found[0]
+    view.force = next(f for f in system.getForces() if int(f.this) in _COMPUTATIONS)
+    return view
+

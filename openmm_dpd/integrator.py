@@ -1,0 +1,165 @@
+"""The λ-predictor velocity-Verlet integrator for DPD (Groot & Warren 1997; Martys & Mountain 1999).
+
+One step, with a(t) kept from the previous step in the per-DOF variable ``a``::
+
+    v ← v + Δt/2 · a                          half kick
+    x ← x + Δt · v                            drift
+    RATTLE position half: x ← constrained x, v ← v + Δx/Δt, so v = (x(t+Δt) − x(t))/Δt
+    ṽ = (x(t+Δt) − x(t))/Δt + (λ − ½) Δt a    predictor in MM's form (Eq. 15), right for
+                                              constrained particles too
+    a ← F(x, ṽ)/m                             the DPD pair force reads ṽ as the live velocity
+    v ← v(t + Δt/2) + Δt/2 · a                half kick, then RATTLE velocity half
+
+λ = ½ is plain velocity Verlet.  a(t) is recomputed at the start of a step only when the
+positions differ from where the last step left them (first step, ``setPositions``, a
+minimiser); queries between steps never change the trajectory, and a checkpoint restores a
+and the noise counter, so a restart continues the uninterrupted run bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import openmm
+
+from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER, pair_force_of
+from .units import to_reduced
+
+__all__ = ["DPDVerletIntegrator"]
+
+
+class DPDVerletIntegrator(openmm.CustomIntegrator):
+    """λ-predictor velocity Verlet for a System built with the DPD forces.
+
+    Parameters
+    ----------
+    system : openmm.System
+        The System it will integrate; it decides which steps the script needs (the predictor
+        only with a DPD pair force, constraint steps only with constraints).
+    dt : float or Quantity
+        Time step [time], > 0.
+    lambda_ : float
+        Predictor weight λ in [0, 1]; 0.65 is Groot & Warren's choice, 0.5 plain Verlet.
+    constraint_tolerance : float
+        Relative tolerance of the constraint solver.
+    """
+
+    def __init__(
+        self,
+        system: openmm.System,
+        dt: float = 0.04,
+        lambda_: float = 0.65,
+        constraint_tolerance: float = 1e-10,
+    ) -> None:
+        dt = to_reduced(dt, "time")
+        if not math.isfinite(dt) or dt <= 0:
+            raise ValueError(f"time step dt = {dt} must be > 0 (DPD uses 0.01-0.06)")
+        lambda_ = float(lambda_)
+        if not 0.0 <= lambda_ <= 1.0:
+            raise ValueError(f"lambda = {lambda_} must lie in [0, 1] (0.5: plain Verlet)")
+        if not system.usesPeriodicBoundaryConditions():
+            raise ValueError(
+                "the System is not periodic: DPD needs periodic box vectors and a periodic "
+                "conservative force (build it with openmm_dpd.build_system)"
+            )
+        super().__init__(dt)
+        self._pair = pair_force_of(system)
+        self._constrained = system.getNumConstraints() > 0
+        self._groups = sorted(
+            {f.getForceGroup() for f in system.getForces()} - {PAIR_FORCE_GROUP}
+            if self._pair is not None
+            else {f.getForceGroup() for f in system.getForces()}
+        )
+        if self._pair is not None and any(
+            f.getForceGroup() == PAIR_FORCE_GROUP and int(f.this) != int(self._pair.force.this)
+            for f in system.getForces()
+        ):
+            raise ValueError(
+                f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
+                "move the other forces to groups 0-30"
+            )
+        self.setConstraintTolerance(constraint_tolerance)
+        self.addGlobalVariable("lambda_", lambda_)
+        self.addGlobalVariable("moved", 0.0)
+        self.addPerDofVariable("a", 0.0)
+        self.addPerDofVariable("xlast", 0.0)
+        if self._pair is not None:
+            self.addPerDofVariable("a_pair", 0.0)
+        if self._constrained:
+            self.addPerDofVariable("x1", 0.0)
+        self._build_script()
+        if self._pair is not None:
+            self._pair._computation._integrator_this = int(self.this)
+
+    def _add_force_sum(self, target: str, start: str) -> None:
+        """target = start + Σ_g f_g/m over the non-pair groups, one computation per group."""
+        if not self._groups:
+            self.addComputePerDof(target, start)
+        for k, group in enumerate(self._groups):
+            self.addComputePerDof(target, f"{start if k == 0 else target} + f{group}/m")
+
+    def _build_script(self) -> None:
+        has_pair = self._pair is not None
+        pair = f"f{PAIR_FORCE_GROUP}/m"
+        if has_pair:
+            self.addComputeGlobal(DT_PARAMETER, "dt")
+        # mass-weighted so that massless virtual sites, which no step moves, never count
+        self.addComputeSum("moved", "m*(x - xlast)^2")
+        self.beginIfBlock("moved > 0")
+        if has_pair:
+            self.addComputePerDof("a_pair", pair)
+            self._add_force_sum("a", "a_pair")
+        else:
+            self.addComputePerDof("a", "f/m")
+        self.endBlock()
+        self.addComputePerDof("v", "v + 0.5*dt*a")
+        self.addComputePerDof("x", "x + dt*v")
+        if self._constrained:
+            self.addComputePerDof("x1", "x")
+            self.addConstrainPositions()
+            # v is now the average velocity of the constrained step, (x(t+dt) - x(t))/dt
+            self.addComputePerDof("v", "v + (x - x1)/dt")
+        if has_pair:
+            # predictor: v~ = (x(t+dt) - x(t))/dt + (lambda - 1/2) dt a(t), read live by the
+            # pair force, which is evaluated alone (its group first) while v holds v~
+            self.addComputePerDof("v", "v + (lambda_ - 0.5)*dt*a")
+            self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
+            self.addComputePerDof("a_pair", pair)
+            self.addComputePerDof("v", "v - (lambda_ - 0.5)*dt*a")
+            self._add_force_sum("a", "a_pair")
+        else:
+            self.addComputePerDof("a", "f/m")
+        self.addComputePerDof("v", "v + 0.5*dt*a")
+        if self._constrained:
+            self.addConstrainVelocities()
+        self.addComputePerDof("xlast", "x")
+
+    @property
+    def lambda_(self) -> float:
+        return self.getGlobalVariableByName("lambda_")
+
+    def bind(self, context: openmm.Context) -> None:
+        """Tie the DPD pair force to ``context`` (done automatically on first use)."""
+        if self._pair is not None:
+            self._pair.bind(context)
+
+    def pretty_format(self) -> str:
+        """The integrator script, one computation per line."""
+        lines = []
+        for k in range(self.getNumComputations()):
+            kind, variable, expression = self.getComputationStep(k)
+            lines.append(f"{k:2d} {_STEP_NAMES.get(kind, kind)} {variable} = {expression}".rstrip())
+        return "\n".join(lines)
+
+
+_STEP_NAMES = {
+    openmm.CustomIntegrator.ComputeGlobal: "global",
+    openmm.CustomIntegrator.ComputePerDof: "perdof",
+    openmm.CustomIntegrator.ComputeSum: "sum",
+    openmm.CustomIntegrator.ConstrainPositions: "constrain-x",
+    openmm.CustomIntegrator.ConstrainVelocities: "constrain-v",
+    openmm.CustomIntegrator.UpdateContextState: "update",
+    openmm.CustomIntegrator.IfBlockStart: "if",
+    openmm.CustomIntegrator.WhileBlockStart: "while",
+    openmm.CustomIntegrator.BlockEnd: "end",
+}

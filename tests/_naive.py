@@ -1,0 +1,185 @@
+"""Brute-force NumPy reference for the DPD pair kernel, written from the spec alone.
+
+Nothing here is shared with ``openmm_dpd``: the pair noise is re-derived from the SplitMix64
+recipe (vectorised on ``np.uint64`` arrays, plus a pure-Python big-integer version to check
+it), and the forces and virials come from an O(N^2) sweep over every pair i < j with the
+minimum image taken on the raw, unwrapped coordinate differences.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+GOLDEN = 0x9E3779B97F4A7C15
+MIX1 = 0xBF58476D1CE4E5B9
+MIX2 = 0x94D049BB133111EB
+MASK64 = (1 << 64) - 1
+
+
+# --------------------------------------------------------------------------- pair noise
+
+
+def mix64(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """SplitMix64 finaliser on a uint64 array (products wrap modulo 2**64)."""
+    z = np.asarray(z, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(MIX1)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(MIX2)
+    return z ^ (z >> np.uint64(31))
+
+
+def _times_golden(k: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """k * GOLDEN modulo 2**64."""
+    with np.errstate(over="ignore"):
+        return k * np.uint64(GOLDEN)
+
+
+def pair_hashes(
+    seed: int, step: int, i: ArrayLike, j: ArrayLike
+) -> tuple[NDArray[np.uint64], NDArray[np.uint64]]:
+    """(h3, h4) of the spec for every broadcast (i, j); at least 1-d."""
+    i_arr, j_arr = np.broadcast_arrays(np.asarray(i, np.int64), np.asarray(j, np.int64))
+    lo = np.atleast_1d(np.minimum(i_arr, j_arr)).astype(np.uint64)
+    hi = np.atleast_1d(np.maximum(i_arr, j_arr)).astype(np.uint64)
+    # seed and step are Python ints: reduce modulo 2**64 exactly before going to uint64.
+    h0 = mix64(np.array([(seed + GOLDEN) & MASK64], np.uint64))
+    with np.errstate(over="ignore"):
+        h1 = mix64(h0 + np.uint64((step * GOLDEN) & MASK64))
+        h2 = mix64(h1 + _times_golden(lo))
+        h3 = mix64(h2 + _times_golden(hi))
+        h4 = mix64(h3 + np.uint64(GOLDEN))
+    return h3, h4
+
+
+def pair_gaussian(seed: int, step: int, i: ArrayLike, j: ArrayLike) -> NDArray[np.float64]:
+    """Box-Muller standard normal theta_ij; float64 array of the broadcast shape of i, j."""
+    shape = np.broadcast_shapes(np.shape(i), np.shape(j))
+    h3, h4 = pair_hashes(seed, step, i, j)
+    u1 = ((h3 >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    u2 = (h4 >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    theta = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+    return theta.reshape(shape)
+
+
+def _mix64_int(z: int) -> int:
+    """SplitMix64 finaliser on one Python int."""
+    z = ((z ^ (z >> 30)) * MIX1) & MASK64
+    z = ((z ^ (z >> 27)) * MIX2) & MASK64
+    return z ^ (z >> 31)
+
+
+def pair_gaussian_scalar(seed: int, step: int, i: int, j: int) -> float:
+    """The same theta from exact Python integers and ``math``: a check on the NumPy version."""
+    lo, hi = min(i, j), max(i, j)
+    h0 = _mix64_int((seed + GOLDEN) & MASK64)
+    h1 = _mix64_int((h0 + step * GOLDEN) & MASK64)
+    h2 = _mix64_int((h1 + lo * GOLDEN) & MASK64)
+    h3 = _mix64_int((h2 + hi * GOLDEN) & MASK64)
+    h4 = _mix64_int((h3 + GOLDEN) & MASK64)
+    u1 = (float(h3 >> 11) + 0.5) * 2.0**-53
+    u2 = float(h4 >> 11) * 2.0**-53
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+# --------------------------------------------------------------------------- pair forces
+
+
+@dataclass
+class PairTerms:
+    """Every interacting pair i < j (0 < r < r_cut) and its force on i due to j."""
+
+    i: NDArray[np.int64]
+    j: NDArray[np.int64]
+    r_ij: NDArray[np.float64]  # (P, 3) minimum-image x_i - x_j
+    f_cons: NDArray[np.float64]  # (P, 3) conservative F^C_ij
+    f_dr: NDArray[np.float64]  # (P, 3) dissipative + random F^D_ij + F^R_ij
+
+    def select(self, keep: NDArray[np.bool_]) -> PairTerms:
+        """The subset of pairs where ``keep`` is true."""
+        return PairTerms(
+            self.i[keep], self.j[keep], self.r_ij[keep], self.f_cons[keep], self.f_dr[keep]
+        )
+
+
+def pair_terms(
+    positions: NDArray[np.float64],
+    velocities: NDArray[np.float64],
+    type_index: NDArray[np.int64],
+    box_lengths: NDArray[np.float64],
+    gamma: NDArray[np.float64],
+    sigma: NDArray[np.float64],
+    a: NDArray[np.float64],
+    r_cut: NDArray[np.float64],
+    seed: int,
+    step: int,
+    dt: float,
+) -> PairTerms:
+    """All pairs i < j inside their cutoff, by brute force over the N(N-1)/2 pairs."""
+    x = np.asarray(positions, np.float64)
+    v = np.asarray(velocities, np.float64)
+    t = np.asarray(type_index, np.int64)
+    box = np.asarray(box_lengths, np.float64)
+    i, j = np.triu_indices(x.shape[0], k=1)
+    d = x[i] - x[j]
+    d -= box * np.round(d / box)  # minimum image of the raw difference, any images
+    r = np.sqrt(np.einsum("pk,pk->p", d, d))
+    rc = r_cut[t[i], t[j]]
+    inside = (r > 0.0) & (r < rc)
+    i, j, d, r, rc = i[inside], j[inside], d[inside], r[inside], rc[inside]
+    ti, tj = t[i], t[j]
+    e = d / r[:, None]
+    w = 1.0 - r / rc
+    e_dot_v = np.einsum("pk,pk->p", e, v[i] - v[j])
+    theta = pair_gaussian(seed, step, i, j)
+    f_c = a[ti, tj] * w
+    f_d = -gamma[ti, tj] * w**2 * e_dot_v
+    f_r = sigma[ti, tj] * w * theta / math.sqrt(dt)
+    return PairTerms(
+        i.astype(np.int64), j.astype(np.int64), d, f_c[:, None] * e, (f_d + f_r)[:, None] * e
+    )
+
+
+def same_body(terms: PairTerms, body_index: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Mask of the pairs whose two beads share one non-negative body index."""
+    bi, bj = body_index[terms.i], body_index[terms.j]
+    return (bi >= 0) & (bi == bj)
+
+
+def accumulate(terms: PairTerms, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Forces (N, 3) from F^D + F^R (+ on i, - on j) and the (2, 3, 3) pair virials."""
+    forces = np.zeros((n, 3))
+    np.add.at(forces, terms.i, terms.f_dr)
+    np.add.at(forces, terms.j, -terms.f_dr)
+    virial = np.stack(
+        [
+            np.einsum("pa,pb->ab", terms.r_ij, terms.f_cons),
+            np.einsum("pa,pb->ab", terms.r_ij, terms.f_dr),
+        ]
+    )
+    return forces, virial
+
+
+def pair_forces(
+    positions: NDArray[np.float64],
+    velocities: NDArray[np.float64],
+    type_index: NDArray[np.int64],
+    body_index: NDArray[np.int64],
+    box_lengths: NDArray[np.float64],
+    gamma: NDArray[np.float64],
+    sigma: NDArray[np.float64],
+    a: NDArray[np.float64],
+    r_cut: NDArray[np.float64],
+    seed: int,
+    step: int,
+    dt: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Reference (forces, virial) with the kernel's signature; the virial is always returned."""
+    terms = pair_terms(
+        positions, velocities, type_index, box_lengths, gamma, sigma, a, r_cut, seed, step, dt
+    )
+    terms = terms.select(~same_body(terms, np.asarray(body_index, np.int64)))
+    return accumulate(terms, len(positions))
