@@ -17,8 +17,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+# OpenMP's spinning worker threads fight OpenMM's own thread pool for the cores (measured: a
+# 17-fold slowdown when another process holds a core); numba's workqueue threads sleep.
+numba.config.THREADING_LAYER = "workqueue"
 
 __all__ = ["pair_forces", "pair_gaussian"]
 

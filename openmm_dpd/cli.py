@@ -15,18 +15,17 @@ from .observables import ObservableReporter
 __all__ = ["main"]
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be a positive integer")
-    return value
+def _integer_at_least(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
+        return value
 
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
+    return parse
 
 
 def _add_fluid(commands) -> None:
@@ -46,11 +45,11 @@ def _add_fluid(commands) -> None:
     p.add_argument(
         "--lambda", dest="lambda_", type=float, default=0.65, help="predictor lambda (0.65)"
     )
-    p.add_argument("--steps", type=_positive_int, default=2000, help="production steps (2000)")
+    p.add_argument("--steps", type=_integer_at_least(2), default=2000, help="production steps, >= 2 (2000)")
     p.add_argument(
-        "--equilibrate", type=_non_negative_int, default=500, help="steps before sampling (500)"
+        "--equilibrate", type=_integer_at_least(0), default=500, help="steps before sampling (500)"
     )
-    p.add_argument("--seed", type=_non_negative_int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=_integer_at_least(0), default=1, help="random seed (default 1)")
     p.add_argument(
         "--platform", default="CPU", help="OpenMM platform: CPU (default) or Reference"
     )
@@ -59,6 +58,9 @@ def _add_fluid(commands) -> None:
 
 
 def _run_fluid(args: argparse.Namespace) -> int:
+    if args.json:  # fail before the run, not after it
+        with open(args.json, "a"):
+            pass
     model = standard_fluid(
         box=args.box, density=args.density, a=args.a, gamma=args.gamma, kT=args.kT, seed=args.seed
     )
@@ -108,7 +110,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except (ValueError, KeyError, TypeError, RuntimeError, FloatingPointError) as error:
+    except KeyError as error:  # str() of a KeyError quotes its message
+        print(f"openmm-dpd: error: {error.args[0]}", file=sys.stderr)
+        return 2
+    except (ValueError, TypeError, RuntimeError, FloatingPointError, OSError) as error:
         print(f"openmm-dpd: error: {error}", file=sys.stderr)
         return 2
 

@@ -205,7 +205,12 @@ class PairForce:
         seed: int,
         body_index: Sequence[int] | None = None,
     ) -> None:
-        if not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**53:
+        bead_types = list(bead_types)
+        if (
+            isinstance(seed, bool)
+            or not isinstance(seed, (int, np.integer))
+            or not 0 <= int(seed) < 2**53
+        ):
             raise ValueError(f"seed = {seed!r} must be an integer with 0 <= seed < 2**53")
         tables = params.tables(set(bead_types))
         type_index = params.type_index(bead_types)

@@ -50,9 +50,10 @@ def particle_masses(system: openmm.System) -> np.ndarray:
 
 
 def _box(box_lengths, r_cut_max: float) -> np.ndarray:
-    lengths = np.broadcast_to(
-        np.asarray([to_reduced(x, "length") for x in np.atleast_1d(box_lengths)], float), (3,)
-    ).copy()
+    given = [to_reduced(x, "length") for x in np.atleast_1d(box_lengths)]
+    if len(given) not in (1, 3):
+        raise ValueError(f"box_lengths must be one number (cubic) or three, got {len(given)}")
+    lengths = np.broadcast_to(np.asarray(given, float), (3,)).copy()
     if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
         raise ValueError(f"box lengths {lengths.tolist()} must be finite and > 0")
     if np.any(lengths < 2 * r_cut_max):
@@ -170,7 +171,8 @@ def create_simulation(
         simulation.context.setPositions(model.positions)
     seed = model.seed if velocity_seed is None else velocity_seed
     context = simulation.context
-    context.setVelocitiesToTemperature(kelvin(model.params.kT), int(seed) + 1)
+    # OpenMM's velocity seed is a C int; 0 would mean "pick one at random"
+    context.setVelocitiesToTemperature(kelvin(model.params.kT), int(seed) % (2**31 - 2) + 1)
     masses = particle_masses(model.system)
     velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
     momentum = masses @ velocities

@@ -71,7 +71,7 @@ def estimate(samples) -> Estimate:
     timeseries = _timeseries()
     sink = io.StringIO()
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-        g = float(timeseries.statistical_inefficiency(x, fft=n > 1000))
+        g = float(timeseries.statistical_inefficiency(x, fft=False))
     return Estimate(float(x.mean()), math.sqrt(g * x.var(ddof=1) / n), g, n)
 
 

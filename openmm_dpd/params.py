@@ -157,6 +157,8 @@ class DPDParameters:
         """
         names = self.type_names
         used_set = set(names if used is None else used)
+        for name in used_set:
+            self._known(name)
         out = {k: np.zeros((len(names), len(names))) for k in _PAIR_KEYS}
         for i, first in enumerate(names):
             for j, second in enumerate(names):

@@ -41,10 +41,17 @@ def to_reduced(value: float | unit.Quantity, dimension: str) -> float:
     TypeError naming both.
     """
     if not unit.is_quantity(value):
-        return float(value)
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise TypeError(f"expected a number for a {dimension}, got {value!r}") from None
     if dimension == "kT":
         if value.unit.is_compatible(unit.kelvin):
             return float(value.value_in_unit(unit.kelvin) * _R_KJ_PER_MOL_K)
+        if not value.unit.is_compatible(unit.kilojoule_per_mole):
+            raise TypeError(
+                f"expected a temperature (K) or an energy (kJ/mol) for kT, got {value}"
+            )
         dimension = "energy"
     target = DIMENSIONS[dimension]
     if not value.unit.is_compatible(target):

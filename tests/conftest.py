@@ -1,0 +1,47 @@
+"""Shared fixtures: small, deterministic DPD fluids."""
+
+import numpy as np
+import openmm
+import pytest
+
+from openmm_dpd import create_simulation, standard_fluid
+
+
+def state_arrays(simulation):
+    state = simulation.context.getState(getPositions=True, getVelocities=True)
+    return state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
+
+
+def small_simulation(platform="Reference", box=5.0, gamma=4.5, dt=0.04, lambda_=0.65, seed=7):
+    model = standard_fluid(box=box, gamma=gamma, seed=seed)
+    return model, create_simulation(model, dt=dt, lambda_=lambda_, platform=platform)
+
+
+@pytest.fixture
+def reference_fluid():
+    """A 375-bead standard fluid on the Reference platform, a few steps in."""
+    model, simulation = small_simulation()
+    simulation.step(20)
+    return model, simulation
+
+
+def plain_verlet_integrator(dt: float) -> openmm.CustomIntegrator:
+    """The velocity-Verlet CustomIntegrator from OpenMM's documentation."""
+    integrator = openmm.CustomIntegrator(dt)
+    integrator.addPerDofVariable("x1", 0)
+    integrator.addUpdateContextState()
+    integrator.addComputePerDof("v", "v+0.5*dt*f/m")
+    integrator.addComputePerDof("x", "x+dt*v")
+    integrator.addComputePerDof("x1", "x")
+    integrator.addConstrainPositions()
+    integrator.addComputePerDof("v", "v+0.5*dt*f/m+(x-x1)/dt")
+    integrator.addConstrainVelocities()
+    return integrator
+
+
+def total_momentum(simulation, masses):
+    _, velocities = state_arrays(simulation)
+    return masses @ velocities
+
+
+__all__ = ["np"]

@@ -1,0 +1,220 @@
+"""The λ-predictor velocity-Verlet integrator: script shape, exactness, momentum, restarts."""
+
+import numpy as np
+import openmm
+import pytest
+from conftest import plain_verlet_integrator, small_simulation, state_arrays
+
+from openmm_dpd import (
+    DPDParameters,
+    DPDVerletIntegrator,
+    PairForce,
+    build_system,
+    particle_masses,
+    standard_fluid,
+)
+from openmm_dpd import forces as dpd_forces
+
+EPS = np.finfo(float).eps
+
+
+def _kinds(integrator):
+    return [integrator.getComputationStep(k)[0] for k in range(integrator.getNumComputations())]
+
+
+def test_script_has_no_constraint_steps_without_constraints():
+    model = standard_fluid(box=5.0)
+    kinds = _kinds(DPDVerletIntegrator(model.system, dt=0.04))
+    assert openmm.CustomIntegrator.ConstrainPositions not in kinds
+    assert openmm.CustomIntegrator.ConstrainVelocities not in kinds
+
+
+def test_script_has_constraint_steps_with_constraints():
+    model = standard_fluid(box=5.0)
+    model.system.addConstraint(0, 1, 0.5)
+    kinds = _kinds(DPDVerletIntegrator(model.system, dt=0.04))
+    assert kinds.count(openmm.CustomIntegrator.ConstrainPositions) == 1
+    assert kinds.count(openmm.CustomIntegrator.ConstrainVelocities) == 1
+
+
+def test_no_pair_force_and_no_predictor_when_gamma_is_zero():
+    model = standard_fluid(box=5.0, gamma=0.0)
+    assert model.pair is None
+    integrator = DPDVerletIntegrator(model.system, dt=0.04)
+    script = integrator.pretty_format()
+    assert "lambda_" not in script.split("\n", 1)[1]  # only the variable, no predictor step
+    assert "dpd_step" not in script
+
+
+def test_pair_force_group_is_reserved():
+    model = standard_fluid(box=5.0)
+    model.conservative.setForceGroup(dpd_forces.PAIR_FORCE_GROUP)
+    with pytest.raises(ValueError, match="force group 31 is reserved"):
+        DPDVerletIntegrator(model.system, dt=0.04)
+
+
+def test_momentum_conserved_to_round_off():
+    model, simulation = small_simulation()
+    masses = particle_masses(model.system)
+    _, v0 = state_arrays(simulation)
+    p0 = masses @ v0
+    steps = 1000
+    simulation.step(steps)
+    _, v1 = state_arrays(simulation)
+    # Each step adds force sums whose pairs cancel exactly up to rounding: bound the drift by
+    # steps * N * eps * (largest |F| dt) with |F| <= a + sigma*|theta|max/sqrt(dt) ~ 25 + 3*6/0.2
+    force_scale = 25.0 + 3.0 * 6.0 / np.sqrt(0.04)
+    bound = steps * model.n_particles * EPS * force_scale * 0.04
+    assert np.max(np.abs(masses @ v1 - p0)) < bound
+    assert np.max(np.abs(p0)) < 1e-12  # create_simulation removes the centre-of-mass motion
+
+
+_THERMALISED = {}
+
+
+def _thermalised_state():
+    """An equilibrated 375-bead state (thermostatted run), computed once per session."""
+    if not _THERMALISED:
+        _, simulation = small_simulation(seed=3)
+        simulation.step(300)
+        _THERMALISED["state"] = state_arrays(simulation)
+    return _THERMALISED["state"]
+
+
+def _run_positions(integrator_factory, dt, steps, with_pair_force):
+    params = DPDParameters(kT=1.0)
+    params.add_type("W")
+    params["W", "W"] = dict(a=25.0, gamma=0.0)
+    model = build_system(params, ["W"] * 375, 5.0, seed=3)
+    if with_pair_force:  # gamma = 0 through the whole predictor path: F^D = F^R = 0
+        model.pair = PairForce(params, model.bead_types, seed=3)
+        model.system.addForce(model.pair.force)
+    integrator = integrator_factory(model.system, dt)
+    context = openmm.Context(
+        model.system, integrator, openmm.Platform.getPlatformByName("Reference")
+    )
+    positions, velocities = _thermalised_state()
+    context.setPositions(positions)
+    context.setVelocities(velocities)
+    energies = []
+    for _ in range(steps // 10):
+        integrator.step(10)
+        state = context.getState(getEnergy=True, getPositions=True)
+        energies.append(
+            state.getPotentialEnergy()._value + state.getKineticEnergy()._value
+        )
+    return state.getPositions(asNumpy=True)._value, np.array(energies)
+
+
+@pytest.mark.parametrize("with_pair_force", [False, True], ids=["no-pair-force", "gamma-zero"])
+def test_lambda_half_with_gamma_zero_is_plain_velocity_verlet(with_pair_force):
+    ours, _ = _run_positions(
+        lambda system, dt: DPDVerletIntegrator(system, dt=dt, lambda_=0.5), 0.01, 100, with_pair_force
+    )
+    plain, _ = _run_positions(lambda system, dt: plain_verlet_integrator(dt), 0.01, 100, False)
+    # the two scripts round f/m differently (a = f/m saved vs 0.5*dt*f/m): round-off only,
+    # grown by the chaotic dynamics over one time unit
+    assert np.max(np.abs(ours - plain)) < 1e-10
+
+
+def test_gamma_zero_conserves_energy_at_second_order():
+    def factory(system, dt):
+        return DPDVerletIntegrator(system, dt=dt, lambda_=0.65)
+
+    _, e_coarse = _run_positions(factory, 0.02, 500, False)
+    _, e_fine = _run_positions(factory, 0.01, 1000, False)
+    spread_coarse = np.ptp(e_coarse)
+    spread_fine = np.ptp(e_fine)
+    # velocity Verlet's energy error is O(dt^2): halving dt divides it by about 4 ...
+    assert 2.5 < spread_coarse / spread_fine < 6.0
+    # ... and it does not drift: the second half of the run wanders no further than the first
+    half = len(e_fine) // 2
+    drift = abs(e_fine[half:].mean() - e_fine[:half].mean())
+    assert drift < spread_fine
+    # and it is small: the spread per bead at dt = 0.01 is ~1e-3 kT (a tenth of this bound)
+    assert spread_fine / 375 < 0.01
+
+
+def test_checkpoint_continues_the_uninterrupted_run_exactly():
+    _, straight = small_simulation()
+    straight.step(400)
+    _, resumed = small_simulation()
+    resumed.step(200)
+    checkpoint = resumed.context.createCheckpoint()
+    resumed.step(137)  # wander off, then come back
+    resumed.context.loadCheckpoint(checkpoint)
+    resumed.step(200)
+    x_a, v_a = state_arrays(straight)
+    x_b, v_b = state_arrays(resumed)
+    assert np.array_equal(x_a, x_b)
+    assert np.array_equal(v_a, v_b)
+
+
+def test_checkpoint_into_a_fresh_simulation_is_exact():
+    _, straight = small_simulation()
+    straight.step(60)
+    _, first = small_simulation()
+    first.step(30)
+    checkpoint = first.context.createCheckpoint()
+    _, second = small_simulation()
+    second.context.loadCheckpoint(checkpoint)
+    second.step(30)
+    assert np.array_equal(state_arrays(straight)[0], state_arrays(second)[0])
+
+
+def test_queries_between_steps_do_not_change_the_trajectory():
+    _, quiet = small_simulation()
+    quiet.step(50)
+    _, noisy = small_simulation()
+    for _ in range(5):
+        noisy.step(10)
+        noisy.context.getState(getEnergy=True, getForces=True)
+        noisy.context.getState(getForces=True, groups={dpd_forces.PAIR_FORCE_GROUP})
+    assert np.array_equal(state_arrays(quiet)[0], state_arrays(noisy)[0])
+
+
+def test_re_evaluating_a_step_gives_the_same_pair_force(reference_fluid):
+    _, simulation = reference_fluid
+    groups = {dpd_forces.PAIR_FORCE_GROUP}
+    first = simulation.context.getState(getForces=True, groups=groups).getForces(asNumpy=True)
+    second = simulation.context.getState(getForces=True, groups=groups).getForces(asNumpy=True)
+    assert np.array_equal(first, second)
+    assert np.any(first._value != 0)
+
+
+@pytest.mark.parametrize("lambda_", [0.5, 0.65, 0.8])
+def test_pair_force_sees_the_predictor_velocity(monkeypatch, lambda_):
+    model, simulation = small_simulation(lambda_=lambda_)
+    simulation.step(5)
+    dt = 0.04
+    _, v0 = state_arrays(simulation)
+    a0 = np.array(simulation.integrator.getPerDofVariableByName("a"))
+    seen = []
+    original = dpd_forces._kernels.pair_forces
+
+    def spy(positions, velocities, *args):
+        seen.append(np.array(velocities))
+        return original(positions, velocities, *args)
+
+    monkeypatch.setattr(dpd_forces._kernels, "pair_forces", spy)
+    simulation.step(1)
+    assert len(seen) == 1
+    predicted = v0 + lambda_ * dt * a0
+    assert np.max(np.abs(seen[0] - predicted)) < 1e-12 * np.max(np.abs(predicted)) * 10
+
+
+def test_a_new_position_refreshes_the_saved_acceleration():
+    _, moved = small_simulation()
+    moved.step(10)
+    positions, velocities = state_arrays(moved)
+    positions = positions + 0.01
+    moved.context.setPositions(positions)
+    moved.step(3)
+    # a fresh simulation from the same positions, velocities and noise counter: if the moved
+    # one had kept its stale a(t), their first half kicks would differ
+    _, fresh = small_simulation()
+    fresh.context.setPositions(positions)
+    fresh.context.setVelocities(velocities)
+    fresh.context.setParameter(dpd_forces.STEP_PARAMETER, 10)
+    fresh.step(3)
+    assert np.array_equal(state_arrays(moved)[0], state_arrays(fresh)[0])

@@ -1,0 +1,71 @@
+"""Physics of the standard Groot–Warren fluid against the measured reference table.
+
+Tolerances come from the standard error each test measures: pymbar's statistical inefficiency
+g gives stderr = sqrt(g var / n), and a mean passes when it lies within 3 stderr of the
+reference interval (the table's spread already holds the reference runs' own uncertainty).
+"""
+
+import numpy as np
+import pytest
+from conftest import state_arrays
+
+from openmm_dpd import ObservableReporter, create_simulation, standard_fluid
+
+N_SIDE = 10.0  # N = 3000 at rho = 3
+SAMPLES = 2000
+
+
+@pytest.fixture(scope="module")
+def equilibrated():
+    model = standard_fluid(box=N_SIDE, seed=11)
+    simulation = create_simulation(model, dt=0.04, platform="CPU")
+    simulation.step(300)
+    return state_arrays(simulation)
+
+
+def _measure(state, dt, lambda_, samples=SAMPLES, platform="CPU", box=N_SIDE, seed=11):
+    model = standard_fluid(box=box, seed=seed)
+    simulation = create_simulation(model, dt=dt, lambda_=lambda_, platform=platform)
+    if state is not None:
+        simulation.context.setPositions(state[0])
+        simulation.context.setVelocities(state[1])
+    simulation.step(int(round(2.0 / dt)))  # two time units to settle into this (dt, lambda)
+    recorder = ObservableReporter(model, reportInterval=1, pressure=True)
+    simulation.reporters.append(recorder)
+    simulation.step(samples)
+    return recorder.summary()
+
+
+def _within(estimate, low, high, n_sigma=3.0):
+    distance = max(low - estimate.mean, estimate.mean - high, 0.0)
+    return distance <= n_sigma * estimate.stderr, (estimate, distance)
+
+
+@pytest.mark.parametrize(
+    "lambda_, low, high", [(0.5, 1.026, 1.028), (0.65, 1.001, 1.003)], ids=["lambda0.5", "lambda0.65"]
+)
+def test_temperature_bias_at_dt_004_matches_reference_table(equilibrated, lambda_, low, high):
+    stats = _measure(equilibrated, 0.04, lambda_)
+    ok, detail = _within(stats["kT"], low, high)
+    assert ok, detail
+    assert stats["kT"].stderr < 0.003  # the test can tell 1.027 from 1.002 apart
+
+
+def test_small_dt_temperature_and_pressure(equilibrated):
+    stats = _measure(equilibrated, 0.01, 0.65)
+    ok, detail = _within(stats["kT"], 0.998, 1.000)
+    assert ok, detail
+    ok, detail = _within(stats["pressure"], 23.6, 23.75)
+    assert ok, detail
+
+
+def test_reference_and_cpu_platforms_give_the_same_statistics():
+    box = 5.0
+    results = {
+        platform: _measure(None, 0.04, 0.65, samples=1500, platform=platform, box=box, seed=5)
+        for platform in ("Reference", "CPU")
+    }
+    for name in ("kT", "pressure"):
+        ref, cpu = results["Reference"][name], results["CPU"][name]
+        combined = np.hypot(ref.stderr, cpu.stderr)
+        assert abs(ref.mean - cpu.mean) < 4 * combined, (name, ref, cpu)
