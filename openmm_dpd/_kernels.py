@@ -172,7 +172,9 @@ def _pair(
     ez = dz / r
     w = 1.0 - r / rc
     e_dot_v = (
-        ex * (vel[si, 0] - vel[sj, 0]) + ey * (vel[si, 1] - vel[sj, 1]) + ez * (vel[si, 2] - vel[sj, 2])
+        ex * (vel[si, 0] - vel[sj, 0])
+        + ey * (vel[si, 1] - vel[sj, 1])
+        + ez * (vel[si, 2] - vel[sj, 2])
     )
     i = orig[si]
     j = orig[sj]
@@ -225,7 +227,9 @@ def _dpd_pairs(
     n_colours = 1 if n_slabs == 1 else (2 if n_slabs % 2 == 0 else 3)
     for colour in range(n_colours):
         for slab in prange(n_slabs):
-            mine = 0 if n_slabs == 1 else (2 if (n_colours == 3 and slab == n_slabs - 1) else slab % 2)
+            mine = (
+                0 if n_slabs == 1 else (2 if (n_colours == 3 and slab == n_slabs - 1) else slab % 2)
+            )
             if mine != colour:
                 continue
             virial = slab_virial[slab]

@@ -45,14 +45,14 @@ def _add_fluid(commands) -> None:
     p.add_argument(
         "--lambda", dest="lambda_", type=float, default=0.65, help="predictor lambda (0.65)"
     )
-    p.add_argument("--steps", type=_integer_at_least(2), default=2000, help="production steps, >= 2 (2000)")
+    p.add_argument(
+        "--steps", type=_integer_at_least(2), default=2000, help="production steps, >= 2 (2000)"
+    )
     p.add_argument(
         "--equilibrate", type=_integer_at_least(0), default=500, help="steps before sampling (500)"
     )
     p.add_argument("--seed", type=_integer_at_least(0), default=1, help="random seed (default 1)")
-    p.add_argument(
-        "--platform", default="CPU", help="OpenMM platform: CPU (default) or Reference"
-    )
+    p.add_argument("--platform", default="CPU", help="OpenMM platform: CPU (default) or Reference")
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
     p.set_defaults(run=_run_fluid)
 
@@ -79,7 +79,9 @@ def _run_fluid(args: argparse.Namespace) -> int:
     stats = recorder.summary()
     kT, pressure = stats["kT"], stats["pressure"]
     print(f"<kT>     = {kT.mean:.5f} +- {kT.stderr:.5f}   (g = {kT.inefficiency:.1f})")
-    print(f"pressure = {pressure.mean:.4f} +- {pressure.stderr:.4f}   (g = {pressure.inefficiency:.1f})")
+    print(
+        f"pressure = {pressure.mean:.4f} +- {pressure.stderr:.4f}   (g = {pressure.inefficiency:.1f})"
+    )
     print(f"{ms_per_step:.2f} ms/step over {args.steps} steps")
     if args.json:
         result = {

@@ -276,4 +276,3 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
     view._computation = found[0]
     view.force = next(f for f in system.getForces() if int(f.this) in _COMPUTATIONS)
     return view
-

@@ -85,18 +85,27 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.addPerDofVariable("xlast", 0.0)
         if self._pair is not None:
             self.addPerDofVariable("a_pair", 0.0)
+        if self._pair is not None and len(self._groups) > 1:
+            self.addPerDofVariable("a_rest", 0.0)
         if self._constrained:
             self.addPerDofVariable("x1", 0.0)
         self._build_script()
         if self._pair is not None:
             self._pair._computation._integrator_this = int(self.this)
 
-    def _add_force_sum(self, target: str, start: str) -> None:
-        """target = start + Σ_g f_g/m over the non-pair groups, one computation per group."""
+    def _non_pair_forces(self) -> str:
+        """Σ_g f_g/m over the non-pair force groups, as one expression where it can be.
+
+        A computation may read one force group only, so several groups are summed into the
+        per-DOF variable ``a_rest`` first.
+        """
+        if len(self._groups) == 1:
+            return f"f{self._groups[0]}/m"
         if not self._groups:
-            self.addComputePerDof(target, start)
+            return "0"
         for k, group in enumerate(self._groups):
-            self.addComputePerDof(target, f"{start if k == 0 else target} + f{group}/m")
+            self.addComputePerDof("a_rest", f"{'a_rest + ' if k else ''}f{group}/m")
+        return "a_rest"
 
     def _build_script(self) -> None:
         has_pair = self._pair is not None
@@ -108,28 +117,35 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.beginIfBlock("moved > 0")
         if has_pair:
             self.addComputePerDof("a_pair", pair)
-            self._add_force_sum("a", "a_pair")
+            self.addComputePerDof("a", f"a_pair + {self._non_pair_forces()}")
         else:
             self.addComputePerDof("a", "f/m")
         self.endBlock()
-        self.addComputePerDof("v", "v + 0.5*dt*a")
-        self.addComputePerDof("x", "x + dt*v")
         if self._constrained:
+            self.addComputePerDof("v", "v + 0.5*dt*a")
+            self.addComputePerDof("x", "x + dt*v")
             self.addComputePerDof("x1", "x")
             self.addConstrainPositions()
-            # v is now the average velocity of the constrained step, (x(t+dt) - x(t))/dt
-            self.addComputePerDof("v", "v + (x - x1)/dt")
+            # the correction makes v the average velocity of the constrained step,
+            # (x(t+dt) - x(t))/dt; the predictor adds (lambda - 1/2) dt a(t) to it
+            predictor = " + (lambda_ - 0.5)*dt*a" if has_pair else ""
+            self.addComputePerDof("v", f"v + (x - x1)/dt{predictor}")
+        else:
+            self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
+            # v(t) + lambda dt a(t): the predictor, equal to (x(t+dt) - x(t))/dt + (lambda -
+            # 1/2) dt a(t); without a pair force, just the half kick
+            self.addComputePerDof("v", "v + lambda_*dt*a" if has_pair else "v + 0.5*dt*a")
         if has_pair:
-            # predictor: v~ = (x(t+dt) - x(t))/dt + (lambda - 1/2) dt a(t), read live by the
-            # pair force, which is evaluated alone (its group first) while v holds v~
-            self.addComputePerDof("v", "v + (lambda_ - 0.5)*dt*a")
+            # the pair force is evaluated alone (its group first) while v holds v~; then v
+            # goes back to v(t + dt/2) and takes the second half kick
             self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
             self.addComputePerDof("a_pair", pair)
-            self.addComputePerDof("v", "v - (lambda_ - 0.5)*dt*a")
-            self._add_force_sum("a", "a_pair")
+            rest = self._non_pair_forces()
+            self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*(a_pair + {rest})")
+            self.addComputePerDof("a", f"a_pair + {rest}")
         else:
             self.addComputePerDof("a", "f/m")
-        self.addComputePerDof("v", "v + 0.5*dt*a")
+            self.addComputePerDof("v", "v + 0.5*dt*a")
         if self._constrained:
             self.addConstrainVelocities()
         self.addComputePerDof("xlast", "x")
@@ -148,7 +164,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         lines = []
         for k in range(self.getNumComputations()):
             kind, variable, expression = self.getComputationStep(k)
-            lines.append(f"{k:2d} {_STEP_NAMES.get(kind, kind)} {variable} = {expression}".rstrip())
+            name = _STEP_NAMES.get(kind, kind)
+            body = f"{variable} = {expression}" if variable else expression
+            lines.append(f"{k:2d} {name} {body}".rstrip())
         return "\n".join(lines)
 
 

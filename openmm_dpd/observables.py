@@ -21,8 +21,8 @@ from . import _kernels
 from .model import DPDModel, particle_masses
 
 __all__ = [
-    "ObservableReporter",
     "Estimate",
+    "ObservableReporter",
     "degrees_of_freedom",
     "estimate",
     "kinetic_temperature",

@@ -122,7 +122,9 @@ class DPDParameters:
         if missing:
             raise KeyError(f"pair {pair}: missing parameter(s) {sorted(missing)}")
         key = self._key(pair)
-        self._pairs[key] = _checked_pair(key, values["a"], values["gamma"], values.get("r_cut", 1.0))
+        self._pairs[key] = _checked_pair(
+            key, values["a"], values["gamma"], values.get("r_cut", 1.0)
+        )
 
     def set_pair(self, first: str, second: str, *, a, gamma, r_cut=1.0) -> None:
         """Set the parameters of one (unordered) type pair."""

@@ -49,9 +49,7 @@ def to_reduced(value: float | unit.Quantity, dimension: str) -> float:
         if value.unit.is_compatible(unit.kelvin):
             return float(value.value_in_unit(unit.kelvin) * _R_KJ_PER_MOL_K)
         if not value.unit.is_compatible(unit.kilojoule_per_mole):
-            raise TypeError(
-                f"expected a temperature (K) or an energy (kJ/mol) for kT, got {value}"
-            )
+            raise TypeError(f"expected a temperature (K) or an energy (kJ/mol) for kT, got {value}")
         dimension = "energy"
     target = DIMENSIONS[dimension]
     if not value.unit.is_compatible(target):

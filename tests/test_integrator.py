@@ -100,16 +100,17 @@ def _run_positions(integrator_factory, dt, steps, with_pair_force):
     for _ in range(steps // 10):
         integrator.step(10)
         state = context.getState(getEnergy=True, getPositions=True)
-        energies.append(
-            state.getPotentialEnergy()._value + state.getKineticEnergy()._value
-        )
+        energies.append(state.getPotentialEnergy()._value + state.getKineticEnergy()._value)
     return state.getPositions(asNumpy=True)._value, np.array(energies)
 
 
 @pytest.mark.parametrize("with_pair_force", [False, True], ids=["no-pair-force", "gamma-zero"])
 def test_lambda_half_with_gamma_zero_is_plain_velocity_verlet(with_pair_force):
     ours, _ = _run_positions(
-        lambda system, dt: DPDVerletIntegrator(system, dt=dt, lambda_=0.5), 0.01, 100, with_pair_force
+        lambda system, dt: DPDVerletIntegrator(system, dt=dt, lambda_=0.5),
+        0.01,
+        100,
+        with_pair_force,
     )
     plain, _ = _run_positions(lambda system, dt: plain_verlet_integrator(dt), 0.01, 100, False)
     # the two scripts round f/m differently (a = f/m saved vs 0.5*dt*f/m): round-off only,
@@ -218,3 +219,26 @@ def test_a_new_position_refreshes_the_saved_acceleration():
     fresh.context.setParameter(dpd_forces.STEP_PARAMETER, 10)
     fresh.step(3)
     assert np.array_equal(state_arrays(moved)[0], state_arrays(fresh)[0])
+
+
+def test_runs_inside_a_plain_openmm_simulation_without_binding():
+    from openmm import app
+
+    params = DPDParameters(kT=1.0)
+    params.add_type("A")
+    params.add_type("B", mass=2.0)
+    params["A", "A"] = dict(a=25.0, gamma=4.5)
+    params["B", "B"] = dict(a=25.0, gamma=4.5)
+    params["A", "B"] = dict(a=40.0, gamma=4.5, r_cut=0.9)
+    rng = np.random.default_rng(2)
+    model = build_system(params, rng.choice(["A", "B"], 300).tolist(), [5.0, 5.0, 4.0], seed=2)
+    integrator = DPDVerletIntegrator(model.system, dt=0.03, lambda_=0.6)
+    simulation = app.Simulation(
+        model.topology, model.system, integrator, openmm.Platform.getPlatformByName("Reference")
+    )
+    simulation.context.setPositions(rng.random((300, 3)) * [5.0, 5.0, 4.0])
+    simulation.step(20)  # the pair force finds its Context through the integrator
+    _, velocities = state_arrays(simulation)
+    assert np.all(np.isfinite(velocities))
+    assert np.max(np.abs(velocities)) > 0  # the thermostat heated the resting beads
+    assert model.pair.last_step == 20

@@ -42,7 +42,9 @@ def _within(estimate, low, high, n_sigma=3.0):
 
 
 @pytest.mark.parametrize(
-    "lambda_, low, high", [(0.5, 1.026, 1.028), (0.65, 1.001, 1.003)], ids=["lambda0.5", "lambda0.65"]
+    "lambda_, low, high",
+    [(0.5, 1.026, 1.028), (0.65, 1.001, 1.003)],
+    ids=["lambda0.5", "lambda0.65"],
 )
 def test_temperature_bias_at_dt_004_matches_reference_table(equilibrated, lambda_, low, high):
     stats = _measure(equilibrated, 0.04, lambda_)
