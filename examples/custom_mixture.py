@@ -30,5 +30,5 @@ simulation.step(300)
 recorder = dpd.ObservableReporter(model, reportInterval=5)
 simulation.reporters.append(recorder)
 simulation.step(1000)
-kT = recorder.summary()["kT"]
-print(f"<kT> = {kT.mean:.4f} +- {kT.stderr:.4f}")
+temperature = recorder.summary()["kT"]
+print(f"<kT> = {temperature.mean:.4f} +- {temperature.stderr:.4f}")

@@ -79,9 +79,8 @@ def _run_fluid(args: argparse.Namespace) -> int:
     stats = recorder.summary()
     kT, pressure = stats["kT"], stats["pressure"]
     print(f"<kT>     = {kT.mean:.5f} +- {kT.stderr:.5f}   (g = {kT.inefficiency:.1f})")
-    print(
-        f"pressure = {pressure.mean:.4f} +- {pressure.stderr:.4f}   (g = {pressure.inefficiency:.1f})"
-    )
+    p = pressure
+    print(f"pressure = {p.mean:.4f} +- {p.stderr:.4f}   (g = {p.inefficiency:.1f})")
     print(f"{ms_per_step:.2f} ms/step over {args.steps} steps")
     if args.json:
         result = {

@@ -132,7 +132,7 @@ def standard_fluid(
     params.add_type("W", mass=1.0)
     params["W", "W"] = dict(a=a, gamma=gamma, r_cut=1.0)
     lengths = _box(box, 1.0)
-    n = int(round(density * float(np.prod(lengths))))
+    n = round(density * float(np.prod(lengths)))
     model = build_system(params, ["W"] * n, lengths, seed)
     rng = np.random.default_rng(seed)
     model.positions = rng.random((n, 3)) * lengths

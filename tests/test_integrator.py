@@ -185,7 +185,7 @@ def test_re_evaluating_a_step_gives_the_same_pair_force(reference_fluid):
 
 @pytest.mark.parametrize("lambda_", [0.5, 0.65, 0.8])
 def test_pair_force_sees_the_predictor_velocity(monkeypatch, lambda_):
-    model, simulation = small_simulation(lambda_=lambda_)
+    _model, simulation = small_simulation(lambda_=lambda_)
     simulation.step(5)
     dt = 0.04
     _, v0 = state_arrays(simulation)

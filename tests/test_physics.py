@@ -29,7 +29,7 @@ def _measure(state, dt, lambda_, samples=SAMPLES, platform="CPU", box=N_SIDE, se
     if state is not None:
         simulation.context.setPositions(state[0])
         simulation.context.setVelocities(state[1])
-    simulation.step(int(round(2.0 / dt)))  # two time units to settle into this (dt, lambda)
+    simulation.step(round(2.0 / dt))  # two time units to settle into this (dt, lambda)
     recorder = ObservableReporter(model, reportInterval=1, pressure=True)
     simulation.reporters.append(recorder)
     simulation.step(samples)
