@@ -22,8 +22,9 @@ import openmm
 
 from . import _kernels
 from .params import DPDParameters
+from .rigid import FRAME_TYPE, RigidBodies
 
-__all__ = ["PairForce", "conservative_force", "pair_force_of"]
+__all__ = ["PairForce", "bond_force", "conservative_force", "pair_force_of"]
 
 STEP_PARAMETER = "dpd_step"
 SEED_PARAMETER = "dpd_seed"
@@ -35,6 +36,23 @@ SUPPORTED_PLATFORMS = ("Reference", "CPU")
 PAIR_FORCE_GROUP = 31
 
 
+_POLYNOMIAL_TYPES = 4  # up to this many types, one-hot sums beat table lookups (3x on CPU)
+
+
+def _pair_sum(values: np.ndarray, used: list[int], default: float) -> str:
+    """Σ_kl values[k, l] o_k1 o_l2 over one-hot per-particle flags o_k (symmetric terms
+    merged); ``default`` where a particle has no flag set (an inert frame)."""
+    terms = []
+    for a, k in enumerate(used):
+        for l in used[a:]:
+            value = float(values[k, l] - default)
+            if value == 0.0:
+                continue
+            flags = f"o{k}1*o{k}2" if k == l else f"(o{k}1*o{l}2+o{l}1*o{k}2)"
+            terms.append(f"{value!r}*{flags}")
+    return " + ".join([repr(default), *terms]) if terms else repr(default)
+
+
 def conservative_force(
     params: DPDParameters,
     bead_types: Sequence[str],
@@ -42,37 +60,92 @@ def conservative_force(
 ) -> openmm.CustomNonbondedForce:
     """The conservative DPD repulsion, energy a_ij r_c,ij / 2 · (1 − r/r_c,ij)², periodic.
 
-    With one type pair the table lookups are left out of the expression.
+    Particles of type ``FRAME_TYPE`` (rigid-body frames) are inert.  The expression holds only
+    what the types need: a constant for one type, one-hot per-particle flags for a few types
+    (table lookups cost three times as much on the CPU platform), tables beyond that.
     """
-    used = sorted(set(bead_types))
-    tables = params.tables(used)
     names = params.type_names
+    used_names = sorted(set(bead_types) - {FRAME_TYPE})
+    used = sorted(names.index(t) for t in used_names)
+    tables = params.tables(used_names)
+    r_cut_max = float(np.max(tables["r_cut"]))
+    has_frames = FRAME_TYPE in bead_types
+    one_cutoff = len({tables["r_cut"][k, l] for k in used for l in used}) == 1
     if len(used) == 1:
-        pair = params[used[0], used[0]]
-        expression = f"{0.5 * pair.a * pair.r_cut!r}*(1-r/{pair.r_cut!r})^2"
-        force = openmm.CustomNonbondedForce(expression)
-        for _ in bead_types:
-            force.addParticle([])
+        pair = params[used_names[0], used_names[0]]
+        on = "*on1*on2" if has_frames else ""
+        force = openmm.CustomNonbondedForce(
+            f"{0.5 * pair.a * pair.r_cut!r}{on}*(1-r/{pair.r_cut!r})^2"
+        )
+        if has_frames:
+            force.addPerParticleParameter("on")
+        for name in bead_types:
+            force.addParticle([0.0 if name == FRAME_TYPE else 1.0] if has_frames else [])
+    elif len(used) <= _POLYNOMIAL_TYPES:
+        a_ij = _pair_sum(tables["a"], used, 0.0)
+        rc_ij = repr(r_cut_max) if one_cutoff else _pair_sum(tables["r_cut"], used, r_cut_max)
+        force = openmm.CustomNonbondedForce(
+            f"0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r); a_ij={a_ij}; rc_ij={rc_ij}"
+        )
+        for k in used:
+            force.addPerParticleParameter(f"o{k}")
+        for name in bead_types:
+            force.addParticle(
+                [1.0 if names.index(name) == k else 0.0 for k in used]
+                if name != FRAME_TYPE
+                else [0.0] * len(used)
+            )
     else:
-        expression = "0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r); a_ij=a(t1,t2); rc_ij=rc(t1,t2)"
-        force = openmm.CustomNonbondedForce(expression)
-        n = len(names)
-        force.addTabulatedFunction(
-            "a", openmm.Discrete2DFunction(n, n, tables["a"].ravel(order="F").tolist())
+        n = len(names) + 1  # the last type is the inert frame
+        a = np.zeros((n, n))
+        a[:-1, :-1] = tables["a"]
+        r_cut = np.full((n, n), r_cut_max)
+        r_cut[:-1, :-1] = np.where(tables["r_cut"] > 0, tables["r_cut"], r_cut_max)
+        force = openmm.CustomNonbondedForce(
+            "0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r); a_ij=a(t1,t2); rc_ij=rc(t1,t2)"
         )
-        force.addTabulatedFunction(
-            "rc", openmm.Discrete2DFunction(n, n, tables["r_cut"].ravel(order="F").tolist())
-        )
+        force.addTabulatedFunction("a", openmm.Discrete2DFunction(n, n, a.ravel("F").tolist()))
+        force.addTabulatedFunction("rc", openmm.Discrete2DFunction(n, n, r_cut.ravel("F").tolist()))
         force.addPerParticleParameter("t")
-        for k in params.type_index(bead_types):
-            force.addParticle([float(k)])
+        for name in bead_types:
+            force.addParticle([float(n - 1 if name == FRAME_TYPE else names.index(name))])
     force.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffPeriodic)
-    force.setCutoffDistance(float(np.max(tables["r_cut"])))
+    force.setCutoffDistance(r_cut_max)
     force.setUseLongRangeCorrection(False)
     force.setUseSwitchingFunction(False)
     force.setName("DPD conservative")
     for i, j in exclusions:
         force.addExclusion(int(i), int(j))
+    return force
+
+
+def bond_force(
+    bonds: Iterable[tuple[int, int]],
+    k: float,
+    r0: float = 0.0,
+    kind: str = "harmonic",
+    r_max: float | None = None,
+) -> openmm.Force:
+    """Bonds between beads: harmonic, energy k/2 (r − r0)², or FENE,
+    −k r_max²/2 · ln(1 − (r/r_max)²).  Periodic (minimum image)."""
+    if not k > 0:
+        raise ValueError(f"bond constant k = {k} must be > 0")
+    if kind == "harmonic":
+        if r0 < 0:
+            raise ValueError(f"bond length r0 = {r0} must be >= 0")
+        force = openmm.HarmonicBondForce()
+        for i, j in bonds:
+            force.addBond(int(i), int(j), float(r0), float(k))
+    elif kind == "fene":
+        if r_max is None or not r_max > 0:
+            raise ValueError("a FENE bond needs r_max > 0 (the maximum extension)")
+        force = openmm.CustomBondForce(f"-0.5*{k!r}*{r_max!r}^2*log(1-(r/{r_max!r})^2)")
+        for i, j in bonds:
+            force.addBond(int(i), int(j), [])
+    else:
+        raise ValueError(f"unknown bond kind {kind!r}; use 'harmonic' or 'fene'")
+    force.setUsesPeriodicBoundaryConditions(True)
+    force.setName(f"DPD bonds ({kind})")
     return force
 
 
@@ -82,7 +155,9 @@ class _PairComputation:
     It is not picklable with its Context (an XmlSerializer round trip keeps the tables only).
     """
 
-    def __init__(self, gamma, a, r_cut, type_index, body_index):
+    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid):
+        self.beads = beads  # particles that take part (None: all); frames do not
+        self.rigid = rigid
         self.gamma = gamma
         self.a = a
         self.r_cut = r_cut
@@ -91,6 +166,7 @@ class _PairComputation:
         self.compute_virial = False
         self.last_virial: np.ndarray | None = None
         self.last_step: int | None = None
+        self.last_velocities: np.ndarray | None = None
         self._context_ref = None
         self._integrator_this: int | None = None
         self._cache: tuple[int, np.ndarray, np.ndarray] | None = None
@@ -149,6 +225,14 @@ class _PairComputation:
         box_lengths = np.diag(box).copy()
         if np.count_nonzero(box - np.diag(box_lengths)):
             raise ValueError("the DPD pair kernel needs a rectangular periodic box")
+        if self.rigid is not None:  # sites have no velocity: give them V + omega x d
+            velocities = velocities.copy()
+            velocities[self.rigid.site_particles] = self.rigid.site_velocities(
+                positions, velocities, box_lengths
+            )
+        bead_positions, bead_velocities = positions, velocities
+        if self.beads is not None:
+            bead_positions, bead_velocities = positions[self.beads], velocities[self.beads]
         kT = float(values[KT_PARAMETER])
         dt = float(values[DT_PARAMETER])
         sigma = np.sqrt(2.0 * self.gamma * kT)
@@ -156,8 +240,8 @@ class _PairComputation:
             sigma = np.zeros_like(sigma)
             dt = 1.0
         forces, virial = _kernels.pair_forces(
-            positions,
-            velocities,
+            bead_positions,
+            bead_velocities,
             self.type_index,
             self.body_index,
             box_lengths,
@@ -170,8 +254,13 @@ class _PairComputation:
             dt,
             self.compute_virial,
         )
+        if self.beads is not None:
+            everything = np.zeros_like(positions)
+            everything[self.beads] = forces
+            forces = everything
         self.last_step = step
         self.last_virial = virial
+        self.last_velocities = bead_velocities
         self._cache = (step, positions.copy(), forces)
         return 0.0, forces
 
@@ -190,8 +279,9 @@ class PairForce:
         The bead type of every particle of the System, in order.
     seed : int
         Seed of the counter-based pair noise, 0 <= seed < 2**53.
-    body_index : sequence of int, optional
-        Rigid-body index per particle (−1 for free beads); pairs inside one body are skipped.
+    rigid : RigidBodies, optional
+        The System's rigid bodies: their frame particles (type ``FRAME_TYPE``) take no part,
+        their sites get the rigid velocity V + ω × d, and pairs inside one body are skipped.
 
     ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
     have each evaluation also store the conservative and dissipative + random pair virials in
@@ -203,7 +293,7 @@ class PairForce:
         params: DPDParameters,
         bead_types: Sequence[str],
         seed: int,
-        body_index: Sequence[int] | None = None,
+        rigid: RigidBodies | None = None,
     ) -> None:
         bead_types = list(bead_types)
         if (
@@ -212,17 +302,23 @@ class PairForce:
             or not 0 <= int(seed) < 2**53
         ):
             raise ValueError(f"seed = {seed!r} must be an integer with 0 <= seed < 2**53")
-        tables = params.tables(set(bead_types))
-        type_index = params.type_index(bead_types)
-        n = len(type_index)
-        if body_index is None:
-            bodies = np.full(n, -1, dtype=np.int64)
+        is_bead = np.array([t != FRAME_TYPE for t in bead_types], dtype=bool)
+        beads = None if is_bead.all() else np.flatnonzero(is_bead)
+        bead_names = [t for t in bead_types if t != FRAME_TYPE]
+        tables = params.tables(set(bead_names))
+        body_of = np.full(len(bead_types), -1, dtype=np.int64)
+        if rigid is not None and len(rigid):
+            body_of[rigid.site_particles] = rigid.site_body
         else:
-            bodies = np.asarray(body_index, dtype=np.int64)
-            if bodies.shape != (n,):
-                raise ValueError(f"body_index has {bodies.shape} entries, expected {n}")
+            rigid = None
         self._computation = _PairComputation(
-            tables["gamma"], tables["a"], tables["r_cut"], type_index, bodies
+            tables["gamma"],
+            tables["a"],
+            tables["r_cut"],
+            params.type_index(bead_names),
+            body_of if beads is None else body_of[beads],
+            beads,
+            rigid,
         )
         self.force = openmm.PythonForce(
             self._computation,

@@ -7,23 +7,45 @@ every used pair has γ = 0 (then the integrator needs no predictor either).
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import openmm
 from openmm import app
 
-from .forces import SUPPORTED_PLATFORMS, PairForce, conservative_force
+from .forces import SUPPORTED_PLATFORMS, PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
+from .rigid import (
+    FRAME_ATOM_NAME,
+    FRAME_TYPE,
+    BodyTemplate,
+    PlacedBody,
+    RigidBodies,
+    check_bodies_fit,
+    place_bodies,
+)
 from .units import kelvin, to_reduced
 
-__all__ = ["DPDModel", "build_system", "create_simulation", "particle_masses", "standard_fluid"]
+__all__ = [
+    "DPDModel",
+    "build_system",
+    "create_simulation",
+    "outside_bodies",
+    "particle_masses",
+    "standard_fluid",
+    "suspension",
+]
 
 
 @dataclass
 class DPDModel:
-    """A built DPD System with what belongs to it."""
+    """A built DPD System with what belongs to it.
+
+    Particles are ordered: free beads (as given), then each rigid body's frame particles
+    followed by its bead sites.  ``bead_types`` names every particle (``FRAME_TYPE`` for
+    frames); ``positions`` holds initial positions for all of them.
+    """
 
     system: openmm.System
     topology: app.Topology
@@ -34,6 +56,8 @@ class DPDModel:
     pair: PairForce | None
     positions: np.ndarray | None = None
     seed: int = 0
+    bodies: RigidBodies | None = None
+    bonds: list[tuple[int, int]] = field(default_factory=list)
 
     @property
     def n_particles(self) -> int:
@@ -64,12 +88,28 @@ def _box(box_lengths, r_cut_max: float) -> np.ndarray:
     return lengths
 
 
-def _topology(bead_types: Sequence[str], box_lengths: np.ndarray) -> app.Topology:
+def _topology(
+    bead_types: Sequence[str],
+    n_free: int,
+    bonds: Sequence[tuple[int, int]],
+    bodies: RigidBodies | None,
+    box_lengths: np.ndarray,
+) -> app.Topology:
+    """Free beads in chain "beads" (one residue each); each body a chain of its own."""
     topology = app.Topology()
     chain = topology.addChain("beads")
-    for name in bead_types:
-        residue = topology.addResidue(name, chain)
-        topology.addAtom(name, None, residue)
+    atoms = []
+    for name in bead_types[:n_free]:
+        atoms.append(topology.addAtom(name, None, topology.addResidue(name, chain)))
+    if bodies is not None:
+        for k, frame in enumerate(bodies.frames):
+            residue = topology.addResidue(bodies.templates[k], topology.addChain(f"body{k}"))
+            for _ in frame.particles:
+                atoms.append(topology.addAtom(FRAME_ATOM_NAME, None, residue))
+            for site in np.asarray(bodies.site_particles)[np.asarray(bodies.site_body) == k]:
+                atoms.append(topology.addAtom(bead_types[site], None, residue))
+    for i, j in bonds:
+        topology.addBond(atoms[i], atoms[j])
     topology.setPeriodicBoxVectors(np.diag(box_lengths) * openmm.unit.nanometer)
     return topology
 
@@ -80,36 +120,125 @@ def build_system(
     box_lengths: float | Sequence[float],
     seed: int,
     exclusions: Iterable[tuple[int, int]] = (),
+    *,
+    positions: np.ndarray | None = None,
+    bonds: Sequence[tuple[int, int]] = (),
+    bond_k: float = 4.0,
+    bond_r0: float = 0.0,
+    bond_kind: str = "harmonic",
+    bond_r_max: float | None = None,
+    exclude_bonded: bool = False,
+    bodies: Sequence[PlacedBody] = (),
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
-    ``exclusions`` lists bead pairs without conservative repulsion.
+    ``bead_types`` and ``positions`` are the free beads; ``bonds`` join free beads (harmonic
+    by default, k = 4, r0 = 0 as in Groot & Warren's bead-spring chains, which keep the
+    repulsion between bonded beads unless ``exclude_bonded``); ``exclusions`` lists further
+    bead pairs without repulsion.  ``bodies`` are rigid bodies, appended after the free beads.
     """
     bead_types = list(bead_types)
-    if not bead_types:
+    all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
+    if not all_types:
         raise ValueError("a DPD system needs at least one bead")
-    used = set(bead_types)
-    params.type_index(bead_types)  # unknown type names raise here, naming the type
+    used = set(all_types)
+    params.type_index(all_types)  # unknown type names raise here, naming the type
     box = _box(box_lengths, params.max_cutoff(used))
+    n_free = len(bead_types)
+    bonds = [(int(i), int(j)) for i, j in bonds]
+    for i, j in bonds:
+        if not (0 <= i < n_free and 0 <= j < n_free) or i == j:
+            raise ValueError(f"bond ({i}, {j}) must join two different free beads 0..{n_free - 1}")
     system = openmm.System()
     for name in bead_types:
         system.addParticle(params.mass(name))
     system.setDefaultPeriodicBoxVectors(*(np.diag(box) * openmm.unit.nanometer))
+    everything = np.zeros((n_free, 3)) if positions is None else np.asarray(positions, float)
+    if everything.shape != (n_free, 3):
+        raise ValueError(
+            f"positions must be ({n_free}, 3) for the free beads, got {everything.shape}"
+        )
+    rigid = None
+    if bodies:
+        check_bodies_fit(bodies, box)
+        rigid = RigidBodies()
+        chunks = [everything]
+        for body in bodies:
+            masses = np.array([params.mass(t) for t in body.template.bead_types])
+            _, frame_positions = rigid.add(system, body, masses)
+            chunks += [frame_positions, body.bead_positions()]
+            bead_types += [FRAME_TYPE] * len(frame_positions) + list(body.template.bead_types)
+        everything = np.concatenate(chunks)
+    exclusions = list(exclusions) + (bonds if exclude_bonded else [])
     conservative = conservative_force(params, bead_types, exclusions)
     system.addForce(conservative)
+    if bonds:
+        system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
     if np.any(params.tables(used)["gamma"] > 0):
-        pair = PairForce(params, bead_types, seed)
+        pair = PairForce(params, bead_types, seed, rigid=rigid)
         system.addForce(pair.force)
     return DPDModel(
         system=system,
-        topology=_topology(bead_types, box),
+        topology=_topology(bead_types, n_free, bonds, rigid, box),
         params=params,
         bead_types=bead_types,
         box_lengths=box,
         conservative=conservative,
         pair=pair,
+        positions=everything if (positions is not None or bodies) else None,
         seed=seed,
+        bodies=rigid,
+        bonds=bonds,
+    )
+
+
+def outside_bodies(positions: np.ndarray, bodies: Sequence[PlacedBody], box) -> np.ndarray:
+    """Mask of ``positions`` that lie in none of the ``bodies`` (periodic)."""
+    box = np.broadcast_to(np.asarray(box, float), (3,))
+    keep = np.ones(len(positions), dtype=bool)
+    for body in bodies:
+        d = positions - body.center
+        d -= box * np.round(d / box)
+        near = np.einsum("ij,ij->i", d, d) < body.template.extent**2
+        local = d[near] @ np.asarray(body.rotation)
+        inside = np.zeros(len(positions), dtype=bool)
+        inside[np.flatnonzero(near)] = body.template.inside(local)
+        keep &= ~inside
+    return keep
+
+
+def suspension(
+    template: BodyTemplate,
+    n_bodies: int,
+    box: float | Sequence[float] = 10.0,
+    density: float = 3.0,
+    a: float = 25.0,
+    gamma: float = 4.5,
+    kT: float = 1.0,
+    seed: int = 1,
+) -> DPDModel:
+    """Rigid bodies of one ``template`` in the standard fluid (solvent type ``W``).
+
+    Bodies are placed at random without overlap, the solvent fills the box at ``density`` and
+    the solvent beads inside a body are removed.  The body beads interact with the solvent
+    and with each other like solvent beads (a, γ); declare other types by building by hand.
+    """
+    params = DPDParameters(kT=kT)
+    params.add_type("W", mass=1.0)
+    for name in sorted(set(template.bead_types) - {"W"}):
+        params.add_type(name, mass=1.0)
+    names = params.type_names
+    for i, first in enumerate(names):
+        for second in names[i:]:
+            params[first, second] = dict(a=a, gamma=gamma, r_cut=1.0)
+    lengths = _box(box, 1.0)
+    placed = place_bodies([template] * int(n_bodies), lengths, seed, gap=0.0)
+    rng = np.random.default_rng(seed)
+    solvent = rng.random((round(density * float(np.prod(lengths))), 3)) * lengths
+    solvent = solvent[outside_bodies(solvent, placed, lengths)]
+    return build_system(
+        params, ["W"] * len(solvent), lengths, seed, positions=solvent, bodies=placed
     )
 
 
@@ -133,10 +262,8 @@ def standard_fluid(
     params["W", "W"] = dict(a=a, gamma=gamma, r_cut=1.0)
     lengths = _box(box, 1.0)
     n = round(density * float(np.prod(lengths)))
-    model = build_system(params, ["W"] * n, lengths, seed)
     rng = np.random.default_rng(seed)
-    model.positions = rng.random((n, 3)) * lengths
-    return model
+    return build_system(params, ["W"] * n, lengths, seed, positions=rng.random((n, 3)) * lengths)
 
 
 def create_simulation(
@@ -169,6 +296,8 @@ def create_simulation(
     integrator.bind(simulation.context)
     if model.positions is not None:
         simulation.context.setPositions(model.positions)
+        if model.system.getNumConstraints():
+            _apply_constraints(simulation.context, model.system, integrator)
     seed = model.seed if velocity_seed is None else velocity_seed
     context = simulation.context
     # OpenMM's velocity seed is a C int; 0 would mean "pick one at random"
@@ -178,3 +307,20 @@ def create_simulation(
     momentum = masses @ velocities
     context.setVelocities(velocities - momentum / masses.sum())
     return simulation
+
+
+def _apply_constraints(context: openmm.Context, system: openmm.System, integrator) -> None:
+    """Project the positions onto the constraints, or fail naming the one that cannot hold."""
+    context.applyConstraints(integrator.getConstraintTolerance())
+    context.computeVirtualSites()
+    x = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    for k in range(system.getNumConstraints()):
+        i, j, length = system.getConstraintParameters(k)
+        length = length._value if hasattr(length, "_value") else float(length)
+        actual = float(np.linalg.norm(x[i] - x[j]))
+        if not abs(actual - length) <= 1e-6 * max(length, 1e-12):
+            raise ValueError(
+                f"constraint {k} between particles {i} and {j} cannot be satisfied: it asks "
+                f"for distance {length:.6g}, the solver reached {actual:.6g}; check that the "
+                "constraint lengths are consistent (e.g. obey the triangle inequality)"
+            )
