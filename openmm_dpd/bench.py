@@ -19,7 +19,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import openmm
 
-from .model import DPDModel, create_simulation, standard_fluid
+from .model import DPDModel, create_simulation, standard_fluid, suspension
+from .rigid import sphere
 from .units import kelvin
 
 __all__ = ["main", "time_steps"]
@@ -97,6 +98,38 @@ def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list
     return out
 
 
+def _bench_suspension(n_target: int, dt: float, min_seconds: float, seed: int) -> list[dict]:
+    """Spheres of R = 2 at ~10 % volume fraction in the box of ``n_target`` fluid beads,
+    against the same box of pure fluid, timed side by side."""
+    box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
+    template = sphere(2.0, "W")
+    n_bodies = max(1, round(0.10 * box**3 / (4.0 / 3.0 * np.pi * 2.0**3)))
+    timings = []
+    for engine, model in (
+        ("openmm-dpd", standard_fluid(box=box, seed=seed)),
+        ("openmm-dpd/suspension", suspension(template, n_bodies, box=box, seed=seed)),
+    ):
+        simulation = create_simulation(model, dt=dt)
+        simulation.step(50)
+        timings.append(
+            (engine, model.n_particles, time_steps(simulation.integrator.step, 0, min_seconds))
+        )
+        del simulation
+    fluid_ms = timings[0][2]
+    return [
+        {
+            "engine": engine,
+            "n_particles": n,
+            "ms_per_step": ms,
+            "particle_steps_per_s": n / ms * 1e3,
+            "bodies": 0 if k == 0 else n_bodies,
+            "beads_per_body": 0 if k == 0 else len(template.positions),
+            "ratio_to_fluid": ms / fluid_ms,
+        }
+        for k, (engine, n, ms) in enumerate(timings)
+    ]
+
+
 def _machine() -> str:
     return f"{_platform.processor() or _platform.machine()}, {os.cpu_count()} cores, " + (
         f"openmm {openmm.__version__}, python {_platform.python_version()}"
@@ -128,6 +161,16 @@ def _step_command(args: argparse.Namespace) -> int:
     for n in sizes:
         rows.extend(_bench_size(n, args.dt, args.min_seconds, args.seed))
     _print_table(rows)
+    if args.suspension:
+        suspended = _bench_suspension(args.suspension, args.dt, args.min_seconds, args.seed)
+        fluid, bodies = suspended
+        print(
+            f"suspension: {bodies['bodies']} spheres of {bodies['beads_per_body']} beads "
+            f"(~10 % volume) in the N = {fluid['n_particles']} box: "
+            f"{bodies['ms_per_step']:.2f} ms/step vs {fluid['ms_per_step']:.2f} for pure fluid, "
+            f"ratio {bodies['ratio_to_fluid']:.2f}"
+        )
+        rows.extend(suspended)
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"machine": _machine(), "dt": args.dt, "rows": rows}, handle, indent=2)
@@ -142,6 +185,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     step.add_argument("--dt", type=float, default=0.04, help="time step (0.04)")
     step.add_argument("--min-seconds", type=float, default=3.0, help="timing window per row")
     step.add_argument("--seed", type=int, default=1)
+    step.add_argument(
+        "--suspension",
+        type=int,
+        default=24000,
+        metavar="N",
+        help="also time a ~10%% suspension in the box of N fluid beads (0: skip; 24000)",
+    )
     step.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     step.set_defaults(run=_step_command)
     args = parser.parse_args(argv)

@@ -40,15 +40,15 @@ _POLYNOMIAL_TYPES = 4  # up to this many types, one-hot sums beat table lookups 
 
 
 def _pair_sum(values: np.ndarray, used: list[int], default: float) -> str:
-    """Σ_kl values[k, l] o_k1 o_l2 over one-hot per-particle flags o_k (symmetric terms
+    """Σ_km values[k, m] o_k1 o_m2 over one-hot per-particle flags o_k (symmetric terms
     merged); ``default`` where a particle has no flag set (an inert frame)."""
     terms = []
     for a, k in enumerate(used):
-        for l in used[a:]:
-            value = float(values[k, l] - default)
+        for m in used[a:]:
+            value = float(values[k, m] - default)
             if value == 0.0:
                 continue
-            flags = f"o{k}1*o{k}2" if k == l else f"(o{k}1*o{l}2+o{l}1*o{k}2)"
+            flags = f"o{k}1*o{k}2" if k == m else f"(o{k}1*o{m}2+o{m}1*o{k}2)"
             terms.append(f"{value!r}*{flags}")
     return " + ".join([repr(default), *terms]) if terms else repr(default)
 
@@ -70,7 +70,7 @@ def conservative_force(
     tables = params.tables(used_names)
     r_cut_max = float(np.max(tables["r_cut"]))
     has_frames = FRAME_TYPE in bead_types
-    one_cutoff = len({tables["r_cut"][k, l] for k in used for l in used}) == 1
+    one_cutoff = len({tables["r_cut"][k, m] for k in used for m in used}) == 1
     if len(used) == 1:
         pair = params[used_names[0], used_names[0]]
         on = "*on1*on2" if has_frames else ""

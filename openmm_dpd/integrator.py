@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import openmm
 
 from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER, pair_force_of
@@ -42,6 +43,10 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         Predictor weight λ in [0, 1]; 0.65 is Groot & Warren's choice, 0.5 plain Verlet.
     constraint_tolerance : float
         Relative tolerance of the constraint solver.
+    record_constraint_forces : bool
+        Keep each step's constraint corrections (per-DOF ``dx_constraint`` after the position
+        half, ``dv_constraint`` after the velocity half) so that :meth:`constraint_forces`
+        can return the constraint forces; off by default (two extra passes per step).
     """
 
     def __init__(
@@ -50,6 +55,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         dt: float = 0.04,
         lambda_: float = 0.65,
         constraint_tolerance: float = 1e-10,
+        record_constraint_forces: bool = False,
     ) -> None:
         dt = to_reduced(dt, "time")
         if not math.isfinite(dt) or dt <= 0:
@@ -65,6 +71,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         super().__init__(dt)
         self._pair = pair_force_of(system)
         self._constrained = system.getNumConstraints() > 0
+        self._record = bool(record_constraint_forces) and self._constrained
         self._groups = sorted(
             {f.getForceGroup() for f in system.getForces()} - {PAIR_FORCE_GROUP}
             if self._pair is not None
@@ -89,6 +96,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addPerDofVariable("a_rest", 0.0)
         if self._constrained:
             self.addPerDofVariable("x1", 0.0)
+        if self._record:
+            for name in ("dx_constraint", "dv_constraint", "v_unconstrained"):
+                self.addPerDofVariable(name, 0.0)
         self._build_script()
         if self._pair is not None:
             self._pair._computation._integrator_this = int(self.this)
@@ -130,6 +140,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             # (x(t+dt) - x(t))/dt; the predictor adds (lambda - 1/2) dt a(t) to it
             predictor = " + (lambda_ - 0.5)*dt*a" if has_pair else ""
             self.addComputePerDof("v", f"v + (x - x1)/dt{predictor}")
+            if self._record:
+                self.addComputePerDof("dx_constraint", "x - x1")
         else:
             self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
             # v(t) + lambda dt a(t): the predictor, equal to (x(t+dt) - x(t))/dt + (lambda -
@@ -147,8 +159,29 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputePerDof("a", "f/m")
             self.addComputePerDof("v", "v + 0.5*dt*a")
         if self._constrained:
+            if self._record:
+                self.addComputePerDof("v_unconstrained", "v")
             self.addConstrainVelocities()
+            if self._record:
+                self.addComputePerDof("dv_constraint", "v - v_unconstrained")
         self.addComputePerDof("xlast", "x")
+
+    def constraint_forces(self, masses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Constraint forces of the last step: position half F = 2 m Δx/Δt² (acting at the
+        start of the step) and velocity half F = 2 m Δv/Δt (at its end), per particle (N, 3).
+
+        Needs ``record_constraint_forces=True``.
+        """
+        if not self._record:
+            raise RuntimeError(
+                "constraint forces were not recorded: create the integrator with "
+                "record_constraint_forces=True (and a System with constraints)"
+            )
+        dt = self.getStepSize()._value
+        m = np.asarray(masses, float)[:, None]
+        dx = np.array(self.getPerDofVariableByName("dx_constraint"))
+        dv = np.array(self.getPerDofVariableByName("dv_constraint"))
+        return 2.0 * m * dx / dt**2, 2.0 * m * dv / dt
 
     @property
     def lambda_(self) -> float:

@@ -273,6 +273,7 @@ def create_simulation(
     platform: str = "CPU",
     threads: int | None = None,
     velocity_seed: int | None = None,
+    record_constraint_forces: bool = False,
 ) -> app.Simulation:
     """An ``openmm.app.Simulation`` of ``model`` with :class:`DPDVerletIntegrator`.
 
@@ -284,7 +285,9 @@ def create_simulation(
             f"platform {platform!r} is not supported; use one of {SUPPORTED_PLATFORMS} "
             "(the pair force reads the Context mid-step, which GPU platforms do not allow)"
         )
-    integrator = DPDVerletIntegrator(model.system, dt=dt, lambda_=lambda_)
+    integrator = DPDVerletIntegrator(
+        model.system, dt=dt, lambda_=lambda_, record_constraint_forces=record_constraint_forces
+    )
     properties = {"Threads": str(threads)} if (threads and platform == "CPU") else {}
     simulation = app.Simulation(
         model.topology,
