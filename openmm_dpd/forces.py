@@ -158,6 +158,7 @@ class _PairComputation:
     def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid):
         self.beads = beads  # particles that take part (None: all); frames do not
         self.rigid = rigid
+        self.thermostat = bool(np.any(gamma > 0))
         self.gamma = gamma
         self.a = a
         self.r_cut = r_cut
@@ -220,7 +221,16 @@ class _PairComputation:
         if cache is not None and cache[0] == step and np.array_equal(cache[1], positions):
             return 0.0, cache[2]  # a query between steps: the forces of the step itself
         context = self._context()
-        velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+        if self.rigid is not None:
+            # OpenMM's CustomIntegrator places virtual sites only at the end of a step, so
+            # mid-step the sites sit where the last step left them.  This force is evaluated
+            # first (its own group), so placing them here serves every force of the step.
+            context.computeVirtualSites()
+            live = context.getState(getPositions=True, getVelocities=True)
+            positions = live.getPositions(asNumpy=True)._value
+            velocities = live.getVelocities(asNumpy=True)._value
+        else:
+            velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
         box = state.getPeriodicBoxVectors(asNumpy=True)._value
         box_lengths = np.diag(box).copy()
         if np.count_nonzero(box - np.diag(box_lengths)):
@@ -239,6 +249,10 @@ class _PairComputation:
         if dt <= 0.0:  # evaluated before any step: no step length, so no noise yet
             sigma = np.zeros_like(sigma)
             dt = 1.0
+        if not self.thermostat:  # present only to place the sites of rigid bodies
+            self._cache = (step, positions.copy(), np.zeros_like(positions))
+            self.last_step = step
+            return 0.0, self._cache[2]
         forces, virial = _kernels.pair_forces(
             bead_positions,
             bead_velocities,

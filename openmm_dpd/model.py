@@ -175,7 +175,8 @@ def build_system(
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
-    if np.any(params.tables(used)["gamma"] > 0):
+    # bodies always need it: besides the thermostat it places their sites mid-step
+    if np.any(params.tables(used)["gamma"] > 0) or rigid is not None:
         pair = PairForce(params, bead_types, seed, rigid=rigid)
         system.addForce(pair.force)
     return DPDModel(

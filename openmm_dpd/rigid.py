@@ -10,8 +10,11 @@ the body's exact mass, centre and inertia: with M/4 on each point at R_cm + A·(
 where S_k = Σ m_i d_ik² are the beads' second moments, Σ m d ⊗ d of the frame equals the body's
 and its products of inertia vanish.  A planar body (one S_k = 0) gets a three-point frame
 (M/3 at (√(2S_1/M) cos θ, √(2S_2/M) sin θ, 0), θ = 0, 2π/3, 4π/3; three constraints).
-Measured for a 60-bead sphere over 10⁴ steps: distances kept to 1e-15, angular momentum to
-1e-13.  OpenMM spreads the sites' forces onto the frame.
+OpenMM spreads the sites' forces onto the frame.  Its CustomIntegrator places the sites only at
+the end of a step, so the DPD pair force — evaluated first in every step — places them after
+the drift; without that, the forces of the step would act on the beads' old positions (a free
+spinning body then loses angular momentum at O(Δt); with it, L holds to 1e-11).  A System with
+bodies therefore always carries the pair force, even with γ = 0.
 
 Sites have no velocity of their own; :meth:`RigidBodies.site_velocities` gives each the rigid
 velocity V + ω × d from its frame (V, ω the least-squares rigid motion of the frame's
