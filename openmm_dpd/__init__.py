@@ -1,8 +1,16 @@
 """openmm-dpd: dissipative particle dynamics for OpenMM, with the λ-predictor velocity Verlet."""
 
-from .forces import PairForce, conservative_force
+from .forces import PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
-from .model import DPDModel, build_system, create_simulation, particle_masses, standard_fluid
+from .model import (
+    DPDModel,
+    build_system,
+    create_simulation,
+    outside_bodies,
+    particle_masses,
+    standard_fluid,
+    suspension,
+)
 from .observables import (
     Estimate,
     ObservableReporter,
@@ -11,9 +19,22 @@ from .observables import (
     kinetic_temperature,
 )
 from .params import DPDParameters, PairParameters
+from .rigid import (
+    BodyKinematics,
+    BodyTemplate,
+    PlacedBody,
+    RigidBodies,
+    custom_body,
+    place_bodies,
+    rod,
+    sphere,
+    spheroid,
+)
 from .units import kelvin, to_quantity, to_reduced
 
 __all__ = [
+    "BodyKinematics",
+    "BodyTemplate",
     "DPDModel",
     "DPDParameters",
     "DPDVerletIntegrator",
@@ -21,15 +42,25 @@ __all__ = [
     "ObservableReporter",
     "PairForce",
     "PairParameters",
+    "PlacedBody",
+    "RigidBodies",
+    "bond_force",
     "build_system",
     "conservative_force",
     "create_simulation",
+    "custom_body",
     "degrees_of_freedom",
     "estimate",
     "kelvin",
     "kinetic_temperature",
+    "outside_bodies",
     "particle_masses",
+    "place_bodies",
+    "rod",
+    "sphere",
+    "spheroid",
     "standard_fluid",
+    "suspension",
     "to_quantity",
     "to_reduced",
 ]

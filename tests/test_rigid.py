@@ -109,18 +109,20 @@ def test_equipartition_of_suspended_spheres():
     simulation = create_simulation(model, dt=0.04, platform="CPU")
     simulation.step(300)
     translational, rotational = [], []
-    for _ in range(1200):
-        simulation.step(1)
+    for _ in range(1000):
+        simulation.step(2)
         x, v = state_arrays(simulation)
         kinematics = model.bodies.kinematics(x, v, model.box_lengths)
         translational.append(kinematics.translational_kT().mean())
         rotational.append(kinematics.rotational_kT().mean())
-    # each series is the body average per step; its stderr uses pymbar's inefficiency.  At
-    # dt = 0.04 the lambda = 0.65 fluid itself reads kT = 1.002 (reference table): allow it
+    # each series is the body average per sample; its stderr uses pymbar's inefficiency.  At
+    # dt = 0.04 the lambda = 0.65 fluid itself reads kT = 1.001-1.003 (reference table)
     for series in (translational, rotational):
         result = estimate(series)
-        assert abs(result.mean - 1.002) < 3 * result.stderr + 0.003, result
-        assert result.stderr < 0.1
+        assert abs(result.mean - 1.002) < 3 * result.stderr + 0.001, result
+        # and the test has the power to see a 10 % error (sites carrying stale positions
+        # made the bodies 7-10 % too hot before they were placed mid-step)
+        assert 3 * result.stderr < 0.09, result
 
 
 def test_bonds_and_their_exclusions():
