@@ -209,6 +209,17 @@ def outside_bodies(positions: np.ndarray, bodies: Sequence[PlacedBody], box) -> 
     return keep
 
 
+def _uniform_parameters(types: Sequence[str], a: float, gamma: float, kT: float) -> DPDParameters:
+    """Unit-mass bead types that all interact alike (a, γ, r_c = 1)."""
+    params = DPDParameters(kT=kT)
+    for name in types:
+        params.add_type(name, mass=1.0)
+    for i, first in enumerate(types):
+        for second in types[i:]:
+            params[first, second] = dict(a=a, gamma=gamma, r_cut=1.0)
+    return params
+
+
 def suspension(
     template: BodyTemplate,
     n_bodies: int,
@@ -225,14 +236,7 @@ def suspension(
     the solvent beads inside a body are removed.  The body beads interact with the solvent
     and with each other like solvent beads (a, γ); declare other types by building by hand.
     """
-    params = DPDParameters(kT=kT)
-    params.add_type("W", mass=1.0)
-    for name in sorted(set(template.bead_types) - {"W"}):
-        params.add_type(name, mass=1.0)
-    names = params.type_names
-    for i, first in enumerate(names):
-        for second in names[i:]:
-            params[first, second] = dict(a=a, gamma=gamma, r_cut=1.0)
+    params = _uniform_parameters(["W", *sorted(set(template.bead_types) - {"W"})], a, gamma, kT)
     lengths = _box(box, 1.0)
     placed = place_bodies([template] * int(n_bodies), lengths, seed, gap=0.0)
     rng = np.random.default_rng(seed)
@@ -258,9 +262,7 @@ def standard_fluid(
     density = float(density)
     if not density > 0:
         raise ValueError(f"density = {density} must be > 0 (the standard fluid has 3)")
-    params = DPDParameters(kT=kT)
-    params.add_type("W", mass=1.0)
-    params["W", "W"] = dict(a=a, gamma=gamma, r_cut=1.0)
+    params = _uniform_parameters(["W"], a, gamma, kT)
     lengths = _box(box, 1.0)
     n = round(density * float(np.prod(lengths)))
     rng = np.random.default_rng(seed)
