@@ -3,7 +3,9 @@
 ``step`` times, on the standard fluid at each size, (a) this package's full DPD step,
 (b) OpenMM's ``VerletIntegrator`` with the same conservative force only, and (c) OpenMM's
 built-in ``DPDIntegrator`` with the same conservative force and γ, and prints ms/step,
-particle-steps per second and the ratios a/b and c/a.
+particle-steps per second and the ratios a/b and c/a.  Every engine runs with OpenMM's
+default (non-deterministic) CPU force summation; ``create_simulation``'s deterministic default
+costs about 4 % more.
 """
 
 from __future__ import annotations
@@ -67,7 +69,7 @@ def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list
     model, positions, velocities = _equilibrated(box, seed)
     n = model.n_particles
     rows = []
-    simulation = create_simulation(model, dt=dt)
+    simulation = create_simulation(model, dt=dt, deterministic=False)
     simulation.context.setPositions(positions)
     simulation.context.setVelocities(velocities)
     rows.append(("openmm-dpd", time_steps(simulation.integrator.step, n, min_seconds)))
@@ -109,7 +111,7 @@ def _bench_suspension(n_target: int, dt: float, min_seconds: float, seed: int) -
         ("openmm-dpd", standard_fluid(box=box, seed=seed)),
         ("openmm-dpd/suspension", suspension(template, n_bodies, box=box, seed=seed)),
     ):
-        simulation = create_simulation(model, dt=dt)
+        simulation = create_simulation(model, dt=dt, deterministic=False)
         simulation.step(50)
         timings.append(
             (engine, model.n_particles, time_steps(simulation.integrator.step, 0, min_seconds))

@@ -58,6 +58,7 @@ class DPDModel:
     seed: int = 0
     bodies: RigidBodies | None = None
     bonds: list[tuple[int, int]] = field(default_factory=list)
+    bond_spec: dict = field(default_factory=dict)
 
     @property
     def n_particles(self) -> int:
@@ -191,6 +192,7 @@ def build_system(
         seed=seed,
         bodies=rigid,
         bonds=bonds,
+        bond_spec=dict(kind=bond_kind, k=bond_k, r0=bond_r0, r_max=bond_r_max),
     )
 
 
@@ -277,11 +279,14 @@ def create_simulation(
     threads: int | None = None,
     velocity_seed: int | None = None,
     record_constraint_forces: bool = False,
+    deterministic: bool = True,
 ) -> app.Simulation:
     """An ``openmm.app.Simulation`` of ``model`` with :class:`DPDVerletIntegrator`.
 
     Positions come from ``model.positions``; velocities are drawn at k_BT (centre-of-mass
-    motion removed) with ``velocity_seed`` (default: the model's seed).
+    motion removed) with ``velocity_seed`` (default: the model's seed).  ``deterministic``
+    makes the CPU platform sum forces in a fixed order (about 4 % slower), so that a seeded
+    run is the same run every time.
     """
     if platform not in SUPPORTED_PLATFORMS:
         raise ValueError(
@@ -291,7 +296,11 @@ def create_simulation(
     integrator = DPDVerletIntegrator(
         model.system, dt=dt, lambda_=lambda_, record_constraint_forces=record_constraint_forces
     )
-    properties = {"Threads": str(threads)} if (threads and platform == "CPU") else {}
+    properties = {}
+    if platform == "CPU":
+        properties["DeterministicForces"] = "true" if deterministic else "false"
+        if threads:
+            properties["Threads"] = str(threads)
     simulation = app.Simulation(
         model.topology,
         model.system,

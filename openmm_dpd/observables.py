@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
-from . import _kernels
 from .model import DPDModel, particle_masses
+from .stress import VOIGT, configurational_virial, stress_tensor
 
 __all__ = [
     "Estimate",
@@ -76,33 +76,47 @@ def estimate(samples) -> Estimate:
 
 
 class ObservableReporter:
-    """An OpenMM reporter that records kT (and, if asked, the pressure) every
-    ``reportInterval`` steps.
+    """An OpenMM reporter that records kT and, if asked, the pressure and the stress tensor
+    every ``reportInterval`` steps.
 
-    The pressure is p = (Σ m v² + tr W)/(3V) with W the pair virial of the step's own force
-    evaluation — the positions and predictor velocities of that step — and the on-step
-    velocities of velocity Verlet.
+    Pressure and stress use the pair virial of the step's own force evaluation (its positions
+    and predictor velocities; no extra evaluation), the bond virial and the on-step
+    velocities of velocity Verlet: σ = −(Σ m v ⊗ v + W)/V, p = −tr σ/3 (see
+    :mod:`openmm_dpd.stress`).  The stress is stored as ``stress_xx`` … ``stress_yz``.
     """
 
-    def __init__(self, model: DPDModel, reportInterval: int = 1, pressure: bool = False):
+    def __init__(
+        self,
+        model: DPDModel,
+        reportInterval: int = 1,
+        pressure: bool = False,
+        stress: bool = False,
+    ):
         if int(reportInterval) < 1:
             raise ValueError(f"reportInterval = {reportInterval} must be >= 1")
         self.model = model
         self.reportInterval = int(reportInterval)
         self.pressure = pressure
+        self.stress = stress
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)
         self.samples: dict[str, list[float]] = {"kT": []}
-        if pressure:
-            self.samples["pressure"] = []
+        if pressure or stress:
+            if system.getNumConstraints():
+                configurational_virial(model, np.zeros((model.n_particles, 3)), None)  # refuses
             if model.pair is not None:
                 model.pair.compute_virial = True
+        if pressure:
+            self.samples["pressure"] = []
+        if stress:
+            for name in VOIGT:
+                self.samples[f"stress_{name}"] = []
 
     def describeNextReport(self, simulation) -> dict:
         steps = self.reportInterval - simulation.currentStep % self.reportInterval
         include = ["velocities"]
-        if self.pressure and self.model.pair is None:
+        if self.pressure or self.stress:
             include.append("positions")
         return {"steps": steps, "periodic": None, "include": include}
 
@@ -115,46 +129,19 @@ class ObservableReporter:
             )
         kinetic = np.einsum("i,ij,ij->", self._masses, velocities, velocities)
         self.samples["kT"].append(float(kinetic / self._dof))
+        if not (self.pressure or self.stress):
+            return
+        step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None
+        positions = state.getPositions(asNumpy=True)._value
+        virial = configurational_virial(self.model, positions, step)
+        volume = float(np.prod(np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)))
+        sigma = stress_tensor(self._masses, velocities, virial, volume)
         if self.pressure:
-            virial = self._virial(simulation, state)
-            volume = float(np.prod(np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)))
-            self.samples["pressure"].append(float((kinetic + np.trace(virial)) / (3.0 * volume)))
-
-    def _virial(self, simulation, state: openmm.State) -> np.ndarray:
-        pair = self.model.pair
-        if pair is None:  # no pair force in the System: a virial-only kernel pass
-            return _conservative_virial(self.model, state.getPositions(asNumpy=True)._value)
-        step = int(simulation.context.getParameter("dpd_step"))
-        if pair.last_step != step or pair.last_virial is None:
-            raise RuntimeError(
-                f"the pair virial belongs to step {pair.last_step}, the state to step {step}; "
-                "the pressure must be read right after a step"
-            )
-        return pair.last_virial.sum(axis=0)
+            self.samples["pressure"].append(float(-np.trace(sigma) / 3.0))
+        if self.stress:
+            for name in VOIGT:
+                a, b = ("xyz".index(name[0]), "xyz".index(name[1]))
+                self.samples[f"stress_{name}"].append(float(sigma[a, b]))
 
     def summary(self) -> dict[str, Estimate]:
         return {name: estimate(values) for name, values in self.samples.items()}
-
-
-def _conservative_virial(model: DPDModel, positions: np.ndarray) -> np.ndarray:
-    params = model.params
-    used = set(model.bead_types)
-    tables = params.tables(used)
-    zeros = np.zeros_like(tables["gamma"])
-    n = model.n_particles
-    _, virial = _kernels.pair_forces(
-        positions,
-        np.zeros((n, 3)),
-        params.type_index(model.bead_types),
-        np.full(n, -1, np.int64),
-        model.box_lengths,
-        zeros,
-        zeros,
-        tables["a"],
-        tables["r_cut"],
-        0,
-        0,
-        1.0,
-        True,
-    )
-    return virial[0]

@@ -105,7 +105,8 @@ def test_constraint_forces_are_internal_to_each_body():
 
 
 def test_equipartition_of_suspended_spheres():
-    model = suspension(sphere(1.5, "W"), 8, box=10.0, seed=8)
+    # 16 spheres of R = 1.2 (~12 % volume): 48 degrees of freedom per sample in each series
+    model = suspension(sphere(1.2, "W"), 16, box=10.0, seed=8)
     simulation = create_simulation(model, dt=0.04, platform="CPU")
     simulation.step(300)
     translational, rotational = [], []

@@ -1,0 +1,89 @@
+"""The stress tensor: the configurational part against OpenMM's finite-strain stress, and the
+pressure as −tr σ / 3."""
+
+import numpy as np
+import openmm
+import pytest
+from conftest import small_simulation, state_arrays
+
+from openmm_dpd import DPDParameters, ObservableReporter, build_system, suspension
+from openmm_dpd.rigid import sphere
+from openmm_dpd.stress import bond_virial, configurational_virial
+
+# 1 kJ/mol/nm^3 in bar
+BAR_PER_REDUCED = 1e3 / 6.02214076e23 / 1e-27 / 1e5
+
+
+@pytest.mark.parametrize("bond_kind", [None, "harmonic", "fene"])
+def test_configurational_stress_matches_openmm_finite_strain(bond_kind):
+    params = DPDParameters()
+    params.add_type("A")
+    params.add_type("B")
+    params["A", "A"] = dict(a=25.0, gamma=0.0)
+    params["B", "B"] = dict(a=30.0, gamma=0.0, r_cut=0.9)
+    params["A", "B"] = dict(a=45.0, gamma=0.0)
+    rng = np.random.default_rng(4)
+    box = np.array([5.0, 5.5, 6.0])
+    n = int(3 * np.prod(box))
+    types = rng.choice(["A", "B"], n).tolist()
+    x = rng.random((n, 3)) * box
+    bonds = []
+    if bond_kind:
+        # chains of 6 beads laid out at bond length ~0.5 (FENE needs r < r_max = 1.5)
+        for start in range(0, 120, 6):
+            for k in range(5):
+                x[start + k + 1] = x[start + k] + rng.normal(scale=0.3, size=3)
+                bonds.append((start + k, start + k + 1))
+    kwargs = dict(bond_kind=bond_kind, bond_k=30.0, bond_r_max=1.5) if bond_kind == "fene" else {}
+    model = build_system(params, types, box, seed=1, positions=x % box, bonds=bonds, **kwargs)
+    assert model.pair is None  # gamma = 0: no thermostat, a conservative-only configuration
+    barostat = openmm.MonteCarloFlexibleBarostat(1.0, 300.0)
+    barostat.setScaleMoleculesAsRigid(False)  # the atomic virial, bonds included
+    model.system.addForce(barostat)
+    context = openmm.Context(
+        model.system, openmm.VerletIntegrator(0.01), openmm.Platform.getPlatformByName("Reference")
+    )
+    context.setPositions(x % box)
+    stress = barostat.computeStressTensor(context, False)
+    xx, yy, zz, xy, xz, yz = (getattr(v, "_value", v) for v in stress)
+    openmm_stress = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    ours = -configurational_virial(model, x % box, None) / np.prod(box) * BAR_PER_REDUCED
+    scale = np.abs(ours).max()
+    # a finite-difference strain derivative: agreement to ~1e-6 of the largest component
+    assert np.max(np.abs(ours - openmm_stress)) < 1e-5 * scale, (ours, openmm_stress)
+    if bond_kind:
+        assert np.abs(bond_virial(model, x % box)).max() > 0
+
+
+def test_pressure_is_minus_the_trace_of_the_stress_over_three():
+    model, simulation = small_simulation(platform="Reference")
+    recorder = ObservableReporter(model, reportInterval=1, pressure=True, stress=True)
+    simulation.reporters.append(recorder)
+    simulation.step(30)
+    s = recorder.samples
+    trace = np.array(s["stress_xx"]) + np.array(s["stress_yy"]) + np.array(s["stress_zz"])
+    np.testing.assert_allclose(np.array(s["pressure"]), -trace / 3, rtol=1e-13)
+    assert 15 < np.mean(s["pressure"]) < 35
+
+
+def test_stress_of_a_constrained_system_is_refused_not_wrong():
+    model = suspension(sphere(1.0, "W"), 1, box=6.0, seed=1)
+    with pytest.raises(ValueError, match="constraint part"):
+        ObservableReporter(model, pressure=True)
+    ObservableReporter(model)  # temperature alone is fine
+
+
+def test_bond_virial_of_a_stretched_harmonic_bond():
+    params = DPDParameters()
+    params.add_type("A")
+    params["A", "A"] = dict(a=25.0, gamma=4.5)
+    x = np.array([[1.0, 1.0, 1.0], [1.0, 1.0, 2.5], [4.0, 4.0, 4.0]])
+    model = build_system(params, ["A"] * 3, 6.0, seed=1, positions=x, bonds=[(0, 1)], bond_k=4.0)
+    # r = 1.5 along z: F on 0 due to 1 is -k r e_z-direction pulls 0 toward 1: r_ij F_ij = -k r^2
+    expected = np.zeros((3, 3))
+    expected[2, 2] = -4.0 * 1.5**2
+    np.testing.assert_allclose(bond_virial(model, x), expected, atol=1e-12)
+    # across the periodic boundary the minimum image is used
+    x[1, 2] = 1.0 - 1.5 + 6.0
+    np.testing.assert_allclose(bond_virial(model, x), expected, atol=1e-12)
+    assert state_arrays is not None
