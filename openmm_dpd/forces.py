@@ -57,12 +57,18 @@ def conservative_force(
     params: DPDParameters,
     bead_types: Sequence[str],
     exclusions: Iterable[tuple[int, int]] = (),
+    body_of: Sequence[int] | None = None,
 ) -> openmm.CustomNonbondedForce:
     """The conservative DPD repulsion, energy a_ij r_c,ij / 2 · (1 − r/r_c,ij)², periodic.
 
-    Particles of type ``FRAME_TYPE`` (rigid-body frames) are inert.  The expression holds only
-    what the types need: a constant for one type, one-hot per-particle flags for a few types
-    (table lookups cost three times as much on the CPU platform), tables beyond that.
+    Particles of type ``FRAME_TYPE`` (rigid-body frames) are inert, and with ``body_of`` (the
+    rigid body of each particle, −1 for free beads) pairs inside one body are left out: their
+    forces are internal to the body, do no work, and the pair force skips them too.  Per-pair
+    exclusions would number n²/2 per body; a per-particle body id costs one factor.
+
+    The expression holds only what the types need: a constant for one type, one-hot
+    per-particle flags for a few types (table lookups cost three times as much on the CPU
+    platform), tables beyond that.
     """
     names = params.type_names
     used_names = sorted(set(bead_types) - {FRAME_TYPE})
@@ -70,12 +76,17 @@ def conservative_force(
     tables = params.tables(used_names)
     r_cut_max = float(np.max(tables["r_cut"]))
     has_frames = FRAME_TYPE in bead_types
+    bodies = None
+    if body_of is not None and np.any(np.asarray(body_of) >= 0):
+        # free beads get ids of their own (< 0), so only beads of one body share an id
+        bodies = [float(b) if b >= 0 else -1.0 - k for k, b in enumerate(body_of)]
+    apart = "*(1-delta(b1-b2))" if bodies is not None else ""
     one_cutoff = len({tables["r_cut"][k, m] for k in used for m in used}) == 1
     if len(used) == 1:
         pair = params[used_names[0], used_names[0]]
         on = "*on1*on2" if has_frames else ""
         force = openmm.CustomNonbondedForce(
-            f"{0.5 * pair.a * pair.r_cut!r}{on}*(1-r/{pair.r_cut!r})^2"
+            f"{0.5 * pair.a * pair.r_cut!r}{on}{apart}*(1-r/{pair.r_cut!r})^2"
         )
         if has_frames:
             force.addPerParticleParameter("on")
@@ -85,7 +96,7 @@ def conservative_force(
         a_ij = _pair_sum(tables["a"], used, 0.0)
         rc_ij = repr(r_cut_max) if one_cutoff else _pair_sum(tables["r_cut"], used, r_cut_max)
         force = openmm.CustomNonbondedForce(
-            f"0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r); a_ij={a_ij}; rc_ij={rc_ij}"
+            f"0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r){apart}; a_ij={a_ij}; rc_ij={rc_ij}"
         )
         for k in used:
             force.addPerParticleParameter(f"o{k}")
@@ -102,13 +113,17 @@ def conservative_force(
         r_cut = np.full((n, n), r_cut_max)
         r_cut[:-1, :-1] = np.where(tables["r_cut"] > 0, tables["r_cut"], r_cut_max)
         force = openmm.CustomNonbondedForce(
-            "0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r); a_ij=a(t1,t2); rc_ij=rc(t1,t2)"
+            f"0.5*a_ij*rc_ij*(1-r/rc_ij)^2*step(rc_ij-r){apart}; a_ij=a(t1,t2); rc_ij=rc(t1,t2)"
         )
         force.addTabulatedFunction("a", openmm.Discrete2DFunction(n, n, a.ravel("F").tolist()))
         force.addTabulatedFunction("rc", openmm.Discrete2DFunction(n, n, r_cut.ravel("F").tolist()))
         force.addPerParticleParameter("t")
         for name in bead_types:
             force.addParticle([float(n - 1 if name == FRAME_TYPE else names.index(name))])
+    if bodies is not None:
+        force.addPerParticleParameter("b")
+        for k, b in enumerate(bodies):
+            force.setParticleParameters(k, [*force.getParticleParameters(k), b])
     force.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffPeriodic)
     force.setCutoffDistance(r_cut_max)
     force.setUseLongRangeCorrection(False)

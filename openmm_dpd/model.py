@@ -171,7 +171,11 @@ def build_system(
             bead_types += [FRAME_TYPE] * len(frame_positions) + list(body.template.bead_types)
         everything = np.concatenate(chunks)
     exclusions = list(exclusions) + (bonds if exclude_bonded else [])
-    conservative = conservative_force(params, bead_types, exclusions)
+    body_of = None
+    if rigid is not None:
+        body_of = np.full(len(bead_types), -1)
+        body_of[rigid.site_particles] = rigid.site_body
+    conservative = conservative_force(params, bead_types, exclusions, body_of)
     system.addForce(conservative)
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))

@@ -22,11 +22,13 @@ def _params(n_types):
     return params, list(names)
 
 
-def _reference_forces(params, types, x, box):
+def _reference_forces(params, types, x, box, body_of=None):
     forces = np.zeros_like(x)
     for i in range(len(x)):
         for j in range(i + 1, len(x)):
             if FRAME_TYPE in (types[i], types[j]):
+                continue
+            if body_of is not None and body_of[i] >= 0 and body_of[i] == body_of[j]:
                 continue
             pair = params[types[i], types[j]]
             d = x[i] - x[j]
@@ -39,12 +41,13 @@ def _reference_forces(params, types, x, box):
     return forces
 
 
+@pytest.mark.parametrize("bodies", [False, True], ids=["free", "bodies"])
 @pytest.mark.parametrize(
     "n_types, frames",
     [(1, False), (1, True), (2, False), (3, True), (4, False), (6, True)],
     ids=["one", "one+frames", "two", "three+frames", "four", "six-tables+frames"],
 )
-def test_conservative_force_matches_the_formula(n_types, frames):
+def test_conservative_force_matches_the_formula(n_types, frames, bodies):
     params, names = _params(n_types)
     rng = np.random.default_rng(10 + n_types)
     n = 120
@@ -57,11 +60,13 @@ def test_conservative_force_matches_the_formula(n_types, frames):
     for _ in range(n):
         system.addParticle(1.0)
     system.setDefaultPeriodicBoxVectors(*np.diag(box))
-    system.addForce(conservative_force(params, types))
+    # pairs inside one rigid body carry no conservative force
+    body_of = rng.integers(-1, 4, n) if bodies else None
+    system.addForce(conservative_force(params, types, body_of=body_of))
     context = openmm.Context(
         system, openmm.VerletIntegrator(0.01), openmm.Platform.getPlatformByName("Reference")
     )
     context.setPositions(x)
     got = context.getState(getForces=True).getForces(asNumpy=True)._value
-    expected = _reference_forces(params, types, x, box)
+    expected = _reference_forces(params, types, x, box, body_of)
     assert np.max(np.abs(got - expected)) < 1e-10 * np.max(np.abs(expected))
