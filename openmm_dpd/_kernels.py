@@ -300,6 +300,11 @@ def pair_forces(
             f"positions and velocities must both be (N, 3); got {positions.shape} "
             f"and {velocities.shape}"
         )
+    if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
+        raise FloatingPointError(
+            f"positions or velocities are not finite at step {step}: the run has blown up; "
+            "use a smaller dt (or lambda closer to 0.5)"
+        )
     box = np.ascontiguousarray(box_lengths, dtype=np.float64)
     grid = cell_grid(box, float(np.max(r_cut)))
     wrapped, cell_xyz, cell_start, order = _bin_into_cells(positions, box, grid)

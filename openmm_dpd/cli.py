@@ -9,6 +9,8 @@ import sys
 import time
 from collections.abc import Sequence
 
+import openmm
+
 from .model import create_simulation, standard_fluid
 from .observables import ObservableReporter
 
@@ -114,7 +116,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyError as error:  # str() of a KeyError quotes its message
         print(f"openmm-dpd: error: {error.args[0]}", file=sys.stderr)
         return 2
-    except (ValueError, TypeError, RuntimeError, FloatingPointError, OSError) as error:
+    except (
+        ValueError,
+        TypeError,
+        RuntimeError,
+        FloatingPointError,
+        OSError,
+        openmm.OpenMMException,
+    ) as error:
         print(f"openmm-dpd: error: {error}", file=sys.stderr)
         return 2
 

@@ -242,3 +242,13 @@ def test_runs_inside_a_plain_openmm_simulation_without_binding():
     assert np.all(np.isfinite(velocities))
     assert np.max(np.abs(velocities)) > 0  # the thermostat heated the resting beads
     assert model.pair.last_step == 20
+
+
+def test_a_blown_up_state_fails_with_a_clear_message():
+    _, simulation = small_simulation()
+    simulation.step(2)
+    positions, _ = state_arrays(simulation)
+    positions[3] = np.nan
+    simulation.context.setPositions(positions)
+    with pytest.raises(openmm.OpenMMException, match="blown up; use a smaller dt"):
+        simulation.step(1)
