@@ -252,3 +252,16 @@ def test_a_blown_up_state_fails_with_a_clear_message():
     simulation.context.setPositions(positions)
     with pytest.raises(openmm.OpenMMException, match="blown up; use a smaller dt"):
         simulation.step(1)
+
+
+def test_simulation_save_and_load_checkpoint_files_are_exact(tmp_path):
+    _, straight = small_simulation()
+    straight.step(40)
+    _, resumed = small_simulation()
+    resumed.step(20)
+    resumed.saveCheckpoint(str(tmp_path / "run.chk"))
+    _, fresh = small_simulation()
+    fresh.loadCheckpoint(str(tmp_path / "run.chk"))
+    fresh.step(20)
+    assert np.array_equal(state_arrays(straight)[0], state_arrays(fresh)[0])
+    assert np.array_equal(state_arrays(straight)[1], state_arrays(fresh)[1])
