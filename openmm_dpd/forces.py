@@ -182,7 +182,6 @@ class _PairComputation:
         self.compute_virial = False
         self.last_virial: np.ndarray | None = None
         self.last_step: int | None = None
-        self.last_velocities: np.ndarray | None = None
         self._context_ref = None
         self._integrator_this: int | None = None
         self._cache: tuple[int, np.ndarray, np.ndarray] | None = None
@@ -241,6 +240,10 @@ class _PairComputation:
             # mid-step the sites sit where the last step left them.  This force is evaluated
             # first (its own group), so placing them here serves every force of the step.
             context.computeVirtualSites()
+        if not self.thermostat:  # present only to place the sites of rigid bodies
+            self.last_step = step
+            return 0.0, np.zeros_like(positions)
+        if self.rigid is not None:
             live = context.getState(getPositions=True, getVelocities=True)
             positions = live.getPositions(asNumpy=True)._value
             velocities = live.getVelocities(asNumpy=True)._value
@@ -264,10 +267,6 @@ class _PairComputation:
         if dt <= 0.0:  # evaluated before any step: no step length, so no noise yet
             sigma = np.zeros_like(sigma)
             dt = 1.0
-        if not self.thermostat:  # present only to place the sites of rigid bodies
-            self._cache = (step, positions.copy(), np.zeros_like(positions))
-            self.last_step = step
-            return 0.0, self._cache[2]
         forces, virial = _kernels.pair_forces(
             bead_positions,
             bead_velocities,
@@ -289,7 +288,6 @@ class _PairComputation:
             forces = everything
         self.last_step = step
         self.last_virial = virial
-        self.last_velocities = bead_velocities
         self._cache = (step, positions.copy(), forces)
         return 0.0, forces
 
@@ -384,6 +382,10 @@ class PairForce:
     def bind(self, context: openmm.Context) -> None:
         """Tie the force to its Context explicitly (otherwise found on first evaluation)."""
         self._computation.bind(context)
+
+    def _driven_by(self, integrator: openmm.Integrator) -> None:
+        """Record the integrator, through which the Context is found on first evaluation."""
+        self._computation._integrator_this = int(integrator.this)
 
 
 def pair_force_of(system: openmm.System) -> PairForce | None:

@@ -101,7 +101,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 self.addPerDofVariable(name, 0.0)
         self._build_script()
         if self._pair is not None:
-            self._pair._computation._integrator_this = int(self.this)
+            self._pair._driven_by(self)
 
     def _non_pair_forces(self) -> str:
         """Σ_g f_g/m over the non-pair force groups, as one expression where it can be.
