@@ -107,7 +107,7 @@ def _topology(
             residue = topology.addResidue(bodies.templates[k], topology.addChain(f"body{k}"))
             for _ in frame.particles:
                 atoms.append(topology.addAtom(FRAME_ATOM_NAME, None, residue))
-            for site in np.asarray(bodies.site_particles)[np.asarray(bodies.site_body) == k]:
+            for site in bodies.site_particles[bodies.site_body == k]:
                 atoms.append(topology.addAtom(bead_types[site], None, residue))
     for i, j in bonds:
         topology.addBond(atoms[i], atoms[j])

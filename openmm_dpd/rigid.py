@@ -383,8 +383,9 @@ class RigidBodies:
 
     def __init__(self) -> None:
         self.frames: list[_Frame] = []
-        self.site_particles: list[int] = []
-        self.site_body: list[int] = []
+        self.site_particles = np.zeros(0, dtype=np.int64)
+        self.site_body = np.zeros(0, dtype=np.int64)
+        self._groups: dict[int, tuple[list[int], np.ndarray]] = {}
         self.templates: list[str] = []
 
     def __len__(self) -> int:
@@ -423,18 +424,20 @@ class RigidBodies:
             sites.append(index)
         body_id = len(self.frames)
         self.frames.append(_Frame(particles, points, total, moments))
-        self.site_particles.extend(sites)
-        self.site_body.extend([body_id] * len(sites))
+        self.site_particles = np.concatenate([self.site_particles, sites]).astype(np.int64)
+        self.site_body = np.concatenate([self.site_body, np.full(len(sites), body_id)])
+        self._groups.clear()
         self.templates.append(body.template.name)
         frame_positions = com + points @ axes.T
         return sites, frame_positions
 
-    def _frame_arrays(self, values: np.ndarray, size: int):
-        groups = [k for k, f in enumerate(self.frames) if len(f.particles) == size]
-        if not groups:
-            return groups, None
-        idx = np.array([self.frames[k].particles for k in groups])
-        return groups, values[idx]
+    def _frame_group(self, size: int) -> tuple[list[int], np.ndarray]:
+        """The bodies whose frame has ``size`` points, and their frame particles (B, size)."""
+        if size not in self._groups:
+            bodies = [k for k, f in enumerate(self.frames) if len(f.particles) == size]
+            particles = np.array([self.frames[k].particles for k in bodies], dtype=np.int64)
+            self._groups[size] = (bodies, particles)
+        return self._groups[size]
 
     def rigid_motion(self, positions: np.ndarray, velocities: np.ndarray, box: np.ndarray):
         """Per body: centre X, velocity V, ω (lab) and the lab inertia tensor, from the frames.
@@ -448,10 +451,10 @@ class RigidBodies:
         omega = np.zeros((n, 3))
         inertia = np.zeros((n, 3, 3))
         for size in (3, 4):
-            groups, x = self._frame_arrays(positions, size)
+            groups, particles = self._frame_group(size)
             if not groups:
                 continue
-            _, v = self._frame_arrays(velocities, size)
+            x, v = positions[particles], velocities[particles]
             d = x - x[:, :1, :]
             if box is not None:
                 d = _minimum_image(d, box)
@@ -473,9 +476,8 @@ class RigidBodies:
     ) -> np.ndarray:
         """v_i = V + ω × d_i for every site (rows in ``site_particles`` order)."""
         centre, velocity, omega, _ = self.rigid_motion(positions, velocities, box)
-        body = np.asarray(self.site_body)
-        sites = np.asarray(self.site_particles)
-        d = _minimum_image(positions[sites] - centre[body], box)
+        body = self.site_body
+        d = _minimum_image(positions[self.site_particles] - centre[body], box)
         return velocity[body] + np.cross(omega[body], d)
 
     def kinematics(self, positions: np.ndarray, velocities: np.ndarray, box) -> BodyKinematics:
