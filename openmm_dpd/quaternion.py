@@ -54,7 +54,7 @@ def rotation_matrices(q: np.ndarray) -> np.ndarray:
 
 
 def _pure(v: np.ndarray) -> np.ndarray:
-    return np.concatenate([np.zeros(v.shape[:-1] + (1,)), v], axis=-1)
+    return np.concatenate([np.zeros((*v.shape[:-1], 1)), v], axis=-1)
 
 
 @dataclass
@@ -125,7 +125,9 @@ class QuaternionBodies:
         torque_body = self._to_body(torque, self.quaternion)
         start = self.omega + dt / 2 * self._omega_dot_start
         omega = self.omega.copy()
-        for iteration in range(1, self.max_iterations + 1):
+        iterations = 0
+        while iterations < self.max_iterations:
+            iterations += 1
             new = start + dt / 2 * self._omega_dot(omega, torque_body)
             residual = float(np.max(np.abs(new - omega)))
             omega = new
@@ -137,7 +139,7 @@ class QuaternionBodies:
                 f"iterations (residual {residual:.2e}); use a smaller dt"
             )
         self.omega = omega
-        self.last_iterations = iteration
+        self.last_iterations = iterations
         self.last_residual = residual
 
     def angular_momentum(self) -> np.ndarray:
