@@ -12,8 +12,12 @@ velocity ω and principal moments I.  One step of length Δt under lab-frame for
   whose residual is reported (Martys & Mountain found three iterations enough for their
   accuracy; converging to 1e-12 takes 6–10).
 
-This module is the rotation and translation maths; driving it with the DPD forces of a System
-(the cross-check against the RATTLE route) builds on it.
+:class:`QuaternionBodies` is the maths; :class:`QuaternionRoute` drives it with the forces of
+a built System, the second route beside the RATTLE integrator.  Measured against RATTLE from
+the same state with the same noise (``tests/test_crosscheck.py``, one sphere of R = 1.2 in the
+standard fluid): the bead-position gap after one step is 4.9e-9 of the body size at Δt = 0.01,
+third order in Δt; over T = 1 it is second order or better without noise (2.8) and order 1.5
+with the thermal noise, whose force scales as Δt^(-1/2).
 """
 
 from __future__ import annotations
@@ -153,3 +157,115 @@ class QuaternionBodies:
         return 0.5 * self.mass * np.einsum("bi,bi->b", self.velocity, self.velocity) + 0.5 * (
             np.einsum("bi,bi->b", self.moments, self.omega**2)
         )
+
+
+class QuaternionRoute:
+    """A built model's bodies integrated by quaternions and its free beads by the λ-predictor
+    velocity Verlet, every force taken from ``context`` (same System, so the same kernel and
+    the same noise stream as the RATTLE route: step n draws ``dpd_step`` = n).
+
+    The predictor matches the RATTLE route's: free beads v + λΔt a; frame particles their
+    average velocity over the step plus (λ − ½)Δt a, from which the pair force gives the sites
+    V + ω × d.  Body force and torque come from the forces OpenMM spreads onto the frame,
+    which keeps both exactly.
+    """
+
+    def __init__(self, model, context, dt: float, lambda_: float) -> None:
+        from .model import particle_masses  # the quaternion maths above needs no model
+
+        if model.bodies is None or not len(model.bodies):
+            raise ValueError("the quaternion route needs a model with rigid bodies")
+        self.model, self.context = model, context
+        self.dt, self.lambda_ = float(dt), float(lambda_)
+        self.masses = particle_masses(model.system)
+        frames = model.bodies.frames
+        self._frames = [np.asarray(f.particles) for f in frames]
+        self._points = [f.points for f in frames]
+        frame_set = set(np.concatenate(self._frames).tolist())
+        self._free = np.array(
+            [i for i, m in enumerate(self.masses) if m > 0 and i not in frame_set], dtype=np.int64
+        )
+        self._others = sorted(
+            {f.getForceGroup() for f in model.system.getForces()} - {_pair_group()}
+        )
+
+    def start(self, positions, velocities, accelerations, step: int) -> None:
+        """Take a state (and the per-particle accelerations a(t) of the RATTLE integrator)."""
+        box = self.model.box_lengths
+        kin = self.model.bodies.kinematics(positions, velocities, box)
+        self.bodies = QuaternionBodies(
+            mass=kin.mass,
+            moments=kin.moments,
+            position=kin.position,
+            velocity=kin.velocity,
+            quaternion=kin.quaternion,
+            omega=kin.omega_body,
+        )
+        self.positions = np.array(positions, float)
+        self.velocities = np.array(velocities, float)
+        self.accelerations = np.array(accelerations, float)
+        self.step_index = int(step)
+
+    def _frame_positions(self) -> list[np.ndarray]:
+        rotations = rotation_matrices(self.bodies.quaternion)
+        return [
+            self.bodies.position[b] + self._points[b] @ rotations[b].T
+            for b in range(len(self._frames))
+        ]
+
+    def _body_loads(self) -> tuple[np.ndarray, np.ndarray]:
+        forces = self.accelerations * self.masses[:, None]
+        total = np.array([forces[f].sum(axis=0) for f in self._frames])
+        torque = np.array(
+            [
+                np.cross(self.positions[f] - self.bodies.position[b], forces[f]).sum(axis=0)
+                for b, f in enumerate(self._frames)
+            ]
+        )
+        return total, torque
+
+    def step(self) -> None:
+        dt, lam, free = self.dt, self.lambda_, self._free
+        force, torque = self._body_loads()
+        old_frames = [self.positions[f].copy() for f in self._frames]
+        self.bodies.drift(dt, force, torque)
+        a = self.accelerations
+        predictor = self.velocities.copy()
+        predictor[free] = self.velocities[free] + lam * dt * a[free]
+        v_half = self.velocities[free] + 0.5 * dt * a[free]
+        self.positions[free] += dt * self.velocities[free] + 0.5 * dt**2 * a[free]
+        for f, old, new in zip(self._frames, old_frames, self._frame_positions(), strict=True):
+            self.positions[f] = new
+            predictor[f] = (new - old) / dt + (lam - 0.5) * dt * a[f]
+        self.step_index += 1
+        context = self.context
+        context.setParameter("dpd_step", self.step_index)
+        context.setPositions(self.positions)
+        context.setVelocities(predictor)
+        forces = context.getState(getForces=True, groups={_pair_group()}).getForces(asNumpy=True)
+        total = forces._value.copy()
+        if self._others:
+            total += (
+                context.getState(getForces=True, groups=set(self._others))
+                .getForces(asNumpy=True)
+                ._value
+            )
+        self.positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+        massive = self.masses > 0
+        self.accelerations = np.zeros_like(total)
+        self.accelerations[massive] = total[massive] / self.masses[massive, None]
+        force, torque = self._body_loads()
+        self.bodies.kick(dt, force, torque)
+        self.velocities[free] = v_half + 0.5 * dt * self.accelerations[free]
+        omega_lab = np.einsum(
+            "bij,bj->bi", rotation_matrices(self.bodies.quaternion), self.bodies.omega
+        )
+        for b, f in enumerate(self._frames):
+            d = self.positions[f] - self.bodies.position[b]
+            self.velocities[f] = self.bodies.velocity[b] + np.cross(omega_lab[b], d)
+
+
+def _pair_group() -> int:
+    from .forces import PAIR_FORCE_GROUP
+
+    return PAIR_FORCE_GROUP
