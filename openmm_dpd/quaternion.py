@@ -167,7 +167,9 @@ class QuaternionRoute:
     The predictor matches the RATTLE route's: free beads v + λΔt a; frame particles their
     average velocity over the step plus (λ − ½)Δt a, from which the pair force gives the sites
     V + ω × d.  Body force and torque come from the forces OpenMM spreads onto the frame,
-    which keeps both exactly.
+    which keeps both exactly.  ``context`` must belong to a model of its own (a second build of
+    the same scene): a System's pair force reads the velocities of the one Context it is bound
+    to.
     """
 
     def __init__(self, model, context, dt: float, lambda_: float) -> None:
