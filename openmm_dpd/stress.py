@@ -17,7 +17,13 @@ from . import _kernels
 from .model import DPDModel
 from .rigid import FRAME_TYPE
 
-__all__ = ["bond_virial", "configurational_virial", "kinetic_tensor", "stress_tensor"]
+__all__ = [
+    "bond_virial",
+    "configurational_virial",
+    "infer_constraint_forces",
+    "kinetic_tensor",
+    "stress_tensor",
+]
 
 VOIGT = ("xx", "yy", "zz", "xy", "xz", "yz")
 
@@ -98,3 +104,30 @@ def stress_tensor(
 ) -> np.ndarray:
     """σ = −(Σ m v ⊗ v + W)/V, tension positive."""
     return -(kinetic_tensor(masses, velocities) + virial) / volume
+
+
+def infer_constraint_forces(
+    masses: np.ndarray,
+    x0: np.ndarray,
+    v0: np.ndarray,
+    x1: np.ndarray,
+    v1: np.ndarray,
+    a0: np.ndarray,
+    a1: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constraint forces of one step inferred from its trajectory (reference §3, MM).
+
+    The velocity-Verlet relations give the total force at each end of the step; less the
+    non-constraint force m a they leave the constraint force:
+
+        position half:  F^c(0)  = 2 m [x(Δt) − x(0) − v(0) Δt] / Δt² − m a(0)
+        velocity half:  F^c(Δt) = 2 m [v(Δt) − (x(Δt) − x(0))/Δt] / Δt − m a(Δt)
+
+    (x(Δt) − x(0))/Δt is the half-step velocity.  Positions must be unwrapped (as the
+    integrator keeps them).  Applied to a RATTLE step these return its own corrections.
+    """
+    m = np.asarray(masses, float)[:, None]
+    position_half = 2.0 * m * (x1 - x0 - v0 * dt) / dt**2 - m * a0
+    velocity_half = 2.0 * m * (v1 - (x1 - x0) / dt) / dt - m * a1
+    return position_half, velocity_half

@@ -6,7 +6,13 @@ import openmm
 import pytest
 from conftest import small_simulation, state_arrays
 
-from openmm_dpd import DPDParameters, ObservableReporter, build_system, suspension
+from openmm_dpd import (
+    DPDParameters,
+    ObservableReporter,
+    build_system,
+    create_simulation,
+    suspension,
+)
 from openmm_dpd.rigid import sphere
 from openmm_dpd.stress import bond_virial, configurational_virial
 
@@ -87,3 +93,34 @@ def test_bond_virial_of_a_stretched_harmonic_bond():
     x[1, 2] = 1.0 - 1.5 + 6.0
     np.testing.assert_allclose(bond_virial(model, x), expected, atol=1e-12)
     assert state_arrays is not None
+
+
+@pytest.mark.parametrize("lambda_", [0.5, 0.65])
+def test_inferred_constraint_forces_are_rattles_own(lambda_):
+    from openmm_dpd import particle_masses
+    from openmm_dpd.stress import infer_constraint_forces
+
+    model = suspension(sphere(1.0, "W"), 2, box=6.5, seed=9)
+    dt = 0.01
+    simulation = create_simulation(
+        model, dt=dt, lambda_=lambda_, platform="Reference", record_constraint_forces=True
+    )
+    simulation.step(20)
+    integrator = simulation.integrator
+    masses = particle_masses(model.system)
+    x0, v0 = state_arrays(simulation)
+    a0 = np.array(integrator.getPerDofVariableByName("a"))
+    simulation.step(1)
+    x1, v1 = state_arrays(simulation)
+    a1 = np.array(integrator.getPerDofVariableByName("a"))
+    recorded = integrator.constraint_forces(masses)
+    inferred = infer_constraint_forces(masses, x0, v0, x1, v1, a0, a1, dt)
+    frames = np.concatenate([f.particles for f in model.bodies.frames])
+    for got, want in zip(inferred, recorded, strict=True):
+        scale = np.abs(want[frames]).max()
+        assert scale > 0
+        # a position round-off of ~1e-15 becomes 2 m 1e-15 / dt^2 ~ 1e-10 in force
+        assert np.max(np.abs(got[frames] - want[frames])) < 1e-10 * max(1.0, scale)
+        free = masses > 0
+        free[frames] = False
+        assert np.max(np.abs(got[free])) < 1e-9  # free beads carry no constraint force
