@@ -140,7 +140,7 @@ def _forward_offsets(grid):
 @njit(inline="always")
 def _pair(
     si, sj, pos, vel, typ, bod, orig, box, half, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt,
-    compute_virial, forces, virial,
+    compute_virial, conservative, forces, virial,
 ):  # fmt: skip
     """Add the dissipative + random force of one pair to both beads (and its virial)."""
     if bod[si] >= 0 and bod[sj] == bod[si]:
@@ -180,6 +180,8 @@ def _pair(
     j = orig[sj]
     theta = _gaussian(step_key, min(i, j), max(i, j))
     f = -gamma[ti, tj] * w * w * e_dot_v + sigma[ti, tj] * w * theta * inv_sqrt_dt
+    if conservative:
+        f += a[ti, tj] * w
     fx = f * ex
     fy = f * ey
     fz = f * ez
@@ -201,7 +203,7 @@ def _pair(
 @njit(parallel=True, cache=True)
 def _dpd_pairs(
     wrapped, velocities, types, bodies, box, grid, cell_xyz, cell_start, order,
-    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial,
+    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
 ):  # fmt: skip
     """Half-shell pair loop over x-slabs of cells, coloured so that no two slabs run at once
     that write the same beads; every bead's sum thus has a fixed order whatever the thread
@@ -240,7 +242,8 @@ def _dpd_pairs(
                         for sj in range(si + 1, cell_start[c + 1]):
                             _pair(
                                 si, sj, pos, vel, typ, bod, order, box, half, gamma, sigma, a,
-                                r_cut, step_key, inv_sqrt_dt, compute_virial, forces_sorted,
+                                r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+                                forces_sorted,
                                 virial,
                             )  # fmt: skip
                         for k in range(offsets.shape[0]):
@@ -251,7 +254,7 @@ def _dpd_pairs(
                             for sj in range(cell_start[nc], cell_start[nc + 1]):
                                 _pair(
                                     si, sj, pos, vel, typ, bod, order, box, half, gamma, sigma,
-                                    a, r_cut, step_key, inv_sqrt_dt, compute_virial,
+                                    a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
                                     forces_sorted, virial,
                                 )  # fmt: skip
     forces = np.empty((n, 3))
@@ -284,8 +287,10 @@ def pair_forces(
     step: int,
     dt: float,
     compute_virial: bool = False,
+    conservative: bool = False,
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Dissipative + random forces on every bead, and optionally the pair virials.
+    """Dissipative + random forces on every bead (with ``conservative``, the conservative
+    a w e too), and optionally the pair virials.
 
     Returns ``(forces, virial)``: forces (N, 3); virial ``None`` or (2, 3, 3) with
     ``virial[0]`` the conservative and ``virial[1]`` the dissipative + random part of
@@ -325,6 +330,7 @@ def pair_forces(
         np.uint64(_step_key(np.uint64(seed), np.uint64(step))),
         1.0 / math.sqrt(dt),
         compute_virial,
+        conservative,
     )
     if not compute_virial:
         return forces, None

@@ -375,6 +375,12 @@ class PairForce:
         return self._computation.last_virial
 
     @property
+    def last_forces(self) -> np.ndarray | None:
+        """Dissipative + random forces (N, 3) of the last evaluation, sites included."""
+        cache = self._computation._cache
+        return None if cache is None else cache[2]
+
+    @property
     def last_step(self) -> int | None:
         """The ``dpd_step`` of the last evaluation (the step its virial belongs to)."""
         return self._computation.last_step

@@ -18,6 +18,7 @@ from .model import DPDModel
 from .rigid import FRAME_TYPE
 
 __all__ = [
+    "body_constraint_virial",
     "bond_virial",
     "configurational_virial",
     "infer_constraint_forces",
@@ -50,18 +51,24 @@ def bond_virial(model: DPDModel, positions: np.ndarray) -> np.ndarray:
     return np.einsum("p,pa,pb->ab", scale, d, d)
 
 
-def _pair_virial_now(model: DPDModel, positions: np.ndarray) -> np.ndarray:
-    """Conservative pair virial by a kernel pass (for Systems without a pair force)."""
+def _conservative_pass(model: DPDModel, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Conservative forces on every particle (frames: 0) and the conservative pair virial, by
+    a kernel pass with the thermostat off; pairs inside one body are left out, as in the
+    System's own conservative force."""
     params = model.params
+    is_bead = np.array([t != FRAME_TYPE for t in model.bead_types])
     beads = [t for t in model.bead_types if t != FRAME_TYPE]
     tables = params.tables(set(beads))
     zeros = np.zeros_like(tables["gamma"])
+    body_of = np.full(model.n_particles, -1, np.int64)
+    if model.bodies is not None:
+        body_of[model.bodies.site_particles] = model.bodies.site_body
     n = len(beads)
-    _, virial = _kernels.pair_forces(
-        positions,
+    forces, virial = _kernels.pair_forces(
+        positions[is_bead],
         np.zeros((n, 3)),
         params.type_index(beads),
-        np.full(n, -1, np.int64),
+        body_of[is_bead],
         model.box_lengths,
         zeros,
         zeros,
@@ -71,8 +78,58 @@ def _pair_virial_now(model: DPDModel, positions: np.ndarray) -> np.ndarray:
         0,
         1.0,
         True,
+        True,
     )
-    return virial[0]
+    everything = np.zeros_like(positions)
+    everything[is_bead] = forces
+    return everything, virial[0]
+
+
+def _pair_virial_now(model: DPDModel, positions: np.ndarray) -> np.ndarray:
+    """Conservative pair virial by a kernel pass (for Systems without a pair force)."""
+    return _conservative_pass(model, positions)[1]
+
+
+def body_constraint_virial(
+    model: DPDModel,
+    positions: np.ndarray,
+    frame_forces: np.ndarray,
+    constraint_forces: np.ndarray,
+) -> np.ndarray:
+    """The constraint virial of the rigid bodies in the bead picture (one half of a step).
+
+    A body's beads are sites on a frame, so its "constraint force" is both the frame's own
+    constraints F^c and the hand-over of the beads' forces to the frame:
+
+        W_c = Σ_k d_k ⊗ (F^tr_k + F^c_k) − Σ_i d_i ⊗ F^nc_i
+
+    over frame particles k (F^tr = m a, the bead forces OpenMM spread onto them) and beads i
+    (F^nc, their non-constraint forces: conservative + dissipative + random), d from the body
+    centre.  For massive beads held by constraints directly this is Σ d_i ⊗ F^c_i.  The
+    dissipative + random forces are the pair force's last evaluation, so the state must be the
+    one it was evaluated at.
+    """
+    bodies = model.bodies
+    if bodies is None or not len(bodies):
+        return np.zeros((3, 3))
+    bead_forces, _ = _conservative_pass(model, positions)
+    if model.pair is not None and model.pair.last_forces is not None:
+        bead_forces = bead_forces + model.pair.last_forces
+    box = model.box_lengths
+    virial = np.zeros((3, 3))
+    for b, frame in enumerate(bodies.frames):
+        x = positions[frame.particles]
+        centre = x[0] + (_wrap(x - x[0], box)).mean(axis=0)
+        d = _wrap(x - centre, box)
+        virial += d.T @ (frame_forces[frame.particles] + constraint_forces[frame.particles])
+        sites = bodies.site_particles[bodies.site_body == b]
+        d_sites = _wrap(positions[sites] - centre, box)
+        virial -= d_sites.T @ bead_forces[sites]
+    return virial
+
+
+def _wrap(d: np.ndarray, box: np.ndarray) -> np.ndarray:
+    return d - box * np.round(d / box)
 
 
 def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | None) -> np.ndarray:

@@ -208,6 +208,22 @@ def test_virials_match_reference(case: tuple[System, int, int]) -> None:
     assert np.array_equal(forces, run_kernel(s, seed, step, compute_virial=False)[0])
 
 
+def test_conservative_forces_join_on_request(case: tuple[System, int, int]) -> None:
+    """With ``conservative`` the kernel adds a w e: the reference's F^C + F^D + F^R."""
+    s, seed, step = case
+    terms = reference_terms(s, seed, step)
+    n = len(s.positions)
+    want, _ = naive.accumulate(terms, n)
+    np.add.at(want, terms.i, terms.f_cons)
+    np.add.at(want, terms.j, -terms.f_cons)
+    got, _ = pair_forces(
+        s.positions, s.velocities, s.types, s.bodies, s.box,
+        s.gamma, s.sigma, s.a, s.r_cut, seed, step, DT, False, True,
+    )  # fmt: skip
+    scale = force_scale(terms, n) + np.abs(terms.f_cons).sum(axis=1).max()
+    assert_forces_close(got, want, scale)
+
+
 def test_total_force_vanishes(case: tuple[System, int, int]) -> None:
     """Pair forces cancel: |sum_i F_i| <= 1e-12 * N * max_i |F_i| per component.
 

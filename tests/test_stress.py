@@ -124,3 +124,24 @@ def test_inferred_constraint_forces_are_rattles_own(lambda_):
         free = masses > 0
         free[frames] = False
         assert np.max(np.abs(got[free])) < 1e-9  # free beads carry no constraint force
+
+
+def test_rattle_constraint_virial_is_symmetric():
+    from openmm_dpd import particle_masses
+    from openmm_dpd.stress import body_constraint_virial
+
+    model = suspension(sphere(1.0, "W"), 2, box=6.5, seed=9)
+    simulation = create_simulation(
+        model, dt=0.01, platform="Reference", record_constraint_forces=True
+    )
+    simulation.step(20)
+    masses = particle_masses(model.system)
+    x, _ = state_arrays(simulation)
+    a = np.array(simulation.integrator.getPerDofVariableByName("a"))
+    _, f_velocity = simulation.integrator.constraint_forces(masses)
+    # the velocity half belongs to the end of the step: the state the pair force last saw
+    w = body_constraint_virial(model, x, masses[:, None] * a, f_velocity)
+    assert np.abs(w).max() > 0
+    # each constraint force is paired with the lever arm its direction was taken at, and the
+    # hand-over to the frame keeps the torque: the tensor is symmetric to round-off
+    assert np.abs(w - w.T).max() < 1e-12 * np.abs(w).max()
