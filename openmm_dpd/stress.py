@@ -21,6 +21,8 @@ __all__ = [
     "body_constraint_virial",
     "bond_virial",
     "configurational_virial",
+    "constraint_lever_virial",
+    "hand_over_virial",
     "infer_constraint_forces",
     "kinetic_tensor",
     "stress_tensor",
@@ -90,6 +92,47 @@ def _pair_virial_now(model: DPDModel, positions: np.ndarray) -> np.ndarray:
     return _conservative_pass(model, positions)[1]
 
 
+def _body_levers(model: DPDModel, positions: np.ndarray):
+    """Per body: frame particles, their lever arms d from the centre, its sites and theirs."""
+    bodies, box = model.bodies, model.box_lengths
+    for b, frame in enumerate(bodies.frames):
+        x = positions[frame.particles]
+        centre = x[0] + (_wrap(x - x[0], box)).mean(axis=0)
+        sites = bodies.site_particles[bodies.site_body == b]
+        yield frame.particles, _wrap(x - centre, box), sites, _wrap(positions[sites] - centre, box)
+
+
+def constraint_lever_virial(
+    model: DPDModel, positions: np.ndarray, constraint_forces: np.ndarray
+) -> np.ndarray:
+    """Σ_k d_k ⊗ F^c_k over the frame particles: the frames' own constraint virial."""
+    virial = np.zeros((3, 3))
+    if model.bodies is not None:
+        for frame, d, _, _ in _body_levers(model, positions):
+            virial += d.T @ constraint_forces[frame]
+    return virial
+
+
+def hand_over_virial(
+    model: DPDModel, positions: np.ndarray, frame_forces: np.ndarray
+) -> np.ndarray:
+    """Σ_k d_k ⊗ F^tr_k − Σ_i d_i ⊗ F^nc_i: the bead forces handed over to the frames.
+
+    F^tr = m a are the forces OpenMM spread onto the frame particles, F^nc the beads' own
+    non-constraint forces (conservative by a kernel pass, dissipative + random from the pair
+    force's last evaluation, so the state must be the one it was evaluated at).
+    """
+    virial = np.zeros((3, 3))
+    if model.bodies is None or not len(model.bodies):
+        return virial
+    bead_forces, _ = _conservative_pass(model, positions)
+    if model.pair is not None and model.pair.last_forces is not None:
+        bead_forces = bead_forces + model.pair.last_forces
+    for frame, d, sites, d_sites in _body_levers(model, positions):
+        virial += d.T @ frame_forces[frame] - d_sites.T @ bead_forces[sites]
+    return virial
+
+
 def body_constraint_virial(
     model: DPDModel,
     positions: np.ndarray,
@@ -103,29 +146,13 @@ def body_constraint_virial(
 
         W_c = Σ_k d_k ⊗ (F^tr_k + F^c_k) − Σ_i d_i ⊗ F^nc_i
 
-    over frame particles k (F^tr = m a, the bead forces OpenMM spread onto them) and beads i
-    (F^nc, their non-constraint forces: conservative + dissipative + random), d from the body
-    centre.  For massive beads held by constraints directly this is Σ d_i ⊗ F^c_i.  The
-    dissipative + random forces are the pair force's last evaluation, so the state must be the
-    one it was evaluated at.
+    over frame particles k and beads i, d from the body centre (see
+    :func:`hand_over_virial`).  For massive beads held by constraints directly this is
+    Σ d_i ⊗ F^c_i.
     """
-    bodies = model.bodies
-    if bodies is None or not len(bodies):
-        return np.zeros((3, 3))
-    bead_forces, _ = _conservative_pass(model, positions)
-    if model.pair is not None and model.pair.last_forces is not None:
-        bead_forces = bead_forces + model.pair.last_forces
-    box = model.box_lengths
-    virial = np.zeros((3, 3))
-    for b, frame in enumerate(bodies.frames):
-        x = positions[frame.particles]
-        centre = x[0] + (_wrap(x - x[0], box)).mean(axis=0)
-        d = _wrap(x - centre, box)
-        virial += d.T @ (frame_forces[frame.particles] + constraint_forces[frame.particles])
-        sites = bodies.site_particles[bodies.site_body == b]
-        d_sites = _wrap(positions[sites] - centre, box)
-        virial -= d_sites.T @ bead_forces[sites]
-    return virial
+    return hand_over_virial(model, positions, frame_forces) + constraint_lever_virial(
+        model, positions, constraint_forces
+    )
 
 
 def _wrap(d: np.ndarray, box: np.ndarray) -> np.ndarray:
