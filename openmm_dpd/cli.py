@@ -104,12 +104,74 @@ def _run_fluid(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_crosscheck(commands) -> None:
+    p = commands.add_parser(
+        "crosscheck",
+        help="compare the RATTLE and quaternion routes for rigid bodies",
+        description="Start the RATTLE and the quaternion route from one state with the same "
+        "noise and, at several dt, print the bead-position gap after one step and after a "
+        "time T, the step-averaged and end-of-step stress differences, each route's "
+        "asymmetry and the fitted orders in dt; the same for a gentle case.  Without SCENE it "
+        "uses a built-in suspension (one sphere of R = 1.2 in the standard fluid).",
+    )
+    p.add_argument("scene", nargs="?", help="scene file (scene files arrive with the Scene)")
+    p.add_argument("--dts", default="0.02,0.01,0.005", help="time steps (0.02,0.01,0.005)")
+    p.add_argument("--time", type=float, default=1.0, help="the fixed time T (1.0)")
+    p.add_argument("--lambda", dest="lambda_", type=float, default=0.65, help="lambda (0.65)")
+    p.add_argument("--quick", action="store_true", help="T = 0.2: a fast smoke run")
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
+    p.set_defaults(run=_run_crosscheck)
+
+
+def _run_crosscheck(args: argparse.Namespace) -> int:
+    from .crosscheck import crosscheck
+
+    if args.scene:
+        raise ValueError(
+            f"scene files are not readable yet ({args.scene!r}); run without SCENE for the "
+            "built-in suspension"
+        )
+    try:
+        dts = [float(x) for x in args.dts.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"--dts {args.dts!r}: give time steps like 0.02,0.01,0.005") from None
+    if len(dts) < 2 or min(dts) <= 0:
+        raise ValueError(f"--dts {args.dts!r}: give at least two positive time steps")
+    if args.json:
+        with open(args.json, "a"):
+            pass
+    result = crosscheck(dts=dts, time=0.2 if args.quick else args.time, lambda_=args.lambda_)
+    for name, table in (("built-in suspension", result), ("gentle", result["gentle"])):
+        print(f"{name}: T = {result['time']}, lambda = {result['lambda']}")
+        print(
+            f"{'dt':>8}{'x gap 1':>11}{'x gap T':>11}{'stress':>11}{'stress T':>11}"
+            f"{'stress end':>12}{'asym R':>10}{'asym Q':>10}"
+        )
+        for r in table["rows"]:
+            print(
+                f"{r['dt']:>8.4g}{r['position_diff_1step']:>11.2e}{r['position_diff_T']:>11.2e}"
+                f"{r['stress_rel_diff']:>11.2e}{r['stress_rel_diff_T']:>11.2e}"
+                f"{r['stress_rel_diff_end']:>12.2e}{r['asymmetry_rattle']:>10.1e}"
+                f"{r['asymmetry_quaternion']:>10.1e}"
+            )
+        print(
+            f"orders: position 1 step {table['order_position_1step']:.2f}, over T "
+            f"{table['order_position_T']:.2f}; stress {table['order_stress']:.2f}, over T "
+            f"{table['order_stress_T']:.2f}, end of step {table['order_stress_end']:.2f}"
+        )
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump(result, handle, indent=2)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="openmm-dpd", description="Dissipative particle dynamics with OpenMM."
     )
     commands = parser.add_subparsers(dest="command", required=True)
     _add_fluid(commands)
+    _add_crosscheck(commands)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
