@@ -60,9 +60,7 @@ def _add_fluid(commands) -> None:
 
 
 def _run_fluid(args: argparse.Namespace) -> int:
-    if args.json:  # fail before the run, not after it
-        with open(args.json, "a"):
-            pass
+    _check_writable(args.json)
     model = standard_fluid(
         box=args.box, density=args.density, a=args.a, gamma=args.gamma, kT=args.kT, seed=args.seed
     )
@@ -99,8 +97,7 @@ def _run_fluid(args: argparse.Namespace) -> int:
             "seed": args.seed,
             "platform": args.platform,
         }
-        with open(args.json, "w") as handle:
-            json.dump(result, handle, indent=2)
+        _write_json(args.json, result)
     return 0
 
 
@@ -137,9 +134,7 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
         raise ValueError(f"--dts {args.dts!r}: give time steps like 0.02,0.01,0.005") from None
     if len(dts) < 2 or min(dts) <= 0:
         raise ValueError(f"--dts {args.dts!r}: give at least two positive time steps")
-    if args.json:
-        with open(args.json, "a"):
-            pass
+    _check_writable(args.json)
     result = crosscheck(dts=dts, time=0.2 if args.quick else args.time, lambda_=args.lambda_)
     for name, table in (("built-in suspension", result), ("gentle", result["gentle"])):
         print(f"{name}: T = {result['time']}, lambda = {result['lambda']}")
@@ -160,9 +155,20 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
             f"{table['order_stress_T']:.2f}, end of step {table['order_stress_end']:.2f}"
         )
     if args.json:
-        with open(args.json, "w") as handle:
-            json.dump(result, handle, indent=2)
+        _write_json(args.json, result)
     return 0
+
+
+def _check_writable(path: str | None) -> None:
+    """Fail before a run, not after it, when its JSON cannot be written."""
+    if path:
+        with open(path, "a"):
+            pass
+
+
+def _write_json(path: str, result: dict) -> None:
+    with open(path, "w") as handle:
+        json.dump(result, handle, indent=2)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
