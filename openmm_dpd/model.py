@@ -23,6 +23,7 @@ from .rigid import (
     PlacedBody,
     RigidBodies,
     check_bodies_fit,
+    minimum_image,
     place_bodies,
 )
 from .units import kelvin, to_reduced
@@ -206,7 +207,7 @@ def outside_bodies(positions: np.ndarray, bodies: Sequence[PlacedBody], box) -> 
     keep = np.ones(len(positions), dtype=bool)
     for body in bodies:
         d = positions - body.center
-        d -= box * np.round(d / box)
+        d = minimum_image(d, box)
         near = np.einsum("ij,ij->i", d, d) < body.template.extent**2
         local = d[near] @ np.asarray(body.rotation)
         inside = np.zeros(len(positions), dtype=bool)

@@ -18,7 +18,7 @@ import numpy as np
 import openmm
 
 from .model import DPDModel, particle_masses
-from .stress import VOIGT, configurational_virial, stress_tensor
+from .stress import VOIGT, configurational_virial, refuse_constraints, stress_tensor
 
 __all__ = [
     "Estimate",
@@ -103,8 +103,7 @@ class ObservableReporter:
         self._dof = degrees_of_freedom(system)
         self.samples: dict[str, list[float]] = {"kT": []}
         if pressure or stress:
-            if system.getNumConstraints():
-                configurational_virial(model, np.zeros((model.n_particles, 3)), None)  # refuses
+            refuse_constraints(model)
             if model.pair is not None:
                 model.pair.compute_virial = True
         if pressure:
@@ -127,8 +126,7 @@ class ObservableReporter:
                 f"velocities are not finite at step {simulation.currentStep}: the run blew up; "
                 "use a smaller dt or lambda closer to 0.5"
             )
-        kinetic = np.einsum("i,ij,ij->", self._masses, velocities, velocities)
-        self.samples["kT"].append(float(kinetic / self._dof))
+        self.samples["kT"].append(kinetic_temperature(velocities, self._masses, self._dof))
         if not (self.pressure or self.stress):
             return
         step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None

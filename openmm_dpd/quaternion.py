@@ -26,6 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .forces import PAIR_FORCE_GROUP
+from .model import particle_masses
+
 __all__ = ["QuaternionBodies", "quaternion_multiply", "rotation_matrices"]
 
 
@@ -173,8 +176,6 @@ class QuaternionRoute:
     """
 
     def __init__(self, model, context, dt: float, lambda_: float) -> None:
-        from .model import particle_masses  # the quaternion maths above needs no model
-
         if model.bodies is None or not len(model.bodies):
             raise ValueError("the quaternion route needs a model with rigid bodies")
         self.model, self.context = model, context
@@ -188,7 +189,7 @@ class QuaternionRoute:
             [i for i, m in enumerate(self.masses) if m > 0 and i not in frame_set], dtype=np.int64
         )
         self._others = sorted(
-            {f.getForceGroup() for f in model.system.getForces()} - {_pair_group()}
+            {f.getForceGroup() for f in model.system.getForces()} - {PAIR_FORCE_GROUP}
         )
 
     def start(self, positions, velocities, accelerations, step: int) -> None:
@@ -244,7 +245,7 @@ class QuaternionRoute:
         context.setParameter("dpd_step", self.step_index)
         context.setPositions(self.positions)
         context.setVelocities(predictor)
-        forces = context.getState(getForces=True, groups={_pair_group()}).getForces(asNumpy=True)
+        forces = context.getState(getForces=True, groups={PAIR_FORCE_GROUP}).getForces(asNumpy=True)
         total = forces._value.copy()
         if self._others:
             total += (
@@ -265,9 +266,3 @@ class QuaternionRoute:
         for b, f in enumerate(self._frames):
             d = self.positions[f] - self.bodies.position[b]
             self.velocities[f] = self.bodies.velocity[b] + np.cross(omega_lab[b], d)
-
-
-def _pair_group() -> int:
-    from .forces import PAIR_FORCE_GROUP
-
-    return PAIR_FORCE_GROUP

@@ -36,6 +36,7 @@ __all__ = [
     "PlacedBody",
     "RigidBodies",
     "custom_body",
+    "minimum_image",
     "place_bodies",
     "random_rotation",
     "rod",
@@ -236,7 +237,8 @@ class PlacedBody:
         return np.asarray(self.center) + local @ np.asarray(self.rotation).T
 
 
-def _minimum_image(d: np.ndarray, box: np.ndarray) -> np.ndarray:
+def minimum_image(d: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """Pair vectors ``d`` folded into the nearest periodic image of an orthorhombic box."""
     return d - box * np.round(d / box)
 
 
@@ -252,10 +254,10 @@ def check_bodies_fit(bodies: Sequence[PlacedBody], box: np.ndarray) -> None:
     for k, first in enumerate(bodies):
         for m in range(k + 1, len(bodies)):
             second = bodies[m]
-            gap = _minimum_image(np.asarray(second.center) - first.center, box)
+            gap = minimum_image(np.asarray(second.center) - first.center, box)
             if np.linalg.norm(gap) >= first.template.extent + second.template.extent:
                 continue
-            local = _minimum_image(second.bead_positions() - first.center, box) @ first.rotation
+            local = minimum_image(second.bead_positions() - first.center, box) @ first.rotation
             if np.any(first.template.inside(local)):
                 raise ValueError(
                     f"rigid bodies {k} and {m} overlap (centres {np.linalg.norm(gap):.3g} "
@@ -276,14 +278,13 @@ def place_bodies(
     """
     box = np.broadcast_to(np.asarray(box_lengths, float), (3,))
     rng = np.random.default_rng(seed)
-    check_bodies_fit([PlacedBody(t, np.zeros(3)) for t in templates[:1]], box)
     placed: list[PlacedBody] = []
     for k, template in enumerate(templates):
         check_bodies_fit([PlacedBody(template, np.zeros(3))], box)
         for _ in range(max_attempts):
             centre = rng.random(3) * box
             if all(
-                np.linalg.norm(_minimum_image(centre - p.center, box))
+                np.linalg.norm(minimum_image(centre - p.center, box))
                 >= template.extent + p.template.extent + gap
                 for p in placed
             ):
@@ -457,7 +458,7 @@ class RigidBodies:
             x, v = positions[particles], velocities[particles]
             d = x - x[:, :1, :]
             if box is not None:
-                d = _minimum_image(d, box)
+                d = minimum_image(d, box)
             d_mean = d.mean(axis=1, keepdims=True)
             centre[groups] = x[:, 0, :] + d_mean[:, 0, :]
             d = d - d_mean
@@ -477,7 +478,7 @@ class RigidBodies:
         """v_i = V + ω × d_i for every site (rows in ``site_particles`` order)."""
         centre, velocity, omega, _ = self.rigid_motion(positions, velocities, box)
         body = self.site_body
-        d = _minimum_image(positions[self.site_particles] - centre[body], box)
+        d = minimum_image(positions[self.site_particles] - centre[body], box)
         return velocity[body] + np.cross(omega[body], d)
 
     def kinematics(self, positions: np.ndarray, velocities: np.ndarray, box) -> BodyKinematics:
@@ -486,7 +487,7 @@ class RigidBodies:
         rotations = np.zeros((len(self.frames), 3, 3))
         for k, frame in enumerate(self.frames):
             x = positions[frame.particles]
-            d = _minimum_image(x - x[0], box) if box is not None else x - x[0]
+            d = minimum_image(x - x[0], box) if box is not None else x - x[0]
             d = d - d.mean(axis=0)
             # the frame's points are known in body axes: the best rotation maps them onto d
             u, _, vt = np.linalg.svd(frame.points.T @ d)

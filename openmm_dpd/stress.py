@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _kernels
 from .model import DPDModel
-from .rigid import FRAME_TYPE
+from .rigid import FRAME_TYPE, minimum_image
 
 __all__ = [
     "body_constraint_virial",
@@ -25,6 +25,7 @@ __all__ = [
     "hand_over_virial",
     "infer_constraint_forces",
     "kinetic_tensor",
+    "refuse_constraints",
     "stress_tensor",
 ]
 
@@ -42,7 +43,7 @@ def bond_virial(model: DPDModel, positions: np.ndarray) -> np.ndarray:
         return np.zeros((3, 3))
     i, j = np.asarray(model.bonds).T
     d = positions[i] - positions[j]
-    d -= model.box_lengths * np.round(d / model.box_lengths)
+    d = minimum_image(d, model.box_lengths)
     r = np.linalg.norm(d, axis=1)
     spec = model.bond_spec
     if spec["kind"] == "harmonic":
@@ -87,19 +88,15 @@ def _conservative_pass(model: DPDModel, positions: np.ndarray) -> tuple[np.ndarr
     return everything, virial[0]
 
 
-def _pair_virial_now(model: DPDModel, positions: np.ndarray) -> np.ndarray:
-    """Conservative pair virial by a kernel pass (for Systems without a pair force)."""
-    return _conservative_pass(model, positions)[1]
-
-
 def _body_levers(model: DPDModel, positions: np.ndarray):
     """Per body: frame particles, their lever arms d from the centre, its sites and theirs."""
     bodies, box = model.bodies, model.box_lengths
     for b, frame in enumerate(bodies.frames):
         x = positions[frame.particles]
-        centre = x[0] + (_wrap(x - x[0], box)).mean(axis=0)
+        centre = x[0] + minimum_image(x - x[0], box).mean(axis=0)
         sites = bodies.site_particles[bodies.site_body == b]
-        yield frame.particles, _wrap(x - centre, box), sites, _wrap(positions[sites] - centre, box)
+        d_sites = minimum_image(positions[sites] - centre, box)
+        yield frame.particles, minimum_image(x - centre, box), sites, d_sites
 
 
 def constraint_lever_virial(
@@ -155,8 +152,15 @@ def body_constraint_virial(
     )
 
 
-def _wrap(d: np.ndarray, box: np.ndarray) -> np.ndarray:
-    return d - box * np.round(d / box)
+def refuse_constraints(model: DPDModel) -> None:
+    """Raise for a System with constraints: its stress would lack the constraint part, which
+    is not yet recorded step by step."""
+    if model.system.getNumConstraints():
+        raise ValueError(
+            "the stress of a System with constraints (rigid bodies) needs the constraint part, "
+            "which is not recorded step by step yet; leave out stress and pressure for such "
+            "scenes"
+        )
 
 
 def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | None) -> np.ndarray:
@@ -165,14 +169,10 @@ def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | N
     With a pair force, the pair part is the one its kernel stored during the step's own force
     evaluation (``step`` must be that step); without one, a conservative-only kernel pass.
     """
-    if model.system.getNumConstraints():
-        raise ValueError(
-            "the stress of a System with constraints (rigid bodies) needs the constraint part, "
-            "which is not implemented yet; leave out stress and pressure for such scenes"
-        )
+    refuse_constraints(model)
     pair = model.pair
     if pair is None:
-        pairs = _pair_virial_now(model, positions)
+        pairs = _conservative_pass(model, positions)[1]
     else:
         if pair.last_virial is None or pair.last_step != step:
             raise RuntimeError(
