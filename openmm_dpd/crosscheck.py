@@ -20,10 +20,11 @@ from .model import DPDModel, create_simulation, particle_masses, suspension
 from .quaternion import QuaternionRoute
 from .rigid import sphere
 from .stress import (
-    constraint_lever_virial,
+    configurational_virial,
     hand_over_virial,
     infer_constraint_forces,
     kinetic_tensor,
+    step_constraint_virials,
 )
 
 __all__ = ["built_in_suspension", "crosscheck"]
@@ -79,9 +80,10 @@ class _Routes:
     def _stress(self, model, x0, x1, v1, a1, f_position, f_velocity, hand_over_start):
         m, volume = self.masses, model.volume
         hand_over_end = hand_over_virial(model, x1, m[:, None] * a1)
-        w_start = hand_over_start + constraint_lever_virial(model, x0, f_position)
-        w_end = hand_over_end + constraint_lever_virial(model, x1, f_velocity)
-        outer = kinetic_tensor(m, v1) + model.pair.last_virial.sum(axis=0)
+        w_start, w_end = step_constraint_virials(
+            model, x0, x1, hand_over_start, hand_over_end, f_position, f_velocity
+        )
+        outer = kinetic_tensor(m, v1) + configurational_virial(model, x1, model.pair.last_step)
         averaged = -(outer + 0.5 * (w_start + w_end)) / volume
         end = -(outer + w_end) / volume
         return averaged, end, hand_over_end

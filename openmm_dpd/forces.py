@@ -370,6 +370,11 @@ class PairForce:
         self._computation.compute_virial = bool(value)
 
     @property
+    def thermostat(self) -> bool:
+        """Whether any used pair has γ > 0 (without, the force only places rigid-body sites)."""
+        return self._computation.thermostat
+
+    @property
     def last_virial(self) -> np.ndarray | None:
         """(2, 3, 3) conservative and dissipative + random virial of the last evaluation."""
         return self._computation.last_virial

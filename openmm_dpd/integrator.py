@@ -184,6 +184,11 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         return 2.0 * m * dx / dt**2, 2.0 * m * dv / dt
 
     @property
+    def records_constraint_forces(self) -> bool:
+        """Whether each step keeps its constraint corrections (see :meth:`constraint_forces`)."""
+        return self._record
+
+    @property
     def lambda_(self) -> float:
         return self.getGlobalVariableByName("lambda_")
 

@@ -18,7 +18,13 @@ import numpy as np
 import openmm
 
 from .model import DPDModel, particle_masses
-from .stress import VOIGT, configurational_virial, refuse_constraints, stress_tensor
+from .stress import (
+    VOIGT,
+    configurational_virial,
+    hand_over_virial,
+    step_constraint_virials,
+    stress_tensor,
+)
 
 __all__ = [
     "Estimate",
@@ -76,13 +82,20 @@ def estimate(samples) -> Estimate:
 
 
 class ObservableReporter:
-    """An OpenMM reporter that records kT and, if asked, the pressure and the stress tensor
-    every ``reportInterval`` steps.
+    """An OpenMM reporter that records kT every ``reportInterval`` steps and, if asked, the
+    pressure, the stress tensor and the rigid bodies' translational and rotational kT.
 
     Pressure and stress use the pair virial of the step's own force evaluation (its positions
     and predictor velocities; no extra evaluation), the bond virial and the on-step
     velocities of velocity Verlet: σ = −(Σ m v ⊗ v + W)/V, p = −tr σ/3 (see
     :mod:`openmm_dpd.stress`).  The stress is stored as ``stress_xx`` … ``stress_yz``.
+
+    With rigid bodies W also holds the constraint part, the mean of the step's position and
+    velocity halves (:func:`openmm_dpd.stress.step_constraint_virials`), from the corrections
+    the integrator records (``create_simulation(..., record_constraint_forces=True)``).  The
+    position half acts on the configuration at the start of the step, so the reporter also
+    looks at the step before each sampled one; the first step after the reporter is added is
+    not sampled.  ``steps`` lists the sampled steps.
     """
 
     def __init__(
@@ -91,6 +104,7 @@ class ObservableReporter:
         reportInterval: int = 1,
         pressure: bool = False,
         stress: bool = False,
+        bodies: bool = False,
     ):
         if int(reportInterval) < 1:
             raise ValueError(f"reportInterval = {reportInterval} must be >= 1")
@@ -98,40 +112,70 @@ class ObservableReporter:
         self.reportInterval = int(reportInterval)
         self.pressure = pressure
         self.stress = stress
+        self.bodies = bodies
+        if bodies and (model.bodies is None or not len(model.bodies)):
+            raise ValueError("body kinetics were asked for, but the model has no rigid bodies")
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)
+        self._virial = pressure or stress
+        self._constraint_part = self._virial and system.getNumConstraints() > 0
+        self._start: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.steps: list[int] = []
         self.samples: dict[str, list[float]] = {"kT": []}
-        if pressure or stress:
-            refuse_constraints(model)
-            if model.pair is not None:
-                model.pair.compute_virial = True
+        if self._virial and model.pair is not None:
+            model.pair.compute_virial = True
         if pressure:
             self.samples["pressure"] = []
         if stress:
             for name in VOIGT:
                 self.samples[f"stress_{name}"] = []
+        if bodies:
+            self.samples["body_kT_translational"] = []
+            self.samples["body_kT_rotational"] = []
 
     def describeNextReport(self, simulation) -> dict:
-        steps = self.reportInterval - simulation.currentStep % self.reportInterval
+        interval = self.reportInterval
+        steps = interval - simulation.currentStep % interval
+        if self._constraint_part and interval > 1:
+            # the step before a sampled one, for the position half of its constraint part
+            steps = steps - 1 if steps > 1 else steps
         include = ["velocities"]
-        if self.pressure or self.stress:
+        if self._virial or self.bodies:
             include.append("positions")
         return {"steps": steps, "periodic": None, "include": include}
 
     def report(self, simulation, state: openmm.State) -> None:
+        step = simulation.currentStep
         velocities = state.getVelocities(asNumpy=True)._value
         if not np.all(np.isfinite(velocities)):
             raise FloatingPointError(
-                f"velocities are not finite at step {simulation.currentStep}: the run blew up; "
+                f"velocities are not finite at step {step}: the run blew up; "
                 "use a smaller dt or lambda closer to 0.5"
             )
-        self.samples["kT"].append(kinetic_temperature(velocities, self._masses, self._dof))
-        if not (self.pressure or self.stress):
+        constraint_virial = None
+        if self._constraint_part:
+            constraint_virial = self._constraint_virial(simulation, state)
+            if constraint_virial is None:
+                return
+        elif step % self.reportInterval:
             return
-        step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None
+        self.steps.append(step)
+        self.samples["kT"].append(kinetic_temperature(velocities, self._masses, self._dof))
+        if self.bodies:
+            box = self.model.box_lengths
+            kinetics = self.model.bodies.kinematics(
+                state.getPositions(asNumpy=True)._value, velocities, box
+            )
+            self.samples["body_kT_translational"].append(float(kinetics.translational_kT().mean()))
+            self.samples["body_kT_rotational"].append(float(kinetics.rotational_kT().mean()))
+        if not self._virial:
+            return
         positions = state.getPositions(asNumpy=True)._value
-        virial = configurational_virial(self.model, positions, step)
+        pair_step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None
+        virial = configurational_virial(self.model, positions, pair_step)
+        if constraint_virial is not None:
+            virial = virial + constraint_virial
         volume = float(np.prod(np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)))
         sigma = stress_tensor(self._masses, velocities, virial, volume)
         if self.pressure:
@@ -140,6 +184,28 @@ class ObservableReporter:
             for name in VOIGT:
                 a, b = ("xyz".index(name[0]), "xyz".index(name[1]))
                 self.samples[f"stress_{name}"].append(float(sigma[a, b]))
+
+    def _constraint_virial(self, simulation, state: openmm.State) -> np.ndarray | None:
+        """The step-averaged constraint virial of this step, or None where this report only
+        keeps the configuration for the next one."""
+        integrator = simulation.integrator
+        if not getattr(integrator, "records_constraint_forces", False):
+            raise ValueError(
+                "the stress of a System with constraints (rigid bodies) needs the constraint "
+                "forces: create the simulation with record_constraint_forces=True"
+            )
+        step = simulation.currentStep
+        positions = state.getPositions(asNumpy=True)._value
+        accelerations = np.array(integrator.getPerDofVariableByName("a"))
+        hand_over = hand_over_virial(self.model, positions, self._masses[:, None] * accelerations)
+        start, self._start = self._start, (step, positions, hand_over)
+        if step % self.reportInterval or start is None or start[0] != step - 1:
+            return None
+        position_half, velocity_half = integrator.constraint_forces(self._masses)
+        w_start, w_end = step_constraint_virials(
+            self.model, start[1], positions, start[2], hand_over, position_half, velocity_half
+        )
+        return 0.5 * (w_start + w_end)
 
     def summary(self) -> dict[str, Estimate]:
         return {name: estimate(values) for name, values in self.samples.items()}

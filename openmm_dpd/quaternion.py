@@ -26,10 +26,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .forces import PAIR_FORCE_GROUP
+from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
 from .model import particle_masses
 
-__all__ = ["QuaternionBodies", "quaternion_multiply", "rotation_matrices"]
+__all__ = [
+    "QuaternionBodies",
+    "QuaternionRoute",
+    "Replay",
+    "quaternion_multiply",
+    "replay",
+    "rotation_matrices",
+]
 
 
 def quaternion_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -192,6 +199,31 @@ class QuaternionRoute:
             {f.getForceGroup() for f in model.system.getForces()} - {PAIR_FORCE_GROUP}
         )
 
+    def evaluate(
+        self, positions: np.ndarray, predictor: np.ndarray, step: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Forces of step ``step`` at ``positions`` with predictor velocities ``predictor``
+        (the pair force first, its own group, as in the integrator): the positions with the
+        sites placed, and the accelerations a = F/m (0 for sites)."""
+        context = self.context
+        context.setParameter(STEP_PARAMETER, step)
+        context.setParameter(DT_PARAMETER, self.dt)
+        context.setPositions(positions)
+        context.setVelocities(predictor)
+        forces = context.getState(getForces=True, groups={PAIR_FORCE_GROUP}).getForces(asNumpy=True)
+        total = forces._value.copy()
+        if self._others:
+            total += (
+                context.getState(getForces=True, groups=set(self._others))
+                .getForces(asNumpy=True)
+                ._value
+            )
+        placed = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+        massive = self.masses > 0
+        accelerations = np.zeros_like(total)
+        accelerations[massive] = total[massive] / self.masses[massive, None]
+        return placed, accelerations
+
     def start(self, positions, velocities, accelerations, step: int) -> None:
         """Take a state (and the per-particle accelerations a(t) of the RATTLE integrator)."""
         box = self.model.box_lengths
@@ -241,22 +273,9 @@ class QuaternionRoute:
             self.positions[f] = new
             predictor[f] = (new - old) / dt + (lam - 0.5) * dt * a[f]
         self.step_index += 1
-        context = self.context
-        context.setParameter("dpd_step", self.step_index)
-        context.setPositions(self.positions)
-        context.setVelocities(predictor)
-        forces = context.getState(getForces=True, groups={PAIR_FORCE_GROUP}).getForces(asNumpy=True)
-        total = forces._value.copy()
-        if self._others:
-            total += (
-                context.getState(getForces=True, groups=set(self._others))
-                .getForces(asNumpy=True)
-                ._value
-            )
-        self.positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
-        massive = self.masses > 0
-        self.accelerations = np.zeros_like(total)
-        self.accelerations[massive] = total[massive] / self.masses[massive, None]
+        self.positions, self.accelerations = self.evaluate(
+            self.positions, predictor, self.step_index
+        )
         force, torque = self._body_loads()
         self.bodies.kick(dt, force, torque)
         self.velocities[free] = v_half + 0.5 * dt * self.accelerations[free]
@@ -266,3 +285,93 @@ class QuaternionRoute:
         for b, f in enumerate(self._frames):
             d = self.positions[f] - self.bodies.position[b]
             self.velocities[f] = self.bodies.velocity[b] + np.cross(omega_lab[b], d)
+
+
+@dataclass
+class Replay:
+    """A stored RATTLE run replayed: per replayed step its number, the step-averaged and the
+    end-of-step stress (3, 3) with the constraint part inferred from the trajectory, and the
+    one-step bead-position gap of a quaternion step from the stored state before it (relative
+    to the largest body's size); ``acceleration_error`` is the largest |a regenerated − a
+    stored| relative to max |a|."""
+
+    steps: np.ndarray
+    stress: np.ndarray
+    stress_end: np.ndarray
+    position_gap: np.ndarray
+    acceleration_error: float
+
+
+def replay(model, record, platform: str = "Reference") -> Replay:
+    """Replay a stored RATTLE run (a :class:`~openmm_dpd.reporters.StateRecord`) through the
+    quaternion route and the velocity-Verlet inversion of reference §3.
+
+    ``model`` is a fresh build of the scene that made the record (same seed: the noise of
+    every stored step is regenerated from the counter-based stream, not stored).  For each
+    stored step n it re-evaluates the forces at x(n) with the run's own predictor
+    ṽ(n) = (x(n) − x(n−1))/Δt + (λ − ½)Δt a(n−1), infers the constraint forces of both halves
+    from x, v and a at n − 1 and n, and forms the stress as the reporter does; it also takes
+    one quaternion step from the stored state n − 1 and measures its gap to x(n).  The first
+    two stored steps only seed the replay (the hand-over at n − 1 needs that step's forces).
+    """
+    from .model import create_simulation
+    from .stress import (
+        configurational_virial,
+        hand_over_virial,
+        infer_constraint_forces,
+        kinetic_tensor,
+        step_constraint_virials,
+    )
+
+    steps = np.asarray(record.steps)
+    if len(steps) < 3 or np.any(np.diff(steps) != 1):
+        raise ValueError("a replay needs at least 3 consecutive stored steps (record every step)")
+    dt, lam = record.dt, record.lambda_
+    simulation = create_simulation(model, dt=dt, lambda_=lam, platform=platform)
+    if model.pair is not None:
+        model.pair.compute_virial = True
+    route = QuaternionRoute(model, simulation.context, dt, lam)
+    masses, volume = route.masses, model.volume
+    x, v, stored = record.positions, record.velocities, record.accelerations
+    sites, body = model.bodies.site_particles, model.bodies.site_body
+    size = max(
+        2.0
+        * float(
+            np.max(np.linalg.norm(x[0][sites[body == b]] - x[0][sites[body == b]].mean(0), axis=1))
+        )
+        for b in range(len(model.bodies))
+    )
+    a = [stored[0]]
+    hand_over = [None]
+    out = {"steps": [], "stress": [], "stress_end": [], "gap": []}
+    error = 0.0
+    for n in range(1, len(steps)):
+        route.start(x[n - 1], v[n - 1], a[n - 1], int(steps[n - 1]))
+        route.step()
+        gap = float(np.abs(route.positions - x[n])[sites].max()) / size
+        predictor = (x[n] - x[n - 1]) / dt + (lam - 0.5) * dt * a[n - 1]
+        _, a_n = route.evaluate(x[n], predictor, int(steps[n]))
+        scale = float(np.abs(stored[n]).max())
+        error = max(error, float(np.abs(a_n - stored[n]).max()) / scale)
+        a.append(a_n)
+        hand_over.append(hand_over_virial(model, x[n], masses[:, None] * a_n))
+        if n < 2:
+            continue
+        position_half, velocity_half = infer_constraint_forces(
+            masses, x[n - 1], v[n - 1], x[n], v[n], a[n - 1], a_n, dt
+        )
+        w_start, w_end = step_constraint_virials(
+            model, x[n - 1], x[n], hand_over[n - 1], hand_over[n], position_half, velocity_half
+        )
+        outer = kinetic_tensor(masses, v[n]) + configurational_virial(model, x[n], int(steps[n]))
+        out["steps"].append(int(steps[n]))
+        out["stress"].append(-(outer + 0.5 * (w_start + w_end)) / volume)
+        out["stress_end"].append(-(outer + w_end) / volume)
+        out["gap"].append(gap)
+    return Replay(
+        steps=np.array(out["steps"]),
+        stress=np.array(out["stress"]),
+        stress_end=np.array(out["stress_end"]),
+        position_gap=np.array(out["gap"]),
+        acceleration_error=error,
+    )

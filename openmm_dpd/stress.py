@@ -3,10 +3,14 @@
     σ_αβ = −(1/V) [ Σ_i m_i v_iα v_iβ + Σ_{i<j} r_ij,α F_ij,β (pairs: C + D + R)
                     + Σ_bonds r_ij,α F_ij,β ]
 
+                    + W_c ]
+
 with r_ij the minimum-image pair vector and F_ij the force on i due to j.  Sign convention:
-tension positive, so the pressure is p = −tr σ / 3.  The constraint part of suspensions
-(reference §3–4) is not here yet: a pressure or stress of a System with constraints is refused
-rather than silently missing it.
+tension positive, so the pressure is p = −tr σ / 3.  W_c is the rigid bodies' constraint part
+(reference §3–4), the mean of the step's two halves (:func:`step_constraint_virials`): the
+RATTLE route takes its constraint forces from the integrator's recorded corrections, the
+quaternion route and the replay infer them from the trajectory
+(:func:`infer_constraint_forces`).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ __all__ = [
     "hand_over_virial",
     "infer_constraint_forces",
     "kinetic_tensor",
-    "refuse_constraints",
+    "step_constraint_virials",
     "stress_tensor",
 ]
 
@@ -152,26 +156,35 @@ def body_constraint_virial(
     )
 
 
-def refuse_constraints(model: DPDModel) -> None:
-    """Raise for a System with constraints: its stress would lack the constraint part, which
-    is not yet recorded step by step."""
-    if model.system.getNumConstraints():
-        raise ValueError(
-            "the stress of a System with constraints (rigid bodies) needs the constraint part, "
-            "which is not recorded step by step yet; leave out stress and pressure for such "
-            "scenes"
-        )
+def step_constraint_virials(
+    model: DPDModel,
+    x_start: np.ndarray,
+    x_end: np.ndarray,
+    hand_over_start: np.ndarray,
+    hand_over_end: np.ndarray,
+    position_half: np.ndarray,
+    velocity_half: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The bodies' constraint virial of one step's two halves, (W_c(start), W_c(end)).
+
+    The position-half constraint forces act at the start of the step (configuration
+    ``x_start``), the velocity-half ones at its end; each half adds its configuration's
+    hand-over term (:func:`hand_over_virial`).  Their mean is the step-averaged constraint
+    virial of Martys & Mountain; the end half alone is only first-order accurate.
+    """
+    start = hand_over_start + constraint_lever_virial(model, x_start, position_half)
+    end = hand_over_end + constraint_lever_virial(model, x_end, velocity_half)
+    return start, end
 
 
 def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | None) -> np.ndarray:
-    """Pair (C + D + R) plus bond virial of the current state.
+    """Pair (C + D + R) plus bond virial of the current state (no constraint part).
 
-    With a pair force, the pair part is the one its kernel stored during the step's own force
+    With a thermostat, the pair part is the one its kernel stored during the step's own force
     evaluation (``step`` must be that step); without one, a conservative-only kernel pass.
     """
-    refuse_constraints(model)
     pair = model.pair
-    if pair is None:
+    if pair is None or not pair.thermostat:
         pairs = _conservative_pass(model, positions)[1]
     else:
         if pair.last_virial is None or pair.last_step != step:

@@ -72,13 +72,6 @@ def test_pressure_is_minus_the_trace_of_the_stress_over_three():
     assert 15 < np.mean(s["pressure"]) < 35
 
 
-def test_stress_of_a_constrained_system_is_refused_not_wrong():
-    model = suspension(sphere(1.0, "W"), 1, box=6.0, seed=1)
-    with pytest.raises(ValueError, match="constraint part"):
-        ObservableReporter(model, pressure=True)
-    ObservableReporter(model)  # temperature alone is fine
-
-
 def test_bond_virial_of_a_stretched_harmonic_bond():
     params = DPDParameters()
     params.add_type("A")
