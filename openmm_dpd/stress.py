@@ -1,9 +1,7 @@
 """The stress tensor and its parts (reduced units; OpenMM's kJ/mol/nm³).
 
     σ_αβ = −(1/V) [ Σ_i m_i v_iα v_iβ + Σ_{i<j} r_ij,α F_ij,β (pairs: C + D + R)
-                    + Σ_bonds r_ij,α F_ij,β ]
-
-                    + W_c ]
+                    + Σ_bonds r_ij,α F_ij,β + W_c,αβ ]
 
 with r_ij the minimum-image pair vector and F_ij the force on i due to j.  Sign convention:
 tension positive, so the pressure is p = −tr σ / 3.  W_c is the rigid bodies' constraint part
