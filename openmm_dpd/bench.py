@@ -1,4 +1,5 @@
-"""Benchmarks, run side by side in one process: ``python -m openmm_dpd.bench step``.
+"""Benchmarks, run side by side in one process: ``python -m openmm_dpd.bench step`` and
+``python -m openmm_dpd.bench effects``.
 
 ``step`` times, on the standard fluid at each size, (a) this package's full DPD step,
 (b) OpenMM's ``VerletIntegrator`` with the same conservative force only, and (c) OpenMM's
@@ -6,6 +7,10 @@ built-in ``DPDIntegrator`` with the same conservative force and γ, and prints m
 particle-steps per second and the ratios a/b and c/a.  Every engine runs with OpenMM's
 default (non-deterministic) CPU force summation; ``create_simulation``'s deterministic default
 costs about 4 % more.
+
+``effects`` runs one scene after another through ``openmm-dpd run``'s own runner, adding one
+effect at a time to the standard fluid (box 10, N = 3000, Δt = 0.02), and prints what each
+costs per step: a scene pays only for the effects it calls for.
 """
 
 from __future__ import annotations
@@ -179,6 +184,84 @@ def _step_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _effect_scenes(box: float):
+    """(label, scene) pairs: the standard fluid with one effect added at a time."""
+    import dataclasses
+
+    from .scene import BodySpec, OutputSpec, PairSpec, PolymerSpec, TypeSpec, standard_fluid_scene
+
+    base = standard_fluid_scene()
+    base = dataclasses.replace(
+        base,
+        box=[box],
+        integrator=dataclasses.replace(base.integrator, dt=0.02, equilibration=20),
+        output=OutputSpec(observables=["kT"], interval=10, csv="", summary=""),
+    )
+
+    def output(**changes):
+        return dataclasses.replace(base.output, **changes)
+
+    n_chains = round(0.2 * 3.0 * box**3 / 10)
+    polymers = dataclasses.replace(
+        base,
+        types={"W": TypeSpec(count=round(0.8 * 3.0 * box**3)), "P": TypeSpec()},
+        pairs={"default": PairSpec(a=25.0, gamma=GAMMA)},
+        polymers=[PolymerSpec(sequence=["P"] * 10, count=n_chains)],
+    )
+    bodies = dataclasses.replace(
+        base,
+        types={"W": TypeSpec(density=3.0), "C": TypeSpec()},
+        pairs={"default": PairSpec(a=25.0, gamma=GAMMA)},
+        bodies=[BodySpec(shape="sphere", type="C", radius=1.5, count=round(8 * (box / 10) ** 3))],
+    )
+    return [
+        ("conservative only (gamma = 0)", dataclasses.replace(
+            base, pairs={"W-W": PairSpec(a=25.0, gamma=0.0)})),
+        ("+ thermostat (gamma = 4.5)", base),
+        ("+ pressure every step", dataclasses.replace(
+            base, output=output(observables=["kT", "pressure"], interval=1))),
+        ("+ trajectory every 10 steps (.h5)", dataclasses.replace(
+            base, output=output(trajectory="bench.h5", trajectory_interval=10))),
+        ("+ bonds (20 % of beads in chains of 10)", polymers),
+        ("+ rigid bodies (spheres R = 1.5, ~10 %)", bodies),
+        ("+ bodies' stress every 10 steps", dataclasses.replace(
+            bodies, output=output(observables=["kT", "stress"], interval=10))),
+        ("+ bodies' stress every step", dataclasses.replace(
+            bodies, output=output(observables=["kT", "stress"], interval=1))),
+    ]  # fmt: skip
+
+
+def _effects_command(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from .runner import run_scene
+
+    print(f"each effect's cost per step, standard fluid box {args.box}; {_machine()}")
+    rows = []
+    with tempfile.TemporaryDirectory() as directory:
+        for label, scene in _effect_scenes(args.box):
+            result = run_scene(scene, steps=args.steps, output_dir=directory, progress=False)
+            rows.append(
+                {
+                    "effect": label,
+                    "n_particles": result.summary["n_particles"],
+                    "ms_per_step": result.summary["ms_per_step"],
+                }
+            )
+    base = rows[1]["ms_per_step"]
+    print(f"{'scene':<44}{'N':>7}{'ms/step':>10}{'x thermostatted fluid':>23}")
+    for row in rows:
+        row["ratio_to_thermostatted_fluid"] = row["ms_per_step"] / base
+        print(
+            f"{row['effect']:<44}{row['n_particles']:>7}{row['ms_per_step']:>10.2f}"
+            f"{row['ratio_to_thermostatted_fluid']:>23.2f}"
+        )
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({"machine": _machine(), "rows": rows}, handle, indent=2)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m openmm_dpd.bench")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -196,6 +279,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     step.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     step.set_defaults(run=_step_command)
+    effects = commands.add_parser("effects", help="what each effect of a scene costs per step")
+    effects.add_argument("--box", type=float, default=10.0, help="box edge (10: N = 3000)")
+    effects.add_argument("--steps", type=int, default=300, help="timed steps per scene (300)")
+    effects.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    effects.set_defaults(run=_effects_command)
     args = parser.parse_args(argv)
     return args.run(args)
 

@@ -1,5 +1,6 @@
-"""The ``openmm-dpd`` command line: ``openmm-dpd fluid`` runs Groot & Warren's standard fluid
-and reports ⟨kT⟩ and the pressure with standard errors (``--json FILE`` writes them too)."""
+"""The ``openmm-dpd`` command line: ``run`` runs a scene file (or the built-in standard fluid)
+and writes its outputs, ``fluid`` runs Groot & Warren's standard fluid and reports ⟨kT⟩ and the
+pressure with standard errors, ``crosscheck`` compares the RATTLE and quaternion routes."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import openmm
 
@@ -101,6 +103,76 @@ def _run_fluid(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run(commands) -> None:
+    p = commands.add_parser(
+        "run",
+        help="run a scene file and write its outputs",
+        description="Build the scene (only the effects it asks for), equilibrate, run, and "
+        "write what its [output] table names: the trajectory through mdtraj (.h5 or .dcd), a "
+        "CSV of the observables, g(r), a PNG and a JSON summary with mean, stderr and units "
+        "of every observable.  Without SCENE it runs the built-in standard fluid into "
+        "./standard-fluid.  Ctrl-C stops cleanly, keeping what was written (exit status 130).",
+    )
+    p.add_argument("scene", nargs="?", help="scene file (.toml); see docs/scene-format.md")
+    p.add_argument("--steps", type=_integer_at_least(0), help="production steps (scene's own)")
+    p.add_argument(
+        "--equilibrate", type=_integer_at_least(0), help="equilibration steps (scene's own)"
+    )
+    p.add_argument("--output-dir", metavar="DIR", help="put every output file in DIR")
+    p.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
+    p.add_argument("--platform", choices=("CPU", "Reference"), help="override the platform")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_scene)
+
+
+def _run_scene(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .runner import run_scene
+    from .scene import load_scene, standard_fluid_scene
+
+    scene = load_scene(args.scene) if args.scene else standard_fluid_scene()
+    if args.equilibrate is not None or args.platform:
+        integrator = dataclasses.replace(
+            scene.integrator,
+            equilibration=scene.integrator.equilibration
+            if args.equilibrate is None
+            else args.equilibrate,
+            platform=args.platform or scene.integrator.platform,
+        )
+        scene = dataclasses.replace(scene, integrator=integrator)
+    _check_writable(args.summary)
+    print(f"{scene.name}: {args.scene or 'built-in'}", flush=True)
+    result = run_scene(
+        scene,
+        steps=args.steps,
+        output_dir=args.output_dir,
+        summary=args.summary,
+        progress=not args.no_progress,
+    )
+    summary = result.summary
+    print(
+        f"N = {summary['n_particles']}, {summary['steps']} steps of dt = {summary['dt']}, "
+        f"method {summary['method']}"
+    )
+    for name, entry in summary["observables"].items():
+        if entry["stderr"] is not None:
+            print(f"  {name:<24} {entry['mean']:.6g} +- {entry['stderr']:.2g}  {entry['units']}")
+    if summary["ms_per_step"] is not None:
+        print(
+            f"{summary['ms_per_step']:.2f} ms/step, "
+            f"{summary['wall_seconds_per_time_unit']:.3g} s per unit of simulated time"
+        )
+    for key, path in result.files.items():
+        print(f"  {key}: {path}")
+    for warning in summary["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
+    if result.interrupted:
+        print("interrupted: the files above hold what was written", file=sys.stderr)
+        return 130
+    return 0
+
+
 def _add_crosscheck(commands) -> None:
     p = commands.add_parser(
         "crosscheck",
@@ -111,7 +183,7 @@ def _add_crosscheck(commands) -> None:
         "asymmetry and the fitted orders in dt; the same for a gentle case.  Without SCENE it "
         "uses a built-in suspension (one sphere of R = 1.2 in the standard fluid).",
     )
-    p.add_argument("scene", nargs="?", help="scene file (scene files arrive with the Scene)")
+    p.add_argument("scene", nargs="?", help="scene file with rigid bodies (built-in if none)")
     p.add_argument("--dts", default="0.02,0.01,0.005", help="time steps (0.02,0.01,0.005)")
     p.add_argument("--time", type=float, default=1.0, help="the fixed time T (1.0)")
     p.add_argument("--lambda", dest="lambda_", type=float, default=0.65, help="lambda (0.65)")
@@ -123,11 +195,14 @@ def _add_crosscheck(commands) -> None:
 def _run_crosscheck(args: argparse.Namespace) -> int:
     from .crosscheck import crosscheck
 
+    factory = None
     if args.scene:
-        raise ValueError(
-            f"scene files are not readable yet ({args.scene!r}); run without SCENE for the "
-            "built-in suspension"
-        )
+        from .scene import build, load_scene
+
+        scene = load_scene(args.scene)
+        if not any(body.count for body in scene.bodies):
+            raise ValueError(f"{args.scene}: the cross-check needs rigid bodies in the scene")
+        factory = lambda: build(scene).model  # noqa: E731
     try:
         dts = [float(x) for x in args.dts.split(",") if x.strip()]
     except ValueError:
@@ -135,7 +210,9 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
     if len(dts) < 2 or min(dts) <= 0:
         raise ValueError(f"--dts {args.dts!r}: give at least two positive time steps")
     _check_writable(args.json)
-    result = crosscheck(dts=dts, time=0.2 if args.quick else args.time, lambda_=args.lambda_)
+    result = crosscheck(
+        factory, dts=dts, time=0.2 if args.quick else args.time, lambda_=args.lambda_
+    )
     for name, table in (("built-in suspension", result), ("gentle", result["gentle"])):
         print(f"{name}: T = {result['time']}, lambda = {result['lambda']}")
         print(
@@ -162,6 +239,7 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
 def _check_writable(path: str | None) -> None:
     """Fail before a run, not after it, when its JSON cannot be written."""
     if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         with open(path, "a"):
             pass
 
@@ -176,6 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="openmm-dpd", description="Dissipative particle dynamics with OpenMM."
     )
     commands = parser.add_subparsers(dest="command", required=True)
+    _add_run(commands)
     _add_fluid(commands)
     _add_crosscheck(commands)
     args = parser.parse_args(argv)

@@ -28,7 +28,12 @@ from .rigid import (
 )
 from .units import kelvin, to_reduced
 
+BODY_RESIDUE = "BDY"
+POLYMER_RESIDUE = "PLY"
+
 __all__ = [
+    "BODY_RESIDUE",
+    "POLYMER_RESIDUE",
     "DPDModel",
     "build_system",
     "create_simulation",
@@ -96,16 +101,30 @@ def _topology(
     bonds: Sequence[tuple[int, int]],
     bodies: RigidBodies | None,
     box_lengths: np.ndarray,
+    polymers: Sequence[Sequence[int]] = (),
 ) -> app.Topology:
-    """Free beads in chain "beads" (one residue each); each body a chain of its own."""
+    """Chains in particle order: each polymer a chain "polymer<k>" of one residue "PLY", runs
+    of other free beads a chain "beads" (one residue per bead, named by type), each body a
+    chain "body<k>" of one residue "BDY" (three letters, so PDB files keep them too)."""
     topology = app.Topology()
-    chain = topology.addChain("beads")
-    atoms = []
-    for name in bead_types[:n_free]:
-        atoms.append(topology.addAtom(name, None, topology.addResidue(name, chain)))
+    polymer_of = {i: k for k, members in enumerate(polymers) for i in members}
+    residues: dict[int, app.Residue] = {}
+    chain, atoms = None, []
+    for i, name in enumerate(bead_types[:n_free]):
+        k = polymer_of.get(i)
+        if k is None:
+            if chain is None or chain.id != "beads":
+                chain = topology.addChain("beads")
+            residue = topology.addResidue(name, chain)
+        else:
+            if k not in residues:
+                chain = topology.addChain(f"polymer{k}")
+                residues[k] = topology.addResidue(POLYMER_RESIDUE, chain)
+            residue = residues[k]
+        atoms.append(topology.addAtom(name, None, residue))
     if bodies is not None:
         for k, frame in enumerate(bodies.frames):
-            residue = topology.addResidue(bodies.templates[k], topology.addChain(f"body{k}"))
+            residue = topology.addResidue(BODY_RESIDUE, topology.addChain(f"body{k}"))
             for _ in frame.particles:
                 atoms.append(topology.addAtom(FRAME_ATOM_NAME, None, residue))
             for site in bodies.site_particles[bodies.site_body == k]:
@@ -131,6 +150,7 @@ def build_system(
     bond_r_max: float | None = None,
     exclude_bonded: bool = False,
     bodies: Sequence[PlacedBody] = (),
+    polymers: Sequence[Sequence[int]] = (),
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
@@ -138,6 +158,8 @@ def build_system(
     by default, k = 4, r0 = 0 as in Groot & Warren's bead-spring chains, which keep the
     repulsion between bonded beads unless ``exclude_bonded``); ``exclusions`` lists further
     bead pairs without repulsion.  ``bodies`` are rigid bodies, appended after the free beads.
+    ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
+    must be a contiguous run of indices.
     """
     bead_types = list(bead_types)
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
@@ -151,6 +173,12 @@ def build_system(
     for i, j in bonds:
         if not (0 <= i < n_free and 0 <= j < n_free) or i == j:
             raise ValueError(f"bond ({i}, {j}) must join two different free beads 0..{n_free - 1}")
+    for k, members in enumerate(polymers):
+        members = list(members)
+        if not members or members != list(range(members[0], members[0] + len(members))):
+            raise ValueError(f"polymer {k} must be a contiguous run of free-bead indices")
+        if not (0 <= members[0] and members[-1] < n_free):
+            raise ValueError(f"polymer {k} must hold free beads 0..{n_free - 1}")
     system = openmm.System()
     for name in bead_types:
         system.addParticle(params.mass(name))
@@ -187,7 +215,7 @@ def build_system(
         system.addForce(pair.force)
     return DPDModel(
         system=system,
-        topology=_topology(bead_types, n_free, bonds, rigid, box),
+        topology=_topology(bead_types, n_free, bonds, rigid, box, polymers),
         params=params,
         bead_types=bead_types,
         box_lengths=box,

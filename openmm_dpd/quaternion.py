@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import openmm
 
 from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
 from .model import particle_masses
@@ -32,6 +33,7 @@ from .model import particle_masses
 __all__ = [
     "QuaternionBodies",
     "QuaternionRoute",
+    "QuaternionSimulation",
     "Replay",
     "quaternion_multiply",
     "replay",
@@ -375,3 +377,88 @@ def replay(model, record, platform: str = "Reference") -> Replay:
         position_gap=np.array(out["gap"]),
         acceleration_error=error,
     )
+
+
+class _QuaternionIntegratorView:
+    """What reporters ask of an integrator, answered for the quaternion route: a, Δt, λ, and
+    the last step's constraint forces inferred from its trajectory (reference §3)."""
+
+    records_constraint_forces = True
+
+    def __init__(self, driver: QuaternionSimulation) -> None:
+        self._driver = driver
+
+    def getPerDofVariableByName(self, name: str):
+        if name != "a":
+            raise KeyError(f"the quaternion route keeps no per-DOF variable {name!r}")
+        return self._driver.route.accelerations
+
+    def getStepSize(self):
+        return self._driver.route.dt * openmm.unit.picosecond
+
+    def getGlobalVariableByName(self, name: str) -> float:
+        if name != "lambda_":
+            raise KeyError(f"the quaternion route keeps no global variable {name!r}")
+        return self._driver.route.lambda_
+
+    def constraint_forces(self, masses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from .stress import infer_constraint_forces
+
+        driver = self._driver
+        if driver._previous is None:
+            raise RuntimeError("no step taken yet: constraint forces belong to a step")
+        x0, v0, a0 = driver._previous
+        route = driver.route
+        return infer_constraint_forces(
+            masses, x0, v0, route.positions, route.velocities, a0, route.accelerations, route.dt
+        )
+
+
+class QuaternionSimulation:
+    """The quaternion route as a run driver with the parts of ``openmm.app.Simulation`` that
+    reporters use (``step``, ``reporters``, ``currentStep``, ``context``, ``topology``,
+    ``system``, ``integrator``), so a scene with ``method = "quaternion"`` runs through the same
+    outputs as a RATTLE one.  Every step is driven from Python (one force evaluation per step,
+    as in the RATTLE route, plus the NumPy body update)."""
+
+    def __init__(self, model, dt: float, lambda_: float, platform: str = "CPU") -> None:
+        from .model import create_simulation
+
+        simulation = create_simulation(model, dt=dt, lambda_=lambda_, platform=platform)
+        self._simulation = simulation  # owns the Context
+        self.context = simulation.context
+        self.topology = model.topology
+        self.system = model.system
+        self.route = QuaternionRoute(model, self.context, dt, lambda_)
+        state = self.context.getState(getPositions=True, getVelocities=True)
+        x = state.getPositions(asNumpy=True)._value
+        v = state.getVelocities(asNumpy=True)._value
+        # a(0) as the RATTLE integrator's first step takes it: step 0, on-step velocities
+        x, a = self.route.evaluate(x, v, 0)
+        self.route.start(x, v, a, 0)
+        self.currentStep = 0
+        self.reporters: list = []
+        self.integrator = _QuaternionIntegratorView(self)
+        self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def step(self, steps: int) -> None:
+        due = {id(r): self.currentStep + self._next(r) for r in self.reporters}
+        for _ in range(int(steps)):
+            route = self.route
+            self._previous = (route.positions.copy(), route.velocities.copy(), route.accelerations)
+            route.step()
+            self.currentStep += 1
+            ready = [r for r in self.reporters if due.get(id(r)) == self.currentStep]
+            if not ready:
+                continue
+            self.context.setVelocities(route.velocities)
+            self.context.setTime(self.currentStep * route.dt)
+            state = self.context.getState(getPositions=True, getVelocities=True)
+            for reporter in ready:
+                reporter.report(self, state)
+                due[id(reporter)] = self.currentStep + self._next(reporter)
+
+    def _next(self, reporter) -> int:
+        description = reporter.describeNextReport(self)
+        steps = description["steps"] if isinstance(description, dict) else description[0]
+        return int(steps)

@@ -9,7 +9,15 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
-__all__ = ["StateRecord", "StateRecorder", "load_state_record"]
+__all__ = [
+    "CSVWriter",
+    "RDFCollector",
+    "StateRecord",
+    "StateRecorder",
+    "load_state_record",
+    "trajectory_reporter",
+    "write_topology",
+]
 
 
 @dataclass
@@ -88,3 +96,189 @@ class StateRecorder:
             dt=float(self._integrator.getStepSize()._value),
             lambda_=float(self._integrator.getGlobalVariableByName("lambda_")),
         )
+
+
+def trajectory_reporter(path: str | os.PathLike, interval: int):
+    """mdtraj's reporter for ``path`` (.h5: HDF5 with topology, time and box; .dcd), writing
+    unwrapped positions every ``interval`` steps and nothing that needs an energy evaluation."""
+    from mdtraj.reporters import DCDReporter, HDF5Reporter
+
+    path = str(path)
+    if os.path.exists(path):
+        os.remove(path)  # mdtraj would refuse to overwrite an HDF5 file
+    if path.endswith(".h5"):
+        return HDF5Reporter(
+            path,
+            interval,
+            potentialEnergy=False,
+            kineticEnergy=False,
+            temperature=False,
+            enforcePeriodicBox=False,
+        )
+    if path.endswith(".dcd"):
+        return DCDReporter(path, interval)
+    raise ValueError(f"trajectory {path!r}: use a .h5 or .dcd file")
+
+
+def write_topology(path: str | os.PathLike, model, simulation) -> None:
+    """A PDB of the current configuration with the model's topology (chains: beads, each
+    polymer, each body), to go with a DCD file: ``mdtraj.load(dcd, top=path)``."""
+    from openmm import app
+
+    positions = simulation.context.getState(getPositions=True).getPositions()
+    with open(path, "w") as handle:
+        app.PDBFile.writeFile(model.topology, positions, handle)
+
+
+class CSVWriter:
+    """The observables of an :class:`~openmm_dpd.observables.ObservableReporter` as CSV rows
+    (step, time, one column per observable), appended as the run goes."""
+
+    def __init__(self, path: str | os.PathLike, recorder, dt: float) -> None:
+        import csv
+
+        self.path = str(path)
+        self._handle = open(self.path, "w", newline="")
+        self._writer = csv.writer(self._handle)
+        self._columns = list(recorder.samples)
+        self._writer.writerow(["step", "time", *self._columns])
+        self._handle.flush()
+        self._dt = float(dt)
+        self._written = 0
+
+    def flush_new(self, recorder) -> None:
+        """Write the rows sampled since the last call."""
+        for k in range(self._written, len(recorder.steps)):
+            step = recorder.steps[k]
+            values = [recorder.samples[c][k] for c in self._columns]
+            self._writer.writerow([step, f"{step * self._dt:.10g}", *[f"{v:.10g}" for v in values]])
+        self._written = len(recorder.steps)
+        self._handle.flush()
+
+    def close(self, recorder) -> None:
+        self.flush_new(recorder)
+        self._handle.close()
+
+
+class RDFCollector:
+    """An OpenMM reporter that keeps the beads' positions every ``interval`` steps and turns
+    them into g(r) with mdtraj's ``compute_rdf``: all beads together, and each pair of bead
+    types when there are at most three.  Pairs inside one rigid body are left out (they are
+    its lattice, not the liquid's structure).  At most 2000 beads of each selection take part
+    (a seeded random subset), which keeps the pair count, not the statistics, bounded."""
+
+    MAX_ATOMS = 2000
+
+    def __init__(self, model, interval: int, r_max: float, bins: int) -> None:
+        import mdtraj
+
+        from .rigid import FRAME_TYPE
+
+        self.interval = int(interval)
+        self.r_max = float(r_max)
+        self.bins = int(bins)
+        self._beads = np.array([i for i, t in enumerate(model.bead_types) if t != FRAME_TYPE])
+        self._types = [model.bead_types[i] for i in self._beads]
+        body_of = np.full(model.n_particles, -1)
+        if model.bodies is not None:
+            body_of[model.bodies.site_particles] = model.bodies.site_body
+        self._body_of = body_of[self._beads]
+        self._topology = mdtraj.Topology.from_openmm(model.topology).subset(self._beads)
+        self._box = np.diag(model.box_lengths)
+        self._seed = model.seed
+        self._frames: list[np.ndarray] = []
+        self._curves: tuple[int, dict] | None = None
+
+    @property
+    def frames(self) -> int:
+        return len(self._frames)
+
+    def describeNextReport(self, simulation) -> dict:
+        steps = self.interval - simulation.currentStep % self.interval
+        return {"steps": steps, "periodic": False, "include": ["positions"]}
+
+    def report(self, simulation, state) -> None:
+        positions = state.getPositions(asNumpy=True)._value
+        self._frames.append(positions[self._beads].astype(np.float32))
+
+    def _selection(self, rng, type_name: str | None) -> np.ndarray:
+        names = np.array(self._types)
+        chosen = np.arange(len(names)) if type_name is None else np.flatnonzero(names == type_name)
+        if len(chosen) > self.MAX_ATOMS:
+            chosen = np.sort(rng.choice(chosen, self.MAX_ATOMS, replace=False))
+        return chosen
+
+    def compute(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """{"all": (r, g), "A-B": (r, g), ...} of the frames kept so far."""
+        if self._curves is None or self._curves[0] != self.frames:
+            self._curves = (self.frames, self._compute())
+        return self._curves[1]
+
+    def _compute(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        import itertools
+
+        import mdtraj
+
+        rng = np.random.default_rng(self._seed)
+        xyz = np.array(self._frames)
+        box = np.repeat(self._box[None].astype(np.float32), len(xyz), axis=0)
+        trajectory = mdtraj.Trajectory(xyz, self._topology)
+        trajectory.unitcell_vectors = box
+        kinds = sorted(set(self._types))
+        wanted: dict[str, tuple[str | None, str | None]] = {"all": (None, None)}
+        if 1 < len(kinds) <= 3:
+            for first, second in itertools.combinations_with_replacement(kinds, 2):
+                wanted[f"{first}-{second}"] = (first, second)
+        out = {}
+        for key, (first, second) in wanted.items():
+            one = self._selection(rng, first)
+            if second == first:
+                i, j = np.triu_indices(len(one), 1)
+                pairs = np.column_stack([one[i], one[j]])
+            else:
+                two = self._selection(rng, second)
+                pairs = np.stack(np.meshgrid(one, two, indexing="ij"), axis=-1).reshape(-1, 2)
+            # a body's own beads sit on its lattice: their pairs are structure, not g(r)
+            body = self._body_of
+            pairs = pairs[(body[pairs[:, 0]] != body[pairs[:, 1]]) | (body[pairs[:, 0]] < 0)]
+            # compute_rdf holds every distance at once: take the frames in chunks of about
+            # 2e7 distances and weight each chunk's g(r) by its frames (same box throughout)
+            chunk = max(1, int(2e7 // max(1, len(pairs))))
+            total = None
+            for start in range(0, len(trajectory), chunk):
+                part = trajectory[start : start + chunk]
+                r, g = mdtraj.compute_rdf(part, pairs, r_range=(0.0, self.r_max), n_bins=self.bins)
+                total = g * len(part) if total is None else total + g * len(part)
+            out[key] = (r, total / len(trajectory))
+        return out
+
+    def write(self, path: str | os.PathLike) -> dict:
+        """Write ``r`` and every g(r) as CSV columns; return what the summary says of them."""
+        curves = self.compute()
+        r = next(iter(curves.values()))[0]
+        columns = {"r": r, **{f"g_{k}": g for k, (_, g) in curves.items()}}
+        header = ",".join(columns)
+        np.savetxt(
+            path,
+            np.column_stack(list(columns.values())),
+            delimiter=",",
+            header=header,
+            comments="",
+            fmt="%.8g",
+        )
+        return {
+            "file": str(path),
+            "frames": self.frames,
+            "first_peak": {key: _first_peak(r, g) for key, (r, g) in curves.items()},
+            "units": "r in nm (reduced length); g dimensionless",
+        }
+
+
+def _first_peak(r: np.ndarray, g: np.ndarray, within: float = 1.5) -> dict | None:
+    """The largest g(r) within ``within`` (1.5 cutoffs, the first shell of a DPD liquid),
+    or None where g stays at or below 1 there (no peak: e.g. a depleted A-B pair)."""
+    near = r <= within
+    if not near.any() or g[near].max() <= 1.0:
+        return None
+    k = int(np.argmax(np.where(near, g, -np.inf)))
+    return {"r": float(r[k]), "g": float(g[k])}

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
 
 
@@ -17,4 +18,6 @@ def test_readme_has_python_examples():
 def test_readme_block_runs(k, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code = re.sub(r"\.step\(\d+\)", ".step(5)", BLOCKS[k])
+    code = re.sub(r"steps=\d+", "steps=5", code)
+    code = code.replace('"examples/', f'"{ROOT}/examples/')
     exec(compile(code, f"README block {k}", "exec"), {})

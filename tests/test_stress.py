@@ -138,3 +138,83 @@ def test_rattle_constraint_virial_is_symmetric():
     # each constraint force is paired with the lever arm its direction was taken at, and the
     # hand-over to the frame keeps the torque: the tensor is symmetric to round-off
     assert np.abs(w - w.T).max() < 1e-12 * np.abs(w).max()
+
+
+def test_four_massive_beads_and_their_frame_give_the_same_stress():
+    """A body of 4 beads held rigid two ways: the beads themselves massive with 6 constraints
+    (W_c = Σ d ⊗ G over the beads) and the package's
+    inertia frame with the beads as sites (hand-over + lever).  Rigid RATTLE depends only on
+    the mass moments, which the frame reproduces, so with forces that depend on positions
+    alone (γ = 0: the sites' predictor velocity V + ω × d and the beads' own chord velocity
+    differ at O(ω² Δt d)) the two runs and their step-averaged stresses must agree to the
+    constraint tolerance."""
+    from openmm_dpd import ObservableReporter, build_system, particle_masses
+    from openmm_dpd.rigid import PlacedBody, custom_body
+    from openmm_dpd.stress import kinetic_tensor
+
+    params = DPDParameters()
+    params.add_type("W")
+    params.add_type("C")
+    # a_CC = 0: no internal forces, whose virial the massive body's constraint forces would
+    # cancel only as a step average (½ at each end) while the pair virial holds the end alone
+    for pair, a in ((("W", "W"), 25.0), (("W", "C"), 25.0), (("C", "C"), 0.0)):
+        params[pair] = dict(a=a, gamma=0.0)
+    box, dt = 6.0, 0.01
+    rng = np.random.default_rng(4)
+    points = np.array([[0.45, 0.0, -0.1], [-0.3, 0.35, 0.05], [-0.2, -0.4, 0.1], [0.1, 0.1, 0.5]])
+    centre = np.full(3, 3.0)
+    solvent = rng.random((640, 3)) * box
+    solvent = solvent[np.linalg.norm(solvent - centre, axis=1) > 0.8]
+    n = len(solvent)
+    framed = build_system(
+        params, ["W"] * n, box, seed=7, positions=solvent,
+        bodies=[PlacedBody(custom_body(points, "C"), centre)],
+    )  # fmt: skip
+    sim_f = create_simulation(framed, dt=dt, platform="Reference", record_constraint_forces=True)
+    x_f, v_f = state_arrays(sim_f)
+    lengths = np.full(3, box)
+    frame = framed.bodies.frames[0].particles
+    centre_f, velocity, omega, _ = framed.bodies.rigid_motion(x_f, v_f, lengths)
+    v_f[frame] = velocity[0] + np.cross(omega[0], x_f[frame] - centre_f[0])  # rigid from the start
+    sim_f.context.setVelocities(v_f)
+    sites = framed.bodies.site_particles
+    beads = np.concatenate([solvent, x_f[sites]])
+    massive = build_system(params, ["W"] * n + ["C"] * 4, box, seed=7, positions=beads)
+    for a in range(4):
+        for b in range(a + 1, 4):
+            length = float(np.linalg.norm(beads[n + a] - beads[n + b]))
+            massive.system.addConstraint(n + a, n + b, length)
+    sim_m = create_simulation(massive, dt=dt, platform="Reference", record_constraint_forces=True)
+    sim_m.context.setPositions(beads)
+    sim_m.context.setVelocities(
+        np.concatenate([v_f[:n], framed.bodies.site_velocities(x_f, v_f, lengths)])
+    )
+    recorder = ObservableReporter(framed, stress=True)
+    sim_f.reporters.append(recorder)
+    masses = particle_masses(massive.system)
+    body = np.arange(n, n + 4)
+    x0, _ = state_arrays(sim_m)
+    ours = []
+    for _ in range(6):
+        sim_f.step(1)
+        sim_m.step(1)
+        x1, v1 = state_arrays(sim_m)
+        position_half, velocity_half = sim_m.integrator.constraint_forces(masses)
+        lever = np.zeros((3, 3))
+        for x, force in ((x0, position_half), (x1, velocity_half)):
+            d = x[body] - x[body].mean(axis=0)
+            lever += 0.5 * d.T @ force[body]
+        virial = configurational_virial(massive, x1, None) + lever
+        ours.append(-(kinetic_tensor(masses, v1) + virial) / box**3)
+        x0 = x1
+    x_f, _ = state_arrays(sim_f)
+    assert np.abs(x_f[sites] - x1[body]).max() < 1e-10  # the same run (measured 1.7e-12)
+    assert np.abs(x1[body] - beads[n:]).max() > 1e-3  # in which the body moved
+    frames = np.array(
+        [[[recorder.samples[f"stress_{a}{b}" if a <= b else f"stress_{b}{a}"][k]
+           for b in "xyz"] for a in "xyz"] for k in range(len(recorder.steps))]
+    )  # fmt: skip
+    expected = np.array(ours)[-len(frames) :]  # the reporter skips the first step
+    assert len(frames) == 5
+    # measured 2.2e-13 of the stress
+    assert np.abs(frames - expected).max() < 1e-11 * np.abs(expected).max()

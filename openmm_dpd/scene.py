@@ -1,0 +1,644 @@
+"""Scenes: a declarative description of a run (pure, validated data) and :func:`build`, which
+compiles only the effects the scene asks for.
+
+A :class:`Scene` is the same thing in Python and as a TOML file (``docs/scene-format.md``):
+box, kT, seed, bead types with masses and counts or densities, type-pair a, γ, r_c, polymers,
+rigid bodies, the integrator and the outputs.  Reading a file checks every key and type and
+names the key and its line when one is wrong.
+
+What :func:`build` leaves out when the scene does not call for it: the dissipative/random pair
+force when every used γ is 0 (then the integrator has no predictor; rigid bodies keep the pair
+force only to place their sites, and it evaluates nothing), constraint steps without bodies,
+the bond force without polymers, the virial and constraint-force records unless an output
+asks for pressure or stress, and every file that no output names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .model import DPDModel, build_system, outside_bodies
+from .params import DPDParameters
+from .rigid import BodyTemplate, place_bodies, rod, sphere, spheroid
+
+__all__ = [
+    "OBSERVABLES",
+    "BodySpec",
+    "BuiltScene",
+    "IntegratorSpec",
+    "OutputSpec",
+    "PairSpec",
+    "PolymerSpec",
+    "Scene",
+    "SceneError",
+    "TypeSpec",
+    "build",
+    "load_scene",
+    "scene_from_dict",
+    "scene_to_toml",
+    "standard_fluid_scene",
+]
+
+OBSERVABLES = ("kT", "pressure", "stress", "bodies", "rdf")
+SHAPES = ("sphere", "shell", "spheroid", "rod")
+METHODS = ("rattle", "quaternion")
+TRAJECTORY_FORMATS = (".h5", ".dcd")
+_TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,3}$")
+
+
+class SceneError(ValueError):
+    """A scene that cannot be run: the message names the key (and the line of its file)."""
+
+
+@dataclass
+class TypeSpec:
+    """A bead type: its mass, and how many free beads of it (``count``, or ``density`` per
+    unit volume of the box, less those that rigid bodies displace); none: it appears only in
+    polymers or bodies."""
+
+    mass: float = 1.0
+    count: int | None = None
+    density: float | None = None
+
+
+@dataclass
+class PairSpec:
+    """Conservative amplitude a, friction γ and cutoff r_c of one type pair."""
+
+    a: float = 25.0
+    gamma: float = 4.5
+    r_cut: float = 1.0
+
+
+@dataclass
+class PolymerSpec:
+    """``count`` linear bead-spring chains of bead ``sequence``; bonds harmonic (k, r0) or
+    FENE (k, r_max); bonded beads keep their repulsion unless ``exclude_bonded``."""
+
+    sequence: list[str]
+    count: int = 1
+    bond: str = "harmonic"
+    k: float = 4.0
+    r0: float = 0.0
+    r_max: float | None = None
+    exclude_bonded: bool = False
+
+
+@dataclass
+class BodySpec:
+    """``count`` rigid bodies of one shape and bead type.  Sizes: ``radius`` (sphere, shell,
+    rod), ``length`` (rod), ``axial``/``equatorial`` semi-axes (spheroid); beads at
+    ``density``.  ``method`` is the integration route, "rattle" or "quaternion"."""
+
+    shape: str
+    type: str
+    count: int = 1
+    radius: float | None = None
+    length: float | None = None
+    axial: float | None = None
+    equatorial: float | None = None
+    density: float = 3.0
+    method: str = "rattle"
+
+    def template(self) -> BodyTemplate:
+        if self.shape in ("sphere", "shell"):
+            return sphere(
+                _required(self.radius, "radius", self.shape),
+                self.type,
+                self.density,
+                shell=self.shape == "shell",
+                name=self.shape,
+            )
+        if self.shape == "spheroid":
+            return spheroid(
+                _required(self.axial, "axial", "spheroid"),
+                _required(self.equatorial, "equatorial", "spheroid"),
+                self.type,
+                self.density,
+            )
+        return rod(
+            _required(self.length, "length", "rod"),
+            _required(self.radius, "radius", "rod"),
+            self.type,
+            self.density,
+        )
+
+
+def _required(value, key: str, shape: str) -> float:
+    if value is None:
+        raise SceneError(f"bodies: a {shape} needs {key!r}")
+    return float(value)
+
+
+@dataclass
+class IntegratorSpec:
+    """Time step, λ, production and equilibration steps, platform (CPU or Reference)."""
+
+    dt: float = 0.04
+    lambda_: float = 0.65
+    steps: int = 1000
+    equilibration: int = 0
+    platform: str = "CPU"
+    threads: int | None = None
+
+
+@dataclass
+class OutputSpec:
+    """What the run writes (file names relative to ``directory``; empty: not written).
+
+    ``observables`` are sampled every ``interval`` steps into ``csv`` and averaged with
+    standard errors into ``summary``; "rdf" collects g(r) every ``rdf_interval`` steps into
+    ``rdf_file``; ``trajectory`` (.h5 or .dcd, through mdtraj) every ``trajectory_interval``;
+    ``plot`` is a PNG of the run.
+    """
+
+    directory: str = "."
+    observables: list[str] = field(default_factory=lambda: ["kT"])
+    interval: int = 10
+    csv: str = "observables.csv"
+    summary: str = "summary.json"
+    trajectory: str = ""
+    trajectory_interval: int = 100
+    rdf_file: str = "rdf.csv"
+    rdf_interval: int = 100
+    rdf_r_max: float = 3.0
+    rdf_bins: int = 150
+    plot: str = ""
+
+
+@dataclass
+class Scene:
+    """Everything a run needs; see the module docstring and ``docs/scene-format.md``.
+
+    ``pairs`` maps "A-B" (either order) to its :class:`PairSpec`; a ``"default"`` entry
+    serves every pair not named.
+    """
+
+    box: list[float]
+    types: dict[str, TypeSpec]
+    pairs: dict[str, PairSpec]
+    name: str = "scene"
+    kT: float = 1.0
+    seed: int = 1
+    polymers: list[PolymerSpec] = field(default_factory=list)
+    bodies: list[BodySpec] = field(default_factory=list)
+    integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
+    output: OutputSpec = field(default_factory=OutputSpec)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def box_lengths(self) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.box, float), (3,)).copy()
+
+    def method(self) -> str:
+        """The rigid-body route: "quaternion" if any body group asks for it."""
+        methods = {b.method for b in self.bodies}
+        if len(methods) > 1:
+            raise SceneError("bodies: all bodies must use the same method")
+        return methods.pop() if methods else "rattle"
+
+    def params(self) -> DPDParameters:
+        """The type-pair tables of the scene (σ² = 2γkT derived)."""
+        params = DPDParameters(kT=self.kT)
+        for name, spec in self.types.items():
+            params.add_type(name, mass=spec.mass)
+        names = list(self.types)
+        for i, first in enumerate(names):
+            for second in names[i:]:
+                spec = self._pair(first, second)
+                params[first, second] = dict(a=spec.a, gamma=spec.gamma, r_cut=spec.r_cut)
+        return params
+
+    def _pair(self, first: str, second: str) -> PairSpec:
+        for key in (f"{first}-{second}", f"{second}-{first}", "default"):
+            if key in self.pairs:
+                return self.pairs[key]
+        raise SceneError(
+            f"pairs: no parameters for the pair {first}-{second}; add [pairs.{first}-{second}] "
+            "or [pairs.default]"
+        )
+
+    def wants(self, observable: str) -> bool:
+        return observable in self.output.observables
+
+
+def _validate(scene: Scene) -> None:
+    box = np.atleast_1d(np.asarray(scene.box, float))
+    if box.shape not in ((1,), (3,)) or not np.all(np.isfinite(box)) or np.any(box <= 0):
+        raise SceneError(f"box = {scene.box!r}: give one length or three, each > 0")
+    if not (math.isfinite(scene.kT) and scene.kT >= 0):
+        raise SceneError(f"kT = {scene.kT}: must be >= 0")
+    if not scene.types:
+        raise SceneError("types: a scene needs at least one bead type")
+    for name, spec in scene.types.items():
+        if not _TYPE_NAME.match(name):
+            raise SceneError(
+                f"types.{name}: a type name is a letter then up to 3 letters, digits or _ "
+                "(it becomes the atom name in trajectories)"
+            )
+        if not spec.mass > 0:
+            raise SceneError(f"types.{name}.mass = {spec.mass}: must be > 0")
+        if spec.count is not None and spec.density is not None:
+            raise SceneError(f"types.{name}: give count or density, not both")
+        if spec.count is not None and spec.count < 0:
+            raise SceneError(f"types.{name}.count = {spec.count}: must be >= 0")
+        if spec.density is not None and not spec.density >= 0:
+            raise SceneError(f"types.{name}.density = {spec.density}: must be >= 0")
+    for key, spec in scene.pairs.items():
+        if key != "default":
+            parts = key.split("-")
+            if len(parts) != 2 or any(p not in scene.types for p in parts):
+                raise SceneError(
+                    f"pairs.{key}: name a pair of declared types as A-B "
+                    f"(types: {', '.join(scene.types)}) or use 'default'"
+                )
+        for attribute in ("a", "gamma"):
+            if not getattr(spec, attribute) >= 0:
+                raise SceneError(
+                    f"pairs.{key}.{attribute} = {getattr(spec, attribute)}: must be >= 0"
+                )
+        if not spec.r_cut > 0:
+            raise SceneError(f"pairs.{key}.r_cut = {spec.r_cut}: must be > 0")
+    names = list(scene.types)
+    for i, first in enumerate(names):
+        for second in names[i:]:
+            scene._pair(first, second)
+    for k, polymer in enumerate(scene.polymers):
+        where = f"polymers[{k}]"
+        if len(polymer.sequence) < 2:
+            raise SceneError(f"{where}.sequence: a polymer needs at least 2 beads")
+        for bead in polymer.sequence:
+            if bead not in scene.types:
+                raise SceneError(
+                    f"{where}.sequence: unknown bead type {bead!r}; declare it in [types]"
+                )
+        if polymer.count < 0:
+            raise SceneError(f"{where}.count = {polymer.count}: must be >= 0")
+        if polymer.bond not in ("harmonic", "fene"):
+            raise SceneError(f"{where}.bond = {polymer.bond!r}: use 'harmonic' or 'fene'")
+        if polymer.bond == "fene" and polymer.r_max is None:
+            raise SceneError(f"{where}: a FENE bond needs r_max")
+    if scene.polymers:
+        shared = {(p.bond, p.k, p.r0, p.r_max, p.exclude_bonded) for p in scene.polymers}
+        if len(shared) > 1:
+            raise SceneError("polymers: all polymers must share one bond law (bond, k, r0, r_max)")
+    for k, body in enumerate(scene.bodies):
+        where = f"bodies[{k}]"
+        if body.shape not in SHAPES:
+            raise SceneError(f"{where}.shape = {body.shape!r}: use one of {', '.join(SHAPES)}")
+        if body.type not in scene.types:
+            raise SceneError(
+                f"{where}.type: unknown bead type {body.type!r}; declare it in [types]"
+            )
+        if body.method not in METHODS:
+            raise SceneError(f"{where}.method = {body.method!r}: use 'rattle' or 'quaternion'")
+        if body.count < 0:
+            raise SceneError(f"{where}.count = {body.count}: must be >= 0")
+    scene.method()
+    integrator = scene.integrator
+    if not (math.isfinite(integrator.dt) and integrator.dt > 0):
+        raise SceneError(f"integrator.dt = {integrator.dt}: must be > 0 (DPD uses 0.01-0.06)")
+    if not 0 <= integrator.lambda_ <= 1:
+        raise SceneError(f"integrator.lambda = {integrator.lambda_}: must lie in [0, 1]")
+    if integrator.steps < 0 or integrator.equilibration < 0:
+        raise SceneError("integrator.steps and integrator.equilibration must be >= 0")
+    if integrator.platform not in ("CPU", "Reference"):
+        raise SceneError(f"integrator.platform = {integrator.platform!r}: use 'CPU' or 'Reference'")
+    output = scene.output
+    for name in output.observables:
+        if name not in OBSERVABLES:
+            raise SceneError(
+                f"output.observables: unknown observable {name!r}; use {', '.join(OBSERVABLES)}"
+            )
+    if "bodies" in output.observables and not any(b.count for b in scene.bodies):
+        raise SceneError("output.observables: 'bodies' needs rigid bodies in the scene")
+    for key in ("interval", "trajectory_interval", "rdf_interval", "rdf_bins"):
+        if getattr(output, key) < 1:
+            raise SceneError(f"output.{key} = {getattr(output, key)}: must be >= 1")
+    if output.trajectory and Path(output.trajectory).suffix not in TRAJECTORY_FORMATS:
+        raise SceneError(
+            f"output.trajectory = {output.trajectory!r}: use a .h5 (mdtraj HDF5) or .dcd file"
+        )
+    if output.plot and Path(output.plot).suffix != ".png":
+        raise SceneError(f"output.plot = {output.plot!r}: the plot is a .png file")
+
+
+# -- reading and writing TOML ---------------------------------------------------------------
+
+_SECTIONS: dict[str, type] = {"integrator": IntegratorSpec, "output": OutputSpec}
+_RENAMED = {"lambda": "lambda_"}  # TOML key -> field name
+
+
+def _line_map(text: str) -> dict[str, int]:
+    """Line numbers of keys: "table.key" (array tables as "polymers[0].key")."""
+    lines: dict[str, int] = {}
+    table = ""
+    counts: dict[str, int] = {}
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if line.startswith("[["):
+            name = line.strip("[] ")
+            counts[name] = counts.get(name, -1) + 1
+            table = f"{name}[{counts[name]}]"
+            lines.setdefault(table, number)
+        elif line.startswith("["):
+            table = line.strip("[] ").replace('"', "")
+            lines.setdefault(table, number)
+        elif "=" in line:
+            key = line.split("=", 1)[0].strip().strip('"')
+            lines.setdefault(f"{table}.{key}" if table else key, number)
+    return lines
+
+
+def _where(path: str, lines: Mapping[str, int]) -> str:
+    probe = path
+    while probe:
+        if probe in lines:
+            return f"{path} (line {lines[probe]})"
+        probe = probe.rsplit(".", 1)[0] if "." in probe else ""
+    return path
+
+
+def _convert(value: Any, annotation: str, path: str):
+    """``value`` as the field's declared type, or a SceneError naming ``path``."""
+    kinds = annotation.replace(" ", "").split("|")
+    if value is None and "None" in kinds:
+        return None
+    for kind in kinds:
+        if kind == "float" and isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if kind == "bool" and isinstance(value, bool):
+            return value
+        if kind == "str" and isinstance(value, str):
+            return value
+        if kind == "list[str]" and isinstance(value, list):
+            if all(isinstance(v, str) for v in value):
+                return list(value)
+        if kind == "list[float]":
+            items = value if isinstance(value, list) else [value]
+            if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
+                return [float(v) for v in items]
+    wanted = " or ".join(k for k in kinds if k != "None")
+    raise SceneError(f"{path}: expected {wanted}, got {type(value).__name__} {value!r}")
+
+
+def _record(cls: type, data: Any, path: str, lines: Mapping[str, int]):
+    if not isinstance(data, dict):
+        raise SceneError(f"{_where(path, lines)}: expected a table, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in data.items():
+        name = _RENAMED.get(key, key)
+        where = _where(f"{path}.{key}" if path else key, lines)
+        if name not in fields or (name in _RENAMED.values() and key == name):
+            known = ", ".join(sorted(_public(fields)))
+            raise SceneError(f"{where}: unknown key {key!r} (known: {known})")
+        values[name] = _convert(value, str(fields[name].type), where)
+    missing = [
+        n
+        for n, f in fields.items()
+        if n not in values
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise SceneError(f"{_where(path, lines)}: missing {', '.join(missing)}")
+    try:
+        return cls(**values)
+    except TypeError as error:
+        raise SceneError(f"{_where(path, lines)}: {error}") from None
+
+
+def _public(fields: Mapping[str, Any]) -> list[str]:
+    back = {v: k for k, v in _RENAMED.items()}
+    return [back.get(n, n) for n in fields]
+
+
+def scene_from_dict(data: Mapping[str, Any], lines: Mapping[str, int] | None = None) -> Scene:
+    """A Scene from parsed TOML (``lines``: key → line number, for messages)."""
+    lines = lines or {}
+    data = dict(data)
+    top = {"name", "box", "kT", "seed", "types", "pairs", "polymers", "bodies", *_SECTIONS}
+    for key in data:
+        if key not in top:
+            raise SceneError(
+                f"{_where(key, lines)}: unknown key {key!r} (known: {', '.join(sorted(top))})"
+            )
+    for key in ("box", "types", "pairs"):
+        if key not in data:
+            raise SceneError(f"the scene needs {key!r}")
+    types = data["types"]
+    if not isinstance(types, dict):
+        raise SceneError(f"{_where('types', lines)}: expected a table of bead types")
+    pairs = data["pairs"]
+    if not isinstance(pairs, dict):
+        raise SceneError(f"{_where('pairs', lines)}: expected a table of type pairs")
+    polymers = data.get("polymers", [])
+    bodies = data.get("bodies", [])
+    for key, value in (("polymers", polymers), ("bodies", bodies)):
+        if not isinstance(value, list):
+            raise SceneError(f"{_where(key, lines)}: write each entry as [[{key}]]")
+    scalars = {}
+    for key, kind in (("name", "str"), ("box", "list[float]"), ("kT", "float"), ("seed", "int")):
+        if key in data:
+            scalars[key] = _convert(data[key], kind, _where(key, lines))
+    try:
+        return Scene(
+            types={n: _record(TypeSpec, v, f"types.{n}", lines) for n, v in types.items()},
+            pairs={n: _record(PairSpec, v, f"pairs.{n}", lines) for n, v in pairs.items()},
+            polymers=[
+                _record(PolymerSpec, v, f"polymers[{k}]", lines) for k, v in enumerate(polymers)
+            ],
+            bodies=[_record(BodySpec, v, f"bodies[{k}]", lines) for k, v in enumerate(bodies)],
+            **{
+                key: _record(cls, data[key], key, lines)
+                for key, cls in _SECTIONS.items()
+                if key in data
+            },
+            **scalars,
+        )
+    except SceneError as error:
+        message = str(error)
+        path = message.split(":", 1)[0].split(" ", 1)[0]
+        if "(line" not in message and _where(path, lines) != path:
+            raise SceneError(_where(path, lines) + message[len(path) :]) from None
+        raise
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read a scene file; errors name the key and its line."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file {str(path)!r} not found")
+    text = path.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(f"{path}: not valid TOML: {error}") from None
+    try:
+        return scene_from_dict(data, _line_map(text))
+    except SceneError as error:
+        raise SceneError(f"{path}: {error}") from None
+
+
+def _plain(record) -> dict:
+    out = {}
+    for f in dataclasses.fields(record):
+        value = getattr(record, f.name)
+        if value is None:
+            continue
+        out[{v: k for k, v in _RENAMED.items()}.get(f.name, f.name)] = value
+    return out
+
+
+def scene_to_toml(scene: Scene) -> str:
+    """The scene as TOML text that :func:`load_scene` reads back to an equal Scene."""
+    import tomli_w
+
+    data: dict[str, Any] = {
+        "name": scene.name,
+        "box": [float(x) for x in np.atleast_1d(scene.box)],
+        "kT": scene.kT,
+        "seed": scene.seed,
+        "types": {n: _plain(t) for n, t in scene.types.items()},
+        "pairs": {n: _plain(p) for n, p in scene.pairs.items()},
+    }
+    if scene.polymers:
+        data["polymers"] = [_plain(p) for p in scene.polymers]
+    if scene.bodies:
+        data["bodies"] = [_plain(b) for b in scene.bodies]
+    data["integrator"] = _plain(scene.integrator)
+    data["output"] = _plain(scene.output)
+    return tomli_w.dumps(data)
+
+
+# -- building -------------------------------------------------------------------------------
+
+
+@dataclass
+class BuiltScene:
+    """A scene's model and what its outputs need the run to record."""
+
+    scene: Scene
+    model: DPDModel
+    polymers: list[list[int]]
+
+    @property
+    def needs_virial(self) -> bool:
+        return self.scene.wants("pressure") or self.scene.wants("stress")
+
+    @property
+    def needs_constraint_forces(self) -> bool:
+        return self.needs_virial and self.model.system.getNumConstraints() > 0
+
+
+def _random_walk(rng: np.random.Generator, length: int, step: float, box: np.ndarray) -> np.ndarray:
+    directions = rng.normal(size=(length - 1, 3))
+    directions *= step / np.linalg.norm(directions, axis=1, keepdims=True)
+    start = rng.random(3) * box
+    return np.concatenate([start[None], start + np.cumsum(directions, axis=0)])
+
+
+def _free_beads(scene: Scene, placed, rng: np.random.Generator):
+    """Free beads: types, positions (unwrapped polymers), bonds and the polymers' indices."""
+    box = scene.box_lengths
+    types: list[str] = []
+    chunks: list[np.ndarray] = []
+    bonds: list[tuple[int, int]] = []
+    polymers: list[list[int]] = []
+    for k, polymer in enumerate(scene.polymers):
+        step = 0.7 if polymer.bond == "harmonic" else min(0.7, 0.8 * polymer.r_max)
+        for _ in range(polymer.count):
+            for _attempt in range(1000):
+                walk = _random_walk(rng, len(polymer.sequence), step, box)
+                if outside_bodies(walk % box, placed, box).all():
+                    break
+            else:
+                raise SceneError(
+                    f"polymers[{k}]: could not place a chain outside the bodies; use a larger "
+                    "box or fewer bodies"
+                )
+            first = len(types)
+            indices = list(range(first, first + len(walk)))
+            bonds += list(itertools.pairwise(indices))
+            polymers.append(indices)
+            types += polymer.sequence
+            chunks.append(walk)
+    volume = float(np.prod(box))
+    for name, spec in scene.types.items():
+        if spec.density is not None:
+            candidates = rng.random((round(spec.density * volume), 3)) * box
+            positions = candidates[outside_bodies(candidates, placed, box)]
+        elif spec.count:
+            positions = np.zeros((0, 3))
+            while len(positions) < spec.count:
+                candidates = rng.random((2 * (spec.count - len(positions)) + 8, 3)) * box
+                positions = np.concatenate(
+                    [positions, candidates[outside_bodies(candidates, placed, box)]]
+                )
+            positions = positions[: spec.count]
+        else:
+            continue
+        types += [name] * len(positions)
+        chunks.append(positions)
+    positions = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+    return types, positions, bonds, polymers
+
+
+def build(scene: Scene) -> BuiltScene:
+    """Compile ``scene`` into a System with only the effects it asks for."""
+    params = scene.params()
+    box = scene.box_lengths
+    rng = np.random.default_rng(scene.seed)
+    templates = [body.template() for body in scene.bodies for _ in range(body.count)]
+    placed = place_bodies(templates, box, scene.seed) if templates else []
+    types, positions, bonds, polymers = _free_beads(scene, placed, rng)
+    bond = scene.polymers[0] if scene.polymers else PolymerSpec(["_", "_"])
+    model = build_system(
+        params,
+        types,
+        box,
+        scene.seed,
+        positions=positions,
+        bonds=bonds,
+        bond_k=bond.k,
+        bond_r0=bond.r0,
+        bond_kind=bond.bond,
+        bond_r_max=bond.r_max,
+        exclude_bonded=bond.exclude_bonded,
+        bodies=placed,
+        polymers=polymers,
+    )
+    return BuiltScene(scene=scene, model=model, polymers=polymers)
+
+
+def standard_fluid_scene(steps: int = 2000, equilibration: int = 500) -> Scene:
+    """The built-in default: Groot & Warren's standard fluid (box 10, ρ = 3, a = 25,
+    γ = 4.5, kT = 1, Δt = 0.04, λ = 0.65), with kT, pressure and g(r) recorded."""
+    return Scene(
+        name="standard GW fluid",
+        box=[10.0],
+        types={"W": TypeSpec(mass=1.0, density=3.0)},
+        pairs={"W-W": PairSpec(a=25.0, gamma=4.5, r_cut=1.0)},
+        integrator=IntegratorSpec(dt=0.04, lambda_=0.65, steps=steps, equilibration=equilibration),
+        output=OutputSpec(
+            directory="standard-fluid",
+            observables=["kT", "pressure", "rdf"],
+            interval=10,
+            plot="standard_fluid.png",
+        ),
+    )
