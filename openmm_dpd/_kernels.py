@@ -104,7 +104,8 @@ def _bin_into_cells(positions, box, grid):
                 x -= box[d]
             wrapped[i, d] = x
             k = int(x * grid[d] / box[d])
-            cell_xyz[i, d] = min(k, grid[d] - 1)
+            # clamped both ways: memory stays safe whatever the caller's guard lets through
+            cell_xyz[i, d] = max(0, min(k, grid[d] - 1))
         cell_of[i] = (cell_xyz[i, 0] * grid[1] + cell_xyz[i, 1]) * grid[2] + cell_xyz[i, 2]
     n_cells = grid[0] * grid[1] * grid[2]
     cell_start = np.zeros(n_cells + 1, np.int64)
@@ -305,12 +306,17 @@ def pair_forces(
             f"positions and velocities must both be (N, 3); got {positions.shape} "
             f"and {velocities.shape}"
         )
-    if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
-        raise FloatingPointError(
-            f"positions or velocities are not finite at step {step}: the run has blown up; "
-            "use a smaller dt (or lambda closer to 0.5)"
-        )
     box = np.ascontiguousarray(box_lengths, dtype=np.float64)
+    # beyond ~1e6 box lengths the wrap into the box has lost its digits: a run there has
+    # already blown up, even while every number is still finite
+    reach = 1e6 * float(box.min())
+    if not (np.isfinite(positions).all() and np.isfinite(velocities).all()) or (
+        n and float(np.abs(positions).max()) > reach
+    ):
+        raise FloatingPointError(
+            f"positions or velocities are not finite (or beyond 1e6 box lengths) at step "
+            f"{step}: the run has blown up; use a smaller dt"
+        )
     grid = cell_grid(box, float(np.max(r_cut)))
     wrapped, cell_xyz, cell_start, order = _bin_into_cells(positions, box, grid)
     forces, virial = _dpd_pairs(

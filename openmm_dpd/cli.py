@@ -121,6 +121,12 @@ def _add_run(commands) -> None:
     p.add_argument("--output-dir", metavar="DIR", help="put every output file in DIR")
     p.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
     p.add_argument("--platform", choices=("CPU", "Reference"), help="override the platform")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from the last checkpoint in the output directory (the scene needs "
+        "output.checkpoint_interval); --steps then counts all production steps",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_scene)
 
@@ -149,6 +155,7 @@ def _run_scene(args: argparse.Namespace) -> int:
         output_dir=args.output_dir,
         summary=args.summary,
         progress=not args.no_progress,
+        resume=args.resume,
     )
     summary = result.summary
     print(
@@ -170,6 +177,98 @@ def _run_scene(args: argparse.Namespace) -> int:
     if result.interrupted:
         print("interrupted: the files above hold what was written", file=sys.stderr)
         return 130
+    return 0
+
+
+def _floats(text: str, name: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{name} {text!r}: give numbers separated by commas") from None
+    if not values:
+        raise ValueError(f"{name} {text!r}: give at least one number")
+    return values
+
+
+def _add_accuracy(commands) -> None:
+    p = commands.add_parser(
+        "accuracy",
+        help="measure what accuracy costs in time: a sweep over dt, lambda and schemes",
+        description="Sweep dt, lambda and the schemes (this package's lambda predictor and "
+        "self-consistent update, OpenMM's DPDIntegrator) on a scene and measure the "
+        "temperature error, the pressure and g(r) errors against a small-dt reference run, "
+        "the bodies' temperatures and RATTLE-vs-quaternion stress difference, stability and "
+        "the cost per unit of simulated time.  Writes accuracy.csv, accuracy.md and two "
+        "PNGs, and names the cheapest choice that meets the tolerances.  Without SCENE: the "
+        "built-in standard fluid (box 5 with --quick).",
+    )
+    p.add_argument("scene", nargs="?", help="scene file (.toml)")
+    p.add_argument("--quick", action="store_true", help="few points, short runs (minutes)")
+    p.add_argument("--dts", help="time steps (0.005,0.01,0.02,0.04,0.06,0.08,0.1)")
+    p.add_argument("--lambdas", help="lambdas of the lambda scheme (0.5,0.55,0.6,0.65,0.7)")
+    p.add_argument("--schemes", help="lambda,self-consistent,openmm-dpdintegrator (all)")
+    p.add_argument("--steps", type=_integer_at_least(10), help="production steps per point")
+    p.add_argument("--equilibrate", type=_integer_at_least(0), help="steps before sampling")
+    p.add_argument("--reference-dt", type=float, help="reference run's dt (0.005; quick 0.01)")
+    p.add_argument("--kT-tolerance", type=float, default=0.01, help="|dkT| tolerance (0.01)")
+    p.add_argument("--pressure-tolerance", type=float, default=0.005, help="relative (0.005)")
+    p.add_argument("--output-dir", metavar="DIR", default="accuracy", help="(./accuracy)")
+    p.add_argument("--json", metavar="FILE", help="also write everything as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_accuracy)
+
+
+def _run_accuracy(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .accuracy import SCHEMES, accuracy_sweep, advise, markdown_table, write_outputs
+    from .scene import load_scene, standard_fluid_scene
+
+    scene = load_scene(args.scene) if args.scene else standard_fluid_scene()
+    if args.quick and not args.scene:
+        scene = dataclasses.replace(scene, box=[5.0])
+    quick = args.quick
+    defaults = {
+        "dts": [0.02, 0.05, 0.08] if quick else [0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1],
+        "lambdas": [0.5, 0.65] if quick else [0.5, 0.55, 0.6, 0.65, 0.7],
+        "steps": 1500 if quick else 3000,
+        "equilibrate": 1000 if quick else 2000,
+    }
+    dts = _floats(args.dts, "--dts") if args.dts else defaults["dts"]
+    lambdas = _floats(args.lambdas, "--lambdas") if args.lambdas else defaults["lambdas"]
+    schemes = args.schemes.split(",") if args.schemes else list(SCHEMES)
+    if min(dts) <= 0 or not all(0 <= x <= 1 for x in lambdas):
+        raise ValueError("--dts must be > 0 and --lambdas in [0, 1]")
+    _check_writable(args.json)
+    result = accuracy_sweep(
+        scene,
+        dts=dts,
+        lambdas=lambdas,
+        schemes=schemes,
+        steps=args.steps or defaults["steps"],
+        equilibration=defaults["equilibrate"] if args.equilibrate is None else args.equilibrate,
+        reference_dt=args.reference_dt or (0.01 if quick else 0.005),
+        progress=not args.no_progress,
+    )
+    result["advice"] = advise(result, args.kT_tolerance, args.pressure_tolerance)
+    result["files"] = write_outputs(result, args.output_dir)
+    print(markdown_table(result))
+    advice = result["advice"]
+    if advice["choice"] is None:
+        print(f"advisor: {advice['reason']}")
+    else:
+        c = advice["choice"]
+        lam = "" if c["lambda"] is None else f", lambda = {c['lambda']}"
+        print(
+            f"advisor: |dkT| <= {args.kT_tolerance}, |dp|/p <= {args.pressure_tolerance}: "
+            f"{c['scheme']} at dt = {c['dt']}{lam}, "
+            f"{c['wall_s_per_time_unit']:.3g} s per unit time, "
+            f"{advice['speedup_over_most_accurate']:.2f}x faster than the most accurate point"
+        )
+    for key, path in result["files"].items():
+        print(f"  {key}: {path}")
+    if args.json:
+        _write_json(args.json, result)
     return 0
 
 
@@ -255,6 +354,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     commands = parser.add_subparsers(dest="command", required=True)
     _add_run(commands)
+    _add_accuracy(commands)
     _add_fluid(commands)
     _add_crosscheck(commands)
     args = parser.parse_args(argv)

@@ -27,7 +27,7 @@ from .stress import (
     step_constraint_virials,
 )
 
-__all__ = ["built_in_suspension", "crosscheck"]
+__all__ = ["built_in_suspension", "crosscheck", "one_step_stress_difference"]
 
 
 def built_in_suspension(gentle: bool = False) -> DPDModel:
@@ -177,3 +177,12 @@ def crosscheck(
     result["time"] = time
     result["lambda"] = lambda_
     return result
+
+
+def one_step_stress_difference(
+    factory: Callable[[], DPDModel], dt: float, lambda_: float = 0.65, warmup: int = 20
+) -> float:
+    """The relative difference of the step-averaged stresses of the two routes after one
+    step of ``dt`` from one state (after ``warmup`` RATTLE steps) with the same noise."""
+    routes = _Routes(factory, lambda_, warmup)
+    return _relative(routes.run(dt, 1)["averaged"][0])

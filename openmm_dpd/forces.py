@@ -30,6 +30,9 @@ STEP_PARAMETER = "dpd_step"
 SEED_PARAMETER = "dpd_seed"
 KT_PARAMETER = "dpd_kT"
 DT_PARAMETER = "dpd_dt"
+# the self-consistent scheme re-evaluates the pair force within a step: a new iteration
+# number invalidates OpenMM's forces (velocities alone would not) and the force's cache
+ITERATION_PARAMETER = "dpd_iteration"
 SUPPORTED_PLATFORMS = ("Reference", "CPU")
 # The pair force has a force group of its own so that the integrator evaluates it alone: its
 # kernel then has every core, and it reads the velocities before anything else changes them.
@@ -184,7 +187,7 @@ class _PairComputation:
         self.last_step: int | None = None
         self._context_ref = None
         self._integrator_this: int | None = None
-        self._cache: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._cache: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -230,9 +233,10 @@ class _PairComputation:
     def __call__(self, state: openmm.State):
         values = state.getParameters()
         step = int(values[STEP_PARAMETER])
+        key = (step, int(values[ITERATION_PARAMETER]))
         positions = state.getPositions(asNumpy=True)._value
         cache = self._cache
-        if cache is not None and cache[0] == step and np.array_equal(cache[1], positions):
+        if cache is not None and cache[0] == key and np.array_equal(cache[1], positions):
             return 0.0, cache[2]  # a query between steps: the forces of the step itself
         context = self._context()
         if self.rigid is not None:
@@ -288,7 +292,7 @@ class _PairComputation:
             forces = everything
         self.last_step = step
         self.last_virial = virial
-        self._cache = (step, positions.copy(), forces)
+        self._cache = (key, positions.copy(), forces)
         return 0.0, forces
 
 
@@ -354,6 +358,7 @@ class PairForce:
                 SEED_PARAMETER: float(seed),
                 KT_PARAMETER: float(params.kT),
                 DT_PARAMETER: 0.0,
+                ITERATION_PARAMETER: 0.0,
             },
         )
         self.force.setUsesPeriodicBoundaryConditions(True)

@@ -23,10 +23,20 @@ import math
 import numpy as np
 import openmm
 
-from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER, pair_force_of
+from .forces import (
+    DT_PARAMETER,
+    ITERATION_PARAMETER,
+    PAIR_FORCE_GROUP,
+    STEP_PARAMETER,
+    pair_force_of,
+)
 from .units import to_reduced
 
-__all__ = ["DPDVerletIntegrator"]
+__all__ = ["SCHEMES", "DPDVerletIntegrator"]
+
+# "lambda": Groot & Warren's predictor; "self-consistent": the dissipative force iterated to
+# the end-of-step velocity it belongs to (one more pair evaluation per iteration)
+SCHEMES = ("lambda", "self-consistent")
 
 
 class DPDVerletIntegrator(openmm.CustomIntegrator):
@@ -47,6 +57,13 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         Keep each step's constraint corrections (per-DOF ``dx_constraint`` after the position
         half, ``dv_constraint`` after the velocity half) so that :meth:`constraint_forces`
         can return the constraint forces; off by default (two extra passes per step).
+    scheme : str
+        ``"lambda"`` (default): the λ predictor, one pair evaluation per step.
+        ``"self-consistent"``: the end-of-step velocity solved with the dissipative force it
+        implies, by re-evaluating the pair force until the velocity changes by less than
+        ``self_consistent_tolerance`` (relative, mass-weighted; at most ``max_iterations``
+        evaluations); λ then only sets the first guess.  Dearer per step, more accurate at
+        large Δt (``openmm-dpd accuracy`` measures both).
     """
 
     def __init__(
@@ -56,10 +73,17 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         lambda_: float = 0.65,
         constraint_tolerance: float = 1e-10,
         record_constraint_forces: bool = False,
+        scheme: str = "lambda",
+        self_consistent_tolerance: float = 1e-6,
+        max_iterations: int = 50,
     ) -> None:
         dt = to_reduced(dt, "time")
         if not math.isfinite(dt) or dt <= 0:
             raise ValueError(f"time step dt = {dt} must be > 0 (DPD uses 0.01-0.06)")
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme {scheme!r} is not known; use one of {SCHEMES}")
+        if not (self_consistent_tolerance > 0 and int(max_iterations) >= 1):
+            raise ValueError("self_consistent_tolerance must be > 0 and max_iterations >= 1")
         lambda_ = float(lambda_)
         if not 0.0 <= lambda_ <= 1.0:
             raise ValueError(f"lambda = {lambda_} must lie in [0, 1] (0.5: plain Verlet)")
@@ -72,6 +96,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._pair = pair_force_of(system)
         self._constrained = system.getNumConstraints() > 0
         self._record = bool(record_constraint_forces) and self._constrained
+        self.scheme = scheme
+        self._iterate = scheme == "self-consistent" and self._pair is not None
         self._groups = sorted(
             {f.getForceGroup() for f in system.getForces()} - {PAIR_FORCE_GROUP}
             if self._pair is not None
@@ -92,8 +118,15 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.addPerDofVariable("xlast", 0.0)
         if self._pair is not None:
             self.addPerDofVariable("a_pair", 0.0)
-        if self._pair is not None and len(self._groups) > 1:
+        if self._pair is not None and (len(self._groups) > 1 or self._iterate):
             self.addPerDofVariable("a_rest", 0.0)
+        if self._iterate:
+            self.addPerDofVariable("v_half", 0.0)
+            self.addPerDofVariable("v_previous", 0.0)
+            self.addGlobalVariable("sc_tolerance2", float(self_consistent_tolerance) ** 2)
+            self.addGlobalVariable("sc_max_iterations", float(max_iterations))
+            for name in ("sc_iterations", "sc_change", "sc_norm", "sc_go"):
+                self.addGlobalVariable(name, 0.0)
         if self._constrained:
             self.addPerDofVariable("x1", 0.0)
         if self._record:
@@ -107,9 +140,10 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         """Σ_g f_g/m over the non-pair force groups, as one expression where it can be.
 
         A computation may read one force group only, so several groups are summed into the
-        per-DOF variable ``a_rest`` first.
+        per-DOF variable ``a_rest`` first; the self-consistent scheme always keeps them there,
+        because it re-evaluates the pair force alone.
         """
-        if len(self._groups) == 1:
+        if len(self._groups) == 1 and not self._iterate:
             return f"f{self._groups[0]}/m"
         if not self._groups:
             return "0"
@@ -151,9 +185,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             # the pair force is evaluated alone (its group first) while v holds v~; then v
             # goes back to v(t + dt/2) and takes the second half kick
             self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
+            if self._iterate:
+                self.addComputeGlobal(ITERATION_PARAMETER, "0")
             self.addComputePerDof("a_pair", pair)
             rest = self._non_pair_forces()
-            self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*(a_pair + {rest})")
+            if self._iterate:
+                self._self_consistent_velocity(pair, rest)
+            else:
+                self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*(a_pair + {rest})")
             self.addComputePerDof("a", f"a_pair + {rest}")
         else:
             self.addComputePerDof("a", "f/m")
@@ -165,6 +204,29 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             if self._record:
                 self.addComputePerDof("dv_constraint", "v - v_unconstrained")
         self.addComputePerDof("xlast", "x")
+
+    def _self_consistent_velocity(self, pair: str, rest: str) -> None:
+        """v(t+Δt) = v(t+Δt/2) + Δt/2 a(x(t+Δt), v(t+Δt)) solved by fixed-point iteration:
+        the pair force is re-evaluated at each new velocity (same step, same noise) until the
+        relative change Σ m Δv² / Σ m v² falls below the tolerance squared
+        (``sc_iterations`` counts the evaluations of the last step)."""
+        self.addComputePerDof("v_half", "v - (lambda_ - 0.5)*dt*a")
+        self.addComputePerDof("v", f"v_half + 0.5*dt*(a_pair + {rest})")
+        self.addComputeGlobal("sc_iterations", "1")
+        self.addComputeGlobal("sc_go", "1")
+        self.beginWhileBlock("sc_go > 0.5")
+        self.addComputeGlobal(ITERATION_PARAMETER, f"{ITERATION_PARAMETER} + 1")
+        self.addComputePerDof("a_pair", pair)
+        self.addComputePerDof("v_previous", "v")
+        self.addComputePerDof("v", f"v_half + 0.5*dt*(a_pair + {rest})")
+        self.addComputeSum("sc_change", "m*(v - v_previous)^2")
+        self.addComputeSum("sc_norm", "m*v^2")
+        self.addComputeGlobal("sc_iterations", "sc_iterations + 1")
+        converging = "step(sc_change - sc_tolerance2*sc_norm)"
+        self.addComputeGlobal(
+            "sc_go", f"{converging} * step(sc_max_iterations - sc_iterations - 0.5)"
+        )
+        self.endBlock()
 
     def constraint_forces(self, masses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Constraint forces of the last step: position half F = 2 m Δx/Δt² (acting at the

@@ -313,13 +313,15 @@ def create_simulation(
     velocity_seed: int | None = None,
     record_constraint_forces: bool = False,
     deterministic: bool = True,
+    scheme: str = "lambda",
 ) -> app.Simulation:
     """An ``openmm.app.Simulation`` of ``model`` with :class:`DPDVerletIntegrator`.
 
     Positions come from ``model.positions``; velocities are drawn at k_BT (centre-of-mass
     motion removed) with ``velocity_seed`` (default: the model's seed).  ``deterministic``
     makes the CPU platform sum forces in a fixed order (about 4 % slower), so that a seeded
-    run is the same run every time.
+    run is the same run every time.  ``scheme`` picks the integrator's velocity update
+    (see :class:`DPDVerletIntegrator`).
     """
     if platform not in SUPPORTED_PLATFORMS:
         raise ValueError(
@@ -327,7 +329,11 @@ def create_simulation(
             "(the pair force reads the Context mid-step, which GPU platforms do not allow)"
         )
     integrator = DPDVerletIntegrator(
-        model.system, dt=dt, lambda_=lambda_, record_constraint_forces=record_constraint_forces
+        model.system,
+        dt=dt,
+        lambda_=lambda_,
+        record_constraint_forces=record_constraint_forces,
+        scheme=scheme,
     )
     properties = {}
     if platform == "CPU":

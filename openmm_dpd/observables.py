@@ -150,8 +150,7 @@ class ObservableReporter:
         velocities = state.getVelocities(asNumpy=True)._value
         if not np.all(np.isfinite(velocities)):
             raise FloatingPointError(
-                f"velocities are not finite at step {step}: the run blew up; "
-                "use a smaller dt or lambda closer to 0.5"
+                f"velocities are not finite at step {step}: the run blew up; use a smaller dt"
             )
         constraint_virial = None
         if self._constraint_part:

@@ -76,3 +76,65 @@ def plot_run(
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def plot_accuracy(result: dict, pareto_path, dt_path) -> None:
+    """Two PNGs of an accuracy sweep: |kT error| and |pressure error| against wall time per
+    unit of simulated time (Pareto front marked), and |kT error| against Δt for each λ and
+    scheme."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .accuracy import pareto_front
+
+    rows = [r for r in result["rows"] if r["stable"]]
+
+    def label(row):
+        return row["scheme"] if row["lambda"] is None else f"λ = {row['lambda']:g}"
+
+    figure, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for axis, error, name in ((axes[0], "kT_error", "|⟨kT⟩ − kT|"),
+                              (axes[1], "pressure_error", "|Δp| / p_ref")):  # fmt: skip
+        groups = sorted({label(r) for r in rows})
+        for k, group in enumerate(groups):
+            chosen = [r for r in rows if label(r) == group and r[error] is not None]
+            axis.scatter(
+                [r["wall_s_per_time_unit"] for r in chosen],
+                [max(abs(r[error]), 1e-6) for r in chosen],
+                s=18, color=f"C{k}", label=group,
+            )  # fmt: skip
+        front = pareto_front(rows, error)
+        axis.plot(
+            [r["wall_s_per_time_unit"] for r in front],
+            [max(abs(r[error]), 1e-6) for r in front],
+            color="k", lw=0.8, ls="--", label="Pareto front",
+        )  # fmt: skip
+        axis.set_xscale("log")
+        axis.set_yscale("log")
+        axis.set_xlabel("wall seconds per unit of simulated time")
+        axis.set_ylabel(name)
+        axis.legend(fontsize=7)
+    figure.suptitle(f"accuracy against cost: {result['scene']}")
+    figure.tight_layout()
+    figure.savefig(pareto_path, dpi=110)
+    plt.close(figure)
+
+    figure, axis = plt.subplots(figsize=(5.5, 4))
+    for k, group in enumerate(sorted({label(r) for r in rows})):
+        chosen = sorted((r for r in rows if label(r) == group), key=lambda r: r["dt"])
+        axis.errorbar(
+            [r["dt"] for r in chosen],
+            [r["kT_error"] for r in chosen],
+            yerr=[2 * r["kT_stderr"] for r in chosen],
+            marker="o", ms=3, lw=1, capsize=2, color=f"C{k}", label=group,
+        )  # fmt: skip
+    axis.axhline(0.0, color="k", lw=0.6)
+    axis.set_xlabel("Δt")
+    axis.set_ylabel("⟨kT⟩ − kT (± 2 stderr)")
+    axis.set_title(f"temperature error: {result['scene']}")
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(dt_path, dpi=110)
+    plt.close(figure)

@@ -14,8 +14,8 @@ __all__ = [
     "RDFCollector",
     "StateRecord",
     "StateRecorder",
+    "TrajectoryWriter",
     "load_state_record",
-    "trajectory_reporter",
     "write_topology",
 ]
 
@@ -98,26 +98,74 @@ class StateRecorder:
         )
 
 
-def trajectory_reporter(path: str | os.PathLike, interval: int):
-    """mdtraj's reporter for ``path`` (.h5: HDF5 with topology, time and box; .dcd), writing
-    unwrapped positions every ``interval`` steps and nothing that needs an energy evaluation."""
-    from mdtraj.reporters import DCDReporter, HDF5Reporter
+class TrajectoryWriter:
+    """An OpenMM reporter that writes unwrapped positions, time and box every ``interval``
+    steps through mdtraj's file classes: ``.h5`` (HDF5, with the topology) or ``.dcd``
+    (coordinates only: :func:`write_topology` writes the PDB to read it with).
 
-    path = str(path)
-    if os.path.exists(path):
-        os.remove(path)  # mdtraj would refuse to overwrite an HDF5 file
-    if path.endswith(".h5"):
-        return HDF5Reporter(
-            path,
-            interval,
-            potentialEnergy=False,
-            kineticEnergy=False,
-            temperature=False,
-            enforcePeriodicBox=False,
-        )
-    if path.endswith(".dcd"):
-        return DCDReporter(path, interval)
-    raise ValueError(f"trajectory {path!r}: use a .h5 or .dcd file")
+    Each frame is flushed as it is written.  ``keep`` frames of an existing file are carried
+    over (a resumed run keeps the frames up to its checkpoint and drops any written after
+    it, so no frame is lost or repeated); mdtraj cannot append, so they are rewritten.
+    """
+
+    def __init__(
+        self, path: str | os.PathLike, interval: int, model, keep: int = 0, top=None
+    ) -> None:
+        import mdtraj
+
+        self.path = str(path)
+        self.interval = int(interval)
+        self._hdf5 = self.path.endswith(".h5")
+        if not (self._hdf5 or self.path.endswith(".dcd")):
+            raise ValueError(f"trajectory {self.path!r}: use a .h5 or .dcd file")
+        topology = mdtraj.Topology.from_openmm(model.topology)
+        previous = None
+        if keep:
+            kwargs = {} if self._hdf5 else {"top": top}
+            previous = mdtraj.load(self.path, **kwargs)[:keep]
+            if previous.n_frames < keep:
+                raise ValueError(
+                    f"{self.path} holds {previous.n_frames} frames, the checkpoint expects "
+                    f"{keep}: it was changed since; start afresh without --resume"
+                )
+        if os.path.exists(self.path):
+            os.remove(self.path)
+        if self._hdf5:
+            self._file = mdtraj.formats.HDF5TrajectoryFile(self.path, "w")
+            self._file.topology = topology
+            self._scale = 1.0  # nm
+        else:
+            self._file = mdtraj.formats.DCDTrajectoryFile(self.path, "w")
+            self._scale = 10.0  # angstrom
+        self.frames = 0
+        if previous is not None:
+            for k in range(previous.n_frames):
+                self._write(previous.xyz[k], float(previous.time[k]), previous.unitcell_lengths[k])
+
+    def describeNextReport(self, simulation) -> dict:
+        steps = self.interval - simulation.currentStep % self.interval
+        return {"steps": steps, "periodic": False, "include": ["positions"]}
+
+    def _write(self, xyz_nm: np.ndarray, time: float, lengths_nm: np.ndarray) -> None:
+        xyz = np.asarray(xyz_nm, np.float32)[None] * self._scale
+        lengths = np.asarray(lengths_nm, np.float32)[None] * self._scale
+        angles = np.full((1, 3), 90.0, np.float32)
+        if self._hdf5:
+            self._file.write(
+                coordinates=xyz, time=np.array([time]), cell_lengths=lengths, cell_angles=angles
+            )
+        else:
+            self._file.write(xyz, cell_lengths=lengths, cell_angles=angles)
+        if self._hdf5:  # the DCD writer issues unbuffered writes and keeps its header
+            self._file.flush()  # count current itself; HDF5 buffers until flushed
+        self.frames += 1
+
+    def report(self, simulation, state) -> None:
+        box = np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)
+        self._write(state.getPositions(asNumpy=True)._value, state.getTime()._value, box)
+
+    def close(self) -> None:
+        self._file.close()
 
 
 def write_topology(path: str | os.PathLike, model, simulation) -> None:
@@ -142,9 +190,9 @@ class CSVWriter:
         self._writer = csv.writer(self._handle)
         self._columns = list(recorder.samples)
         self._writer.writerow(["step", "time", *self._columns])
-        self._handle.flush()
         self._dt = float(dt)
         self._written = 0
+        self.flush_new(recorder)  # rows a resumed run carried over
 
     def flush_new(self, recorder) -> None:
         """Write the rows sampled since the last call."""

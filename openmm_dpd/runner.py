@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -17,10 +18,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import openmm
 
-from .model import create_simulation
-from .observables import ObservableReporter, estimate
-from .reporters import CSVWriter, RDFCollector, trajectory_reporter, write_topology
+from .model import create_simulation, particle_masses
+from .observables import (
+    ObservableReporter,
+    degrees_of_freedom,
+    estimate,
+    kinetic_temperature,
+)
+from .reporters import CSVWriter, RDFCollector, TrajectoryWriter, write_topology
 from .rigid import FRAME_TYPE
 from .scene import BuiltScene, Scene, build
 
@@ -68,6 +75,7 @@ def _simulation(built: BuiltScene):
         platform=spec.platform,
         threads=spec.threads,
         record_constraint_forces=built.needs_constraint_forces,
+        scheme=spec.scheme,
     )
 
 
@@ -108,6 +116,96 @@ class _Interrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
+class RunStoppedError(FloatingPointError):
+    """The watchdog stopped a run: what happened, at which step, and what to try."""
+
+
+class _Watchdog:
+    """Checks a run between chunks of steps: velocities that are not finite, constraints
+    that no longer hold, and (in production only: equilibration from random positions runs
+    hot at first) a kinetic temperature above ``max_kT``.  One state read per chunk of at
+    most 100 steps."""
+
+    def __init__(self, model, max_kT: float) -> None:
+        self.max_kT = max_kT
+        system = model.system
+        self._masses = particle_masses(system)
+        self._dof = degrees_of_freedom(system)
+        n = system.getNumConstraints()
+        parameters = [system.getConstraintParameters(k) for k in range(n)]
+        self._i = np.array([p[0] for p in parameters], dtype=np.int64)
+        self._j = np.array([p[1] for p in parameters], dtype=np.int64)
+        self._length = np.array(
+            [p[2]._value if hasattr(p[2], "_value") else float(p[2]) for p in parameters]
+        )
+
+    def check(self, simulation, dt: float, temperature: bool = True) -> None:
+        step = simulation.currentStep
+        state = simulation.context.getState(getPositions=True, getVelocities=True)
+        v = state.getVelocities(asNumpy=True)._value
+        if not np.all(np.isfinite(v)):
+            raise RunStoppedError(
+                f"the run blew up by step {step}: velocities are not finite; use a smaller "
+                f"dt (now {dt})"
+            )
+        kT = kinetic_temperature(v, self._masses, self._dof)
+        if temperature and not kT <= self.max_kT:
+            raise RunStoppedError(
+                f"runaway temperature at step {step}: kT = {kT:.4g} exceeds max_kT = "
+                f"{self.max_kT:.4g}; the step dt = {dt} is too large for this scene: "
+                "use a smaller dt or lambda nearer 0.65 (or raise integrator.max_kT)"
+            )
+        if len(self._i):
+            x = state.getPositions(asNumpy=True)._value
+            drift = np.abs(np.linalg.norm(x[self._i] - x[self._j], axis=1) - self._length)
+            worst = int(np.argmax(drift))
+            if not drift[worst] <= 1e-5 * self._length[worst]:
+                raise RunStoppedError(
+                    f"constraint failure at step {step}: constraint {worst} between "
+                    f"particles {self._i[worst]} and {self._j[worst]} is off by "
+                    f"{drift[worst]:.3g}; use a smaller dt (now {dt})"
+                )
+
+
+@dataclass
+class _Checkpoints:
+    """Atomic checkpoints every ``interval`` production steps, each written only after the
+    watchdog passed the state, so the file on disk is always the last good one."""
+
+    directory: Path
+    interval: int
+    production_start: int
+
+    @property
+    def path(self) -> Path:
+        return self.directory / "checkpoint.chk"
+
+    @property
+    def sidecar(self) -> Path:
+        return self.directory / "checkpoint.json"
+
+    def due(self, step: int) -> int:
+        """Steps until the next checkpoint."""
+        if not self.interval:
+            return 1 << 62
+        return self.interval - (step - self.production_start) % self.interval
+
+    def write(self, simulation, frames: int, rows: int) -> None:
+        data = simulation.context.createCheckpoint()
+        temporary = self.path.with_suffix(".chk.tmp")
+        temporary.write_bytes(data)
+        os.replace(temporary, self.path)
+        meta = {
+            "step": simulation.currentStep,
+            "production_start": self.production_start,
+            "trajectory_frames": frames,
+            "csv_rows": rows,
+        }
+        temporary = self.sidecar.with_suffix(".json.tmp")
+        temporary.write_text(json.dumps(meta))
+        os.replace(temporary, self.sidecar)
+
+
 def _advance(
     simulation,
     steps: int,
@@ -115,15 +213,29 @@ def _advance(
     recorder: ObservableReporter | None,
     csv,
     interrupt: _Interrupt,
+    watchdog: _Watchdog | None = None,
+    checkpoints: _Checkpoints | None = None,
+    trajectory=None,
+    dt: float = 0.0,
 ) -> None:
     chunk = max(1, min(100, steps // 100 or 1))
     done = 0
     while done < steps and not interrupt.requested:
         n = min(chunk, steps - done)
+        if checkpoints is not None:
+            n = min(n, checkpoints.due(simulation.currentStep))
         simulation.step(n)
         done += n
         if csv is not None:
             csv.flush_new(recorder)
+        if watchdog is not None:
+            watchdog.check(simulation, dt, temperature=recorder is not None)
+        if (
+            checkpoints is not None
+            and checkpoints.due(simulation.currentStep) == checkpoints.interval
+        ):
+            frames = trajectory.frames if trajectory is not None else 0
+            checkpoints.write(simulation, frames, len(recorder.steps))
         if recorder is not None and recorder.samples["kT"]:
             bar.set_postfix(kT=f"{recorder.samples['kT'][-1]:.4f}", refresh=False)
         bar.update(n)
@@ -149,14 +261,18 @@ def run_scene(
     output_dir: str | Path | None = None,
     summary: str | Path | None = None,
     progress: bool = True,
+    resume: bool = False,
 ) -> RunResult:
     """Build and run ``scene``, writing the outputs it names.
 
     ``steps`` overrides the scene's production steps, ``output_dir`` its output directory,
     ``summary`` its summary file (a path of its own, not inside the directory).  Ctrl-C ends
     the run cleanly: what was written stays, and the summary records ``interrupted``.  An
-    error (a run that blows up) also keeps the files and writes the summary with the error
-    before it is raised again.
+    error (a run that blows up, or that the watchdog stops) also keeps the files and writes
+    the summary with the error before it is raised again.  ``resume`` continues from the
+    output directory's last checkpoint: the same steps, noise and frames as an uninterrupted
+    run (bit for bit on the Reference platform), the CSV and trajectory cut back to the
+    checkpoint so that no row or frame is lost or repeated.
     """
     spec, out = scene.integrator, scene.output
     production = spec.steps if steps is None else int(steps)
@@ -191,8 +307,17 @@ def run_scene(
     simulation = _simulation(built)
     started = time.perf_counter()
     interrupt = _Interrupt()
-    with interrupt, _progress(spec.equilibration, "equilibrate", progress) as bar:
-        _advance(simulation, spec.equilibration, bar, None, None, interrupt)
+    max_kT = spec.max_kT or (4.0 * scene.kT if scene.kT > 0 else math.inf)
+    watchdog = _Watchdog(model, max_kT)
+    meta = None
+    if resume:
+        meta = _load_checkpoint(simulation, directory)
+    else:
+        with interrupt, _progress(spec.equilibration, "equilibrate", progress) as bar:
+            _advance(simulation, spec.equilibration, bar, None, None, interrupt, watchdog,
+                     dt=spec.dt)  # fmt: skip
+    production_start = meta["production_start"] if meta else simulation.currentStep
+    remaining = production - (simulation.currentStep - production_start)
     recorder = ObservableReporter(
         model,
         reportInterval=out.interval,
@@ -201,30 +326,43 @@ def run_scene(
         bodies=scene.wants("bodies"),
     )
     simulation.reporters.append(recorder)
+    if meta and out.csv:
+        _reload_samples(directory / out.csv, meta["csv_rows"], recorder)
     csv = CSVWriter(place("csv", out.csv), recorder, spec.dt) if out.csv else None
     trajectory = None
     if out.trajectory:
         path = place("trajectory", out.trajectory)
-        trajectory = trajectory_reporter(path, out.trajectory_interval)
-        simulation.reporters.append(trajectory)
+        topology = path.with_suffix(".pdb")
         if path.suffix == ".dcd":  # a DCD holds coordinates only: mdtraj.load needs top=
-            write_topology(place("topology", path.stem + ".pdb"), model, simulation)
+            place("topology", topology.name)
+            if not meta:
+                write_topology(topology, model, simulation)
+        keep = meta["trajectory_frames"] if meta else 0
+        trajectory = TrajectoryWriter(path, out.trajectory_interval, model, keep, topology)
+        simulation.reporters.append(trajectory)
+    checkpoints = None
+    if out.checkpoint_interval:
+        checkpoints = _Checkpoints(directory, out.checkpoint_interval, production_start)
+        files["checkpoint"] = str(checkpoints.path)
     rdf = None
     if scene.wants("rdf"):
         rdf = RDFCollector(model, out.rdf_interval, out.rdf_r_max, out.rdf_bins)
         simulation.reporters.append(rdf)
     first = simulation.currentStep
     interrupted, error = False, None
-    production_start = time.perf_counter()
+    clock = time.perf_counter()
     try:
-        with interrupt, _progress(production, "run", progress) as bar:
-            _advance(simulation, production, bar, recorder, csv, interrupt)
+        with interrupt, _progress(remaining, "run", progress) as bar:
+            _advance(
+                simulation, remaining, bar, recorder, csv, interrupt,
+                watchdog, checkpoints, trajectory, spec.dt,
+            )  # fmt: skip
     except KeyboardInterrupt:
         interrupted = True
     except Exception as caught:
-        error = caught
+        error = _explained(caught, simulation, checkpoints)
     interrupted = interrupted or interrupt.requested
-    wall = time.perf_counter() - production_start
+    wall = time.perf_counter() - clock
     done = simulation.currentStep - first
     if trajectory is not None:
         trajectory.close()
@@ -239,8 +377,10 @@ def run_scene(
         "lambda": spec.lambda_,
         "platform": spec.platform,
         "equilibration_steps": spec.equilibration,
-        "steps": done,
+        "steps": simulation.currentStep - production_start,
+        "steps_this_session": done,
         "steps_requested": production,
+        "resumed_from_step": meta["step"] if meta else None,
         "interrupted": interrupted,
         "error": None if error is None else f"{type(error).__name__}: {error}",
         "ms_per_step": 1e3 * wall / done if done else None,
@@ -268,6 +408,54 @@ def run_scene(
     if error is not None:
         raise error
     return RunResult(summary=result, files=files)
+
+
+def _load_checkpoint(simulation, directory: Path) -> dict:
+    sidecar, path = directory / "checkpoint.json", directory / "checkpoint.chk"
+    if not (sidecar.is_file() and path.is_file()):
+        raise FileNotFoundError(
+            f"--resume: no checkpoint in {directory} (checkpoint.chk and checkpoint.json); "
+            "the scene needs output.checkpoint_interval > 0, or run without --resume"
+        )
+    meta = json.loads(sidecar.read_text())
+    simulation.context.loadCheckpoint(path.read_bytes())
+    simulation.currentStep = meta["step"]
+    return meta
+
+
+def _reload_samples(path: Path, rows: int, recorder: ObservableReporter) -> None:
+    """The first ``rows`` CSV rows back into ``recorder`` (the rows up to the checkpoint)."""
+    import csv as _csv
+
+    with open(path, newline="") as handle:
+        reader = _csv.DictReader(handle)
+        kept = [row for _, row in zip(range(rows), reader, strict=False)]
+    if len(kept) < rows or (kept and set(recorder.samples) - set(kept[0])):
+        raise ValueError(
+            f"{path} does not hold the {rows} rows the checkpoint expects (or its columns "
+            "differ): it was changed since; start afresh without --resume"
+        )
+    for row in kept:
+        recorder.steps.append(int(row["step"]))
+        for name, values in recorder.samples.items():
+            values.append(float(row[name]))
+
+
+def _explained(error: Exception, simulation, checkpoints: _Checkpoints | None) -> Exception:
+    """The error with the step it happened at, what to try, and the last good checkpoint."""
+    message = str(error)
+    if isinstance(error, openmm.OpenMMException) and "nan" in message.lower():
+        message = (
+            f"the run blew up near step {simulation.currentStep} ({message.strip()}): use a "
+            "smaller dt"
+        )
+        error = RunStoppedError(message)
+    if checkpoints is not None and checkpoints.sidecar.is_file():
+        step = json.loads(checkpoints.sidecar.read_text())["step"]
+        error = type(error)(
+            f"{message}; the last good checkpoint is step {step} in {checkpoints.path}"
+        )
+    return error
 
 
 def _finite(value):

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .integrator import SCHEMES
 from .model import DPDModel, build_system, outside_bodies
 from .params import DPDParameters
 from .rigid import BodyTemplate, place_bodies, rod, sphere, spheroid
@@ -142,14 +143,18 @@ def _required(value, key: str, shape: str) -> float:
 
 @dataclass
 class IntegratorSpec:
-    """Time step, λ, production and equilibration steps, platform (CPU or Reference)."""
+    """Time step, λ, velocity scheme ("lambda" or "self-consistent"), production and
+    equilibration steps, platform (CPU or Reference), and the watchdog's runaway
+    temperature ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped)."""
 
     dt: float = 0.04
     lambda_: float = 0.65
+    scheme: str = "lambda"
     steps: int = 1000
     equilibration: int = 0
     platform: str = "CPU"
     threads: int | None = None
+    max_kT: float | None = None
 
 
 @dataclass
@@ -159,7 +164,8 @@ class OutputSpec:
     ``observables`` are sampled every ``interval`` steps into ``csv`` and averaged with
     standard errors into ``summary``; "rdf" collects g(r) every ``rdf_interval`` steps into
     ``rdf_file``; ``trajectory`` (.h5 or .dcd, through mdtraj) every ``trajectory_interval``;
-    ``plot`` is a PNG of the run.
+    ``plot`` is a PNG of the run; every ``checkpoint_interval`` production steps (0: never)
+    a checkpoint the run can ``--resume`` from (``checkpoint.chk`` and ``checkpoint.json``).
     """
 
     directory: str = "."
@@ -174,6 +180,7 @@ class OutputSpec:
     rdf_r_max: float = 3.0
     rdf_bins: int = 150
     plot: str = ""
+    checkpoint_interval: int = 0
 
 
 @dataclass
@@ -312,6 +319,14 @@ def _validate(scene: Scene) -> None:
         raise SceneError(f"integrator.dt = {integrator.dt}: must be > 0 (DPD uses 0.01-0.06)")
     if not 0 <= integrator.lambda_ <= 1:
         raise SceneError(f"integrator.lambda = {integrator.lambda_}: must lie in [0, 1]")
+    if integrator.scheme not in SCHEMES:
+        raise SceneError(
+            f"integrator.scheme = {integrator.scheme!r}: use one of {', '.join(SCHEMES)}"
+        )
+    if integrator.scheme != "lambda" and scene.method() == "quaternion":
+        raise SceneError("integrator.scheme: the quaternion method runs the lambda scheme only")
+    if integrator.max_kT is not None and not integrator.max_kT > 0:
+        raise SceneError(f"integrator.max_kT = {integrator.max_kT}: must be > 0")
     if integrator.steps < 0 or integrator.equilibration < 0:
         raise SceneError("integrator.steps and integrator.equilibration must be >= 0")
     if integrator.platform not in ("CPU", "Reference"):
@@ -324,6 +339,10 @@ def _validate(scene: Scene) -> None:
             )
     if "bodies" in output.observables and not any(b.count for b in scene.bodies):
         raise SceneError("output.observables: 'bodies' needs rigid bodies in the scene")
+    if output.checkpoint_interval < 0:
+        raise SceneError(f"output.checkpoint_interval = {output.checkpoint_interval}: >= 0")
+    if output.checkpoint_interval and scene.method() == "quaternion":
+        raise SceneError("output.checkpoint_interval: checkpoints need method = 'rattle'")
     for key in ("interval", "trajectory_interval", "rdf_interval", "rdf_bins"):
         if getattr(output, key) < 1:
             raise SceneError(f"output.{key} = {getattr(output, key)}: must be >= 1")

@@ -265,3 +265,19 @@ def test_simulation_save_and_load_checkpoint_files_are_exact(tmp_path):
     fresh.step(20)
     assert np.array_equal(state_arrays(straight)[0], state_arrays(fresh)[0])
     assert np.array_equal(state_arrays(straight)[1], state_arrays(fresh)[1])
+
+
+def test_self_consistent_scheme_converges_within_each_step():
+    from openmm_dpd import create_simulation
+
+    model = standard_fluid(box=5.0, seed=3)
+    simulation = create_simulation(model, dt=0.06, platform="Reference", scheme="self-consistent")
+    integrator = simulation.integrator
+    simulation.step(20)
+    iterations = integrator.getGlobalVariableByName("sc_iterations")
+    assert 2 < iterations < 50  # converged before the cap
+    change = integrator.getGlobalVariableByName("sc_change")
+    norm = integrator.getGlobalVariableByName("sc_norm")
+    assert change <= 1e-12 * norm  # the default tolerance, 1e-6, squared
+    with pytest.raises(ValueError, match="scheme"):
+        DPDVerletIntegrator(model.system, scheme="leapfrog")
