@@ -272,6 +272,42 @@ def _run_accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_stability(commands) -> None:
+    p = commands.add_parser(
+        "stability",
+        help="map the largest stable dt against a, gamma and lambda",
+        description="For each (a, gamma, lambda) of the grid, equilibrate the standard fluid "
+        "at dt = 0.01, then run a rising ladder of dt from that state for a fixed simulated "
+        "time; report the largest dt that neither blew up nor ran away (mean kT < 1.5).",
+    )
+    p.add_argument("--a", default="25,50,100,200", help="repulsions (25,50,100,200)")
+    p.add_argument("--gamma", default="4.5,20,45", help="frictions (4.5,20,45)")
+    p.add_argument("--lambdas", default="0.5,0.65", help="lambdas (0.5,0.65)")
+    p.add_argument("--box", type=float, default=5.0, help="box edge (5: N = 375)")
+    p.add_argument("--time", type=float, default=20.0, help="simulated time per trial (20)")
+    p.add_argument("--quick", action="store_true", help="a = 25, 100; gamma = 4.5; time 5")
+    p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    p.set_defaults(run=_run_stability)
+
+
+def _run_stability(args: argparse.Namespace) -> int:
+    from .stability import markdown, stability_map
+
+    a_values = [25.0, 100.0] if args.quick else _floats(args.a, "--a")
+    gammas = [4.5] if args.quick else _floats(args.gamma, "--gamma")
+    lambdas = _floats(args.lambdas, "--lambdas")
+    if min(a_values) < 0 or min(gammas) < 0 or not all(0 <= x <= 1 for x in lambdas):
+        raise ValueError("--a and --gamma must be >= 0, --lambdas in [0, 1]")
+    _check_writable(args.json)
+    rows = stability_map(
+        a_values, gammas, lambdas, box=args.box, time=5.0 if args.quick else args.time
+    )
+    print(markdown(rows))
+    if args.json:
+        _write_json(args.json, {"box": args.box, "rows": rows})
+    return 0
+
+
 def _add_crosscheck(commands) -> None:
     p = commands.add_parser(
         "crosscheck",
@@ -355,6 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     _add_run(commands)
     _add_accuracy(commands)
+    _add_stability(commands)
     _add_fluid(commands)
     _add_crosscheck(commands)
     args = parser.parse_args(argv)

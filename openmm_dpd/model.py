@@ -349,6 +349,7 @@ def create_simulation(
     )
     integrator.bind(simulation.context)
     if model.positions is not None:
+        _refuse_coincident(model)
         simulation.context.setPositions(model.positions)
         if model.system.getNumConstraints():
             _apply_constraints(simulation.context, model.system, integrator)
@@ -361,6 +362,26 @@ def create_simulation(
     momentum = masses @ velocities
     context.setVelocities(velocities - momentum / masses.sum())
     return simulation
+
+
+def _refuse_coincident(model: DPDModel) -> None:
+    """Two beads at one place (r = 0, periodic images included) have no pair direction: the
+    conservative force would be NaN at the first step.  Refuse them, naming the pair."""
+    beads = np.array([t != FRAME_TYPE for t in model.bead_types])
+    if model.bodies is not None:
+        beads[model.bodies.site_particles] = False  # placed by their frames, apart by build
+    index = np.flatnonzero(beads)
+    wrapped = np.mod(model.positions[index], model.box_lengths)
+    _, first, counts = np.unique(wrapped, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        twin = first[np.argmax(counts > 1)]
+        same = np.flatnonzero(np.all(wrapped == wrapped[twin], axis=1))
+        i, j = index[same[0]], index[same[1]]
+        raise ValueError(
+            f"beads {i} and {j} sit at the same place (r = 0, periodic images included): a "
+            "pair there has no direction, so its conservative force is undefined; move one "
+            "of them (e.g. add a small random offset)"
+        )
 
 
 def _apply_constraints(context: openmm.Context, system: openmm.System, integrator) -> None:

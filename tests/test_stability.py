@@ -184,3 +184,175 @@ def test_hard_but_stable_cases_keep_their_temperature(tmp_path, name, changes):
     # the lambda family's own bias at these dt is at most 6 % (science reference §2, λ = 0.5
     # at dt = 0.06: 1.061); 5 standard errors on top
     assert abs(kT["mean"] - 1.0) < 0.065 + 5 * kT["stderr"], name
+
+
+def test_strong_mismatch_demixes_stably(tmp_path):
+    # a_AB = 5 a_AA: strongly segregating, stable at dt = 0.02 with the usual temperature
+    scene = Scene(
+        box=[5.0],
+        types={"A": TypeSpec(density=1.5), "B": TypeSpec(density=1.5)},
+        pairs={"default": PairSpec(a=25.0, gamma=4.5), "A-B": PairSpec(a=125.0, gamma=4.5)},
+        seed=3,
+        integrator=IntegratorSpec(dt=0.02, steps=400, equilibration=200, platform="CPU"),
+        output=OutputSpec(observables=["kT"], interval=5),
+    )
+    kT = run_scene(scene, output_dir=tmp_path, progress=False).summary["observables"]["kT"]
+    assert abs(kT["mean"] - 1.0) < 0.02 + 5 * kT["stderr"]
+
+
+def test_beads_on_the_cutoff_run_and_coincident_beads_are_refused_early():
+    from openmm_dpd import create_simulation, standard_fluid
+    from openmm_dpd.observables import ObservableReporter
+
+    model = standard_fluid(box=4.0, seed=2)
+    model.positions[3] = model.positions[2] + np.array([1.0, 0.0, 0.0])  # r = r_c: w = 0
+    simulation = create_simulation(model, dt=0.02, platform="Reference")
+    recorder = ObservableReporter(model, pressure=True)
+    simulation.reporters.append(recorder)
+    simulation.step(50)
+    assert np.all(np.isfinite(recorder.samples["kT"] + recorder.samples["pressure"]))
+    # r = 0 has no direction: OpenMM's conservative force would turn it into NaN at the first
+    # step (the DPD kernel itself skips such a pair), so it is refused before the run
+    model.positions[1] = model.positions[0]
+    with pytest.raises(ValueError, match=r"beads 0 and 1 sit at the same place"):
+        create_simulation(model, dt=0.02, platform="Reference")
+
+
+def _body_scene(**changes):
+    from openmm_dpd.scene import BodySpec
+
+    base = dict(
+        box=[6.0],
+        types={"W": TypeSpec(density=3.0), "C": TypeSpec()},
+        pairs={"default": PairSpec(a=25.0, gamma=4.5)},
+        bodies=[BodySpec(shape="sphere", type="C", radius=1.0, count=2)],
+        seed=5,
+        integrator=IntegratorSpec(dt=0.02, steps=300, equilibration=0, platform="CPU"),
+        output=OutputSpec(observables=["kT", "bodies"], interval=5),
+    )
+    base.update(changes)
+    return Scene(**base)
+
+
+def test_light_beads_beside_heavy_bodies(tmp_path):
+    # solvent of mass 0.25 (gamma dt / m = 0.36) around bodies of beads of mass 10
+    scene = _body_scene(types={"W": TypeSpec(mass=0.25, density=3.0), "C": TypeSpec(mass=10.0)})
+    result = run_scene(scene, output_dir=tmp_path, progress=False)
+    kT = result.summary["observables"]["kT"]
+    assert abs(kT["mean"] - 1.0) < 0.05 + 5 * kT["stderr"]  # the watchdog checked rigidity
+
+
+def test_bodies_crossing_the_periodic_boundary_stay_rigid():
+    from openmm_dpd import build_system, create_simulation
+    from openmm_dpd.model import outside_bodies
+    from openmm_dpd.rigid import PlacedBody, sphere
+
+    corner = PlacedBody(sphere(1.0, "C"), np.array([0.1, 5.9, 0.05]))  # straddles 3 faces
+    solvent = np.random.default_rng(1).random((648, 3)) * 6.0
+    solvent = solvent[outside_bodies(solvent, [corner], 6.0)]
+    model = build_system(_body_scene().params(), ["W"] * len(solvent), 6.0, seed=2,
+                         positions=solvent, bodies=[corner])  # fmt: skip
+    simulation = create_simulation(model, dt=0.02, platform="CPU")
+    sites = model.bodies.site_particles
+    x0 = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    simulation.step(400)
+    x1 = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    before = np.linalg.norm(x0[sites][:, None] - x0[sites][None], axis=2)
+    after = np.linalg.norm(x1[sites][:, None] - x1[sites][None], axis=2)
+    assert np.abs(after - before).max() < 1e-6
+
+
+def test_dense_suspension_near_close_packing(tmp_path):
+    # 27 spheres of R = 1.2 on a 3 x 3 x 3 lattice of spacing 2.6: 41 % volume fraction
+    from openmm_dpd import build_system, create_simulation
+    from openmm_dpd.observables import ObservableReporter
+    from openmm_dpd.rigid import PlacedBody, sphere
+
+    params = _body_scene().params()
+    box = 7.8
+    template = sphere(1.2, "C")
+    lattice = range(3)
+    bodies = [PlacedBody(template, np.array([i, j, k]) * 2.6 + 1.3)
+              for i in lattice for j in lattice for k in lattice]  # fmt: skip
+    from openmm_dpd.model import outside_bodies
+
+    solvent = np.random.default_rng(3).random((round(3 * box**3), 3)) * box
+    solvent = solvent[outside_bodies(solvent, bodies, box)]
+    model = build_system(params, ["W"] * len(solvent), box, seed=4, positions=solvent,
+                         bodies=bodies)  # fmt: skip
+    simulation = create_simulation(model, dt=0.01, platform="CPU")
+    simulation.step(600)  # the random start relaxes (kT peaks near 1.7, then settles)
+    recorder = ObservableReporter(model, reportInterval=5, bodies=True)
+    simulation.reporters.append(recorder)
+    simulation.step(600)
+    from openmm_dpd.observables import estimate
+
+    kT = estimate(recorder.samples["kT"])
+    assert abs(kT.mean - 1.0) < 0.02 + 5 * kT.stderr
+    assert np.all(np.isfinite(recorder.samples["body_kT_rotational"]))
+
+
+def test_a_declared_type_absent_from_the_box_needs_no_pair_parameters():
+    # Python API: an unused type without pair entries is fine; a scene file instead insists
+    # on parameters for every declared pair (tests/test_scene.py), naming the missing pair
+    from openmm_dpd import DPDParameters, build_system, create_simulation
+
+    params = DPDParameters()
+    params.add_type("W")
+    params.add_type("X")  # no pairs, no beads
+    params["W", "W"] = dict(a=25.0, gamma=4.5)
+    x = np.random.default_rng(1).random((200, 3)) * 4.0
+    model = build_system(params, ["W"] * 200, 4.0, seed=1, positions=x)
+    create_simulation(model, dt=0.04, platform="Reference").step(10)
+
+
+@pytest.mark.parametrize(
+    "steps", [pytest.param(10_000), pytest.param(100_000, marks=pytest.mark.slow)]
+)
+def test_long_run_has_no_drift(steps):
+    # a small box with one body: kT in the two halves agrees, total momentum stays zero and
+    # the body stays rigid (the short version runs in CI, 1e5 steps with --runslow)
+    from openmm_dpd import build_system, create_simulation, particle_masses
+    from openmm_dpd.observables import ObservableReporter, estimate
+    from openmm_dpd.rigid import PlacedBody, sphere
+
+    params = _body_scene().params()
+    box = 5.0
+    solvent = np.random.default_rng(8).random((375, 3)) * box
+    body = PlacedBody(sphere(0.8, "C"), np.full(3, 2.5))
+    from openmm_dpd.model import outside_bodies
+
+    solvent = solvent[outside_bodies(solvent, [body], box)]
+    model = build_system(params, ["W"] * len(solvent), box, seed=6, positions=solvent,
+                         bodies=[body])  # fmt: skip
+    simulation = create_simulation(model, dt=0.04, platform="CPU")
+    recorder = ObservableReporter(model, reportInterval=10)
+    simulation.reporters.append(recorder)
+    sites = model.bodies.site_particles
+    x0 = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    simulation.step(steps)
+    state = simulation.context.getState(getPositions=True, getVelocities=True)
+    x1, v1 = state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
+    masses = particle_masses(model.system)
+    # the CPU platform sums forces in single precision: momentum holds to ~1e-5 of the
+    # thermal scale sqrt(M kT) over the run (a random walk, not a drift; measured 4.5e-6)
+    assert np.abs(masses @ v1).max() < 1e-4 * np.sqrt(masses.sum())
+    d0 = np.linalg.norm(x0[sites][:, None] - x0[sites][None], axis=2)
+    d1 = np.linalg.norm(x1[sites][:, None] - x1[sites][None], axis=2)
+    assert np.abs(d1 - d0).max() < 1e-6
+    samples = np.array(recorder.samples["kT"])
+    first, second = estimate(samples[: len(samples) // 2]), estimate(samples[len(samples) // 2 :])
+    assert abs(first.mean - second.mean) < 4 * np.hypot(first.stderr, second.stderr)
+
+
+def test_stability_map_command(tmp_path):
+    from openmm_dpd.cli import main
+
+    path = tmp_path / "map.json"
+    assert main(["stability", "--quick", "--lambdas", "0.5", "--json", str(path)]) == 0
+    rows = {row["a"]: row for row in json.loads(path.read_text())["rows"]}
+    soft, stiff = rows[25.0], rows[100.0]
+    # the standard fluid at lambda = 0.5 holds at dt = 0.06 (kT 1.06, science reference §2)
+    assert soft["largest_stable_dt"] >= 0.06
+    assert soft["first_unstable_dt"] is not None  # the ladder does find the edge
+    assert stiff["largest_stable_dt"] <= soft["largest_stable_dt"]  # stiffer: smaller dt
