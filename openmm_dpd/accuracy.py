@@ -106,17 +106,12 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: 
 
 
 def _own_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: RDFCollector):
+    from .runner import simulation_for
+
     built = build(scene)
-    model, spec = built.model, scene.integrator
-    simulation = create_simulation(
-        model,
-        dt=spec.dt,
-        lambda_=spec.lambda_,
-        platform=spec.platform,
-        threads=spec.threads,
-        scheme=spec.scheme,
-        record_constraint_forces=model.system.getNumConstraints() > 0,
-    )
+    model = built.model
+    # the sweep always measures the pressure: with bodies it needs the constraint forces
+    simulation = simulation_for(built, record_constraint_forces=True)
     simulation.context.setPositions(start[0])
     simulation.context.setVelocities(start[1])
     simulation.step(settle)

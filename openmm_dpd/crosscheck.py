@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .model import DPDModel, create_simulation, particle_masses, suspension
+from .model import Constraints, DPDModel, create_simulation, particle_masses, suspension
 from .quaternion import QuaternionRoute
 from .rigid import sphere
 from .stress import (
@@ -53,10 +53,12 @@ class _Routes:
     def __init__(self, factory: Callable[[], DPDModel], lambda_: float, warmup: int) -> None:
         self.lambda_ = lambda_
         self.rattle_model = factory()
+        # a constraint residual δ turns into a force error of about 2δ/Δt²: solve tightly
         self.rattle = create_simulation(
             self.rattle_model, dt=0.01, lambda_=lambda_, platform="Reference",
-            record_constraint_forces=True,
+            record_constraint_forces=True, constraint_tolerance=1e-13,
         )  # fmt: skip
+        self.constraints = Constraints.of(self.rattle_model.system)
         self.quaternion_model = factory()
         self.quaternion = create_simulation(
             self.quaternion_model, dt=0.01, lambda_=lambda_, platform="Reference"
@@ -102,7 +104,8 @@ class _Routes:
         hand_r = hand_q = self.start_hand_over
         xq, vq, aq = x.copy(), v.copy(), a.copy()
         xr = x
-        out = {"averaged": [], "end": [], "gap": [], "asym_r": [], "asym_q": [], "iters": []}
+        out = {"averaged": [], "end": [], "gap": [], "asym_r": [], "asym_q": [], "iters": [],
+               "residual": []}  # fmt: skip
         for _ in range(steps):
             rattle.step(1)
             xr1, vr1 = _state(context)
@@ -119,6 +122,7 @@ class _Routes:
             out["asym_r"].append(_asymmetry(sr))
             out["asym_q"].append(_asymmetry(sq))
             out["iters"].append(route.bodies.last_iterations)
+            out["residual"].append(float(self.constraints.deviation(xr1).max()))
             xr, xq, vq, aq = xr1, xq1, vq1, aq1.copy()
         return out
 
@@ -150,6 +154,7 @@ def _table(routes: _Routes, dts: Sequence[float], time: float) -> dict:
                 "asymmetry_rattle": one["asym_r"][0],
                 "asymmetry_quaternion": one["asym_q"][0],
                 "omega_iterations": max(many["iters"]),
+                "constraint_residual": max(many["residual"]),
             }
         )
     return {

@@ -34,6 +34,7 @@ POLYMER_RESIDUE = "PLY"
 __all__ = [
     "BODY_RESIDUE",
     "POLYMER_RESIDUE",
+    "Constraints",
     "DPDModel",
     "build_system",
     "create_simulation",
@@ -314,6 +315,7 @@ def create_simulation(
     record_constraint_forces: bool = False,
     deterministic: bool = True,
     scheme: str = "lambda",
+    constraint_tolerance: float = 1e-10,
 ) -> app.Simulation:
     """An ``openmm.app.Simulation`` of ``model`` with :class:`DPDVerletIntegrator`.
 
@@ -334,6 +336,7 @@ def create_simulation(
         lambda_=lambda_,
         record_constraint_forces=record_constraint_forces,
         scheme=scheme,
+        constraint_tolerance=constraint_tolerance,
     )
     properties = {}
     if platform == "CPU":
@@ -384,18 +387,52 @@ def _refuse_coincident(model: DPDModel) -> None:
         )
 
 
+@dataclass
+class Constraints:
+    """A System's distance constraints as arrays, to measure how well positions hold them."""
+
+    first: np.ndarray
+    second: np.ndarray
+    length: np.ndarray
+
+    @classmethod
+    def of(cls, system: openmm.System) -> Constraints:
+        parameters = [system.getConstraintParameters(k) for k in range(system.getNumConstraints())]
+        return cls(
+            np.array([p[0] for p in parameters], dtype=np.int64),
+            np.array([p[1] for p in parameters], dtype=np.int64),
+            np.array([getattr(p[2], "_value", p[2]) for p in parameters], dtype=float),
+        )
+
+    def __len__(self) -> int:
+        return len(self.length)
+
+    def deviation(self, positions: np.ndarray) -> np.ndarray:
+        """| |x_i − x_j| − L | per constraint."""
+        distance = np.linalg.norm(positions[self.first] - positions[self.second], axis=1)
+        return np.abs(distance - self.length)
+
+    def worst(self, positions: np.ndarray, relative: float) -> int | None:
+        """The constraint off by more than ``relative`` of its length (the worst), or None."""
+        if not len(self):
+            return None
+        off = self.deviation(positions) / np.maximum(self.length, 1e-12)
+        k = int(np.argmax(off))
+        return k if not off[k] <= relative else None
+
+
 def _apply_constraints(context: openmm.Context, system: openmm.System, integrator) -> None:
     """Project the positions onto the constraints, or fail naming the one that cannot hold."""
     context.applyConstraints(integrator.getConstraintTolerance())
     context.computeVirtualSites()
     x = context.getState(getPositions=True).getPositions(asNumpy=True)._value
-    for k in range(system.getNumConstraints()):
-        i, j, length = system.getConstraintParameters(k)
-        length = length._value if hasattr(length, "_value") else float(length)
+    constraints = Constraints.of(system)
+    k = constraints.worst(x, 1e-6)
+    if k is not None:
+        i, j, length = constraints.first[k], constraints.second[k], constraints.length[k]
         actual = float(np.linalg.norm(x[i] - x[j]))
-        if not abs(actual - length) <= 1e-6 * max(length, 1e-12):
-            raise ValueError(
-                f"constraint {k} between particles {i} and {j} cannot be satisfied: it asks "
-                f"for distance {length:.6g}, the solver reached {actual:.6g}; check that the "
-                "constraint lengths are consistent (e.g. obey the triangle inequality)"
-            )
+        raise ValueError(
+            f"constraint {k} between particles {i} and {j} cannot be satisfied: it asks "
+            f"for distance {length:.6g}, the solver reached {actual:.6g}; check that the "
+            "constraint lengths are consistent (e.g. obey the triangle inequality)"
+        )

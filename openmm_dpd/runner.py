@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import openmm
 
-from .model import create_simulation, particle_masses
+from .model import Constraints, create_simulation, particle_masses
 from .observables import (
     ObservableReporter,
     degrees_of_freedom,
@@ -61,9 +61,14 @@ class RunResult:
         return bool(self.summary.get("interrupted"))
 
 
-def _simulation(built: BuiltScene):
+def simulation_for(built: BuiltScene, record_constraint_forces: bool | None = None):
+    """The scene's simulation: ``openmm.app.Simulation`` with the DPD integrator, or the
+    quaternion driver for ``method = "quaternion"``.  Constraint forces are recorded when
+    the scene's outputs need them, unless ``record_constraint_forces`` says otherwise."""
     scene, model = built.scene, built.model
     spec = scene.integrator
+    if record_constraint_forces is None:
+        record_constraint_forces = built.needs_constraint_forces
     if scene.method() == "quaternion":
         from .quaternion import QuaternionSimulation
 
@@ -74,7 +79,7 @@ def _simulation(built: BuiltScene):
         lambda_=spec.lambda_,
         platform=spec.platform,
         threads=spec.threads,
-        record_constraint_forces=built.needs_constraint_forces,
+        record_constraint_forces=record_constraint_forces,
         scheme=spec.scheme,
     )
 
@@ -131,13 +136,7 @@ class _Watchdog:
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)
-        n = system.getNumConstraints()
-        parameters = [system.getConstraintParameters(k) for k in range(n)]
-        self._i = np.array([p[0] for p in parameters], dtype=np.int64)
-        self._j = np.array([p[1] for p in parameters], dtype=np.int64)
-        self._length = np.array(
-            [p[2]._value if hasattr(p[2], "_value") else float(p[2]) for p in parameters]
-        )
+        self._constraints = Constraints.of(system)
 
     def check(self, simulation, dt: float, temperature: bool = True) -> None:
         step = simulation.currentStep
@@ -155,16 +154,14 @@ class _Watchdog:
                 f"{self.max_kT:.4g}; the step dt = {dt} is too large for this scene: "
                 "use a smaller dt or lambda nearer 0.65 (or raise integrator.max_kT)"
             )
-        if len(self._i):
-            x = state.getPositions(asNumpy=True)._value
-            drift = np.abs(np.linalg.norm(x[self._i] - x[self._j], axis=1) - self._length)
-            worst = int(np.argmax(drift))
-            if not drift[worst] <= 1e-5 * self._length[worst]:
-                raise RunStoppedError(
-                    f"constraint failure at step {step}: constraint {worst} between "
-                    f"particles {self._i[worst]} and {self._j[worst]} is off by "
-                    f"{drift[worst]:.3g}; use a smaller dt (now {dt})"
-                )
+        worst = self._constraints.worst(state.getPositions(asNumpy=True)._value, 1e-5)
+        if worst is not None:
+            c = self._constraints
+            raise RunStoppedError(
+                f"constraint failure at step {step}: constraint {worst} between particles "
+                f"{c.first[worst]} and {c.second[worst]} is off by more than 1e-5 of its "
+                f"length {c.length[worst]:.4g}; use a smaller dt (now {dt})"
+            )
 
 
 @dataclass
@@ -304,7 +301,7 @@ def run_scene(
     ]
     built = build(scene)
     model = built.model
-    simulation = _simulation(built)
+    simulation = simulation_for(built)
     started = time.perf_counter()
     interrupt = _Interrupt()
     max_kT = spec.max_kT or (4.0 * scene.kT if scene.kT > 0 else math.inf)

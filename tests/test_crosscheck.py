@@ -93,3 +93,17 @@ def test_the_route_needs_bodies():
     simulation = dpd.create_simulation(model, platform="Reference")
     with pytest.raises(ValueError, match="rigid bodies"):
         QuaternionRoute(model, simulation.context, 0.01, 0.65)
+
+
+def test_crosscheck_reads_a_scene_and_needs_its_bodies(tmp_path, capsys):
+    fluid = tmp_path / "fluid.toml"
+    fluid.write_text("box = 5.0\n[types.W]\ndensity = 3.0\n[pairs.W-W]\na = 25.0\ngamma = 4.5\n")
+    assert main(["crosscheck", str(fluid)]) == 2
+    assert "needs rigid bodies" in capsys.readouterr().err
+
+
+def test_rattle_holds_its_constraints_to_the_residual_the_comparison_needs(table):
+    # a residual delta becomes a force error of about 2 delta / dt^2 in the inferred stress
+    for rows in (table["rows"], table["gentle"]["rows"]):
+        assert max(r["constraint_residual"] for r in rows) <= 1e-11  # measured ~1.4e-13
+        assert all(r["omega_iterations"] >= 1 for r in rows)
