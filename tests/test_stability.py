@@ -85,8 +85,20 @@ def test_a_blow_up_is_an_error_with_the_step_not_a_crash(tmp_path):
 # -- checkpoints and resume ------------------------------------------------------------------
 
 
-def test_resume_continues_the_uninterrupted_run_exactly(tmp_path):
+@pytest.mark.parametrize("with_bodies", [False, True])
+def test_resume_continues_the_uninterrupted_run_exactly(tmp_path, with_bodies):
     scene = _fluid(steps=60, checkpoint_interval=20, trajectory="t.h5", trajectory_interval=10)
+    if with_bodies:  # the frames' state and the noise counter come back too
+        from openmm_dpd.scene import BodySpec
+
+        scene = dataclasses.replace(
+            scene,
+            box=[6.0],
+            types={"W": TypeSpec(density=3.0), "C": TypeSpec()},
+            pairs={"default": PairSpec()},
+            bodies=[BodySpec(shape="sphere", type="C", radius=1.0, count=2)],
+            output=dataclasses.replace(scene.output, observables=["kT", "bodies"]),
+        )
     whole, parts = tmp_path / "whole", tmp_path / "parts"
     run_scene(scene, output_dir=whole, progress=False)
     run_scene(scene, steps=45, output_dir=parts, progress=False)  # "killed" at 45
@@ -97,6 +109,24 @@ def test_resume_continues_the_uninterrupted_run_exactly(tmp_path):
     assert first.n_frames == second.n_frames == 6
     np.testing.assert_array_equal(first.xyz, second.xyz)  # bit for bit on Reference
     np.testing.assert_array_equal(first.time, second.time)
+
+
+def test_the_watchdog_catches_a_broken_constraint():
+    from openmm_dpd import create_simulation
+    from openmm_dpd.runner import _Watchdog
+    from openmm_dpd.scene import build
+
+    model = build(_body_scene()).model
+    simulation = create_simulation(model, dt=0.02, platform="Reference")
+    simulation.step(2)
+    watchdog = _Watchdog(model, max_kT=4.0)
+    watchdog.check(simulation, 0.02)  # a sound state passes
+    x = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    frame = model.bodies.frames[0].particles[0]
+    x[frame] += 0.01  # as a failed solver would leave it
+    simulation.context.setPositions(x)
+    with pytest.raises(RunStoppedError, match=r"constraint failure at step 2: constraint \d+"):
+        watchdog.check(simulation, 0.02)
 
 
 def test_resume_without_a_checkpoint_says_so(tmp_path):
@@ -171,6 +201,8 @@ def test_a_killed_run_resumes_with_no_frame_lost_or_repeated(tmp_path, how):
     [
         ("large dt, lambda 0.65", dict(dt=0.06, lambda_=0.65)),
         ("large dt, lambda 0.5", dict(dt=0.06, lambda_=0.5)),
+        ("dt 0.1, lambda 0.65", dict(dt=0.1, lambda_=0.65)),
+        ("dt 0.1, lambda 0.5", dict(dt=0.1, lambda_=0.5)),
         ("strong repulsion", dict(a=150.0, dt=0.01)),
         ("high friction", dict(gamma=40.0, dt=0.02)),
     ],
@@ -181,9 +213,13 @@ def test_hard_but_stable_cases_keep_their_temperature(tmp_path, name, changes):
         scene, integrator=dataclasses.replace(scene.integrator, equilibration=200)
     )
     kT = run_scene(scene, output_dir=tmp_path, progress=False).summary["observables"]["kT"]
-    # the lambda family's own bias at these dt is at most 6 % (science reference §2, λ = 0.5
-    # at dt = 0.06: 1.061); 5 standard errors on top
-    assert abs(kT["mean"] - 1.0) < 0.065 + 5 * kT["stderr"], name
+    # the lambda family's own bias: at most 6 % up to dt = 0.06 (science reference §2, λ = 0.5
+    # at 0.06: 1.061); at dt = 0.1, inside the stable range but hot, 17-34 % (docs/accuracy.md:
+    # 1.207 and 1.338 at λ = 0.65 and 0.5); 5 standard errors on top
+    bias = 0.36 if changes["dt"] >= 0.1 else 0.065
+    assert abs(kT["mean"] - 1.0) < bias + 5 * kT["stderr"], name
+    if changes["dt"] >= 0.1:
+        assert kT["mean"] > 1.1  # and hot it is: the bias is real, not hidden
 
 
 def test_strong_mismatch_demixes_stably(tmp_path):
