@@ -180,9 +180,8 @@ def _pair(
     i = orig[si]
     j = orig[sj]
     theta = _gaussian(step_key, min(i, j), max(i, j))
-    f = -gamma[ti, tj] * w * w * e_dot_v + sigma[ti, tj] * w * theta * inv_sqrt_dt
-    if conservative:
-        f += a[ti, tj] * w
+    f_dr = -gamma[ti, tj] * w * w * e_dot_v + sigma[ti, tj] * w * theta * inv_sqrt_dt
+    f = f_dr + a[ti, tj] * w if conservative else f_dr
     fx = f * ex
     fy = f * ey
     fz = f * ez
@@ -194,7 +193,7 @@ def _pair(
     forces[sj, 2] -= fz
     if compute_virial:
         fc = a[ti, tj] * w * r
-        ft = f * r
+        ft = f_dr * r  # virial[1] is the dissipative + random part in either mode
         ee = (ex * ex, ey * ey, ez * ez, ex * ey, ex * ez, ey * ez)
         for k in range(6):
             virial[0, k] += fc * ee[k]

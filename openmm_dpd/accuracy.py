@@ -68,7 +68,8 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: 
     if scene.bodies:
         raise ValueError("OpenMM's DPDIntegrator has no rigid bodies: leave it out for this scene")
     pairs = {k: dataclasses.replace(v, gamma=0.0) for k, v in scene.pairs.items()}
-    frictionless = dataclasses.replace(scene, pairs=pairs)
+    split = dataclasses.replace(scene.integrator, fused_pairs=False)
+    frictionless = dataclasses.replace(scene, pairs=pairs, integrator=split)
     model = build(frictionless).model  # the same System without the pair force
     params = scene.params()
     spec = scene.integrator

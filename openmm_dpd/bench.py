@@ -1,10 +1,11 @@
 """Benchmarks, run side by side in one process: ``python -m openmm_dpd.bench step`` and
 ``python -m openmm_dpd.bench effects``.
 
-``step`` times, on the standard fluid at each size, (a) this package's full DPD step,
-(b) OpenMM's ``VerletIntegrator`` with the same conservative force only, and (c) OpenMM's
-built-in ``DPDIntegrator`` with the same conservative force and γ, and prints ms/step,
-particle-steps per second and the ratios a/b and c/a.  Every engine runs with OpenMM's
+``step`` times, on the standard fluid at each size, (a) this package's full DPD step (and
+the same with the fused pair path, ``openmm-dpd/fused``), (b) OpenMM's ``VerletIntegrator``
+with the same conservative force only, and (c) OpenMM's built-in ``DPDIntegrator`` with the
+same conservative force and γ, and prints ms/step, particle-steps per second and the ratios
+a/b, fused/b and c/a.  Every engine runs with OpenMM's
 default (non-deterministic) CPU force summation; ``create_simulation``'s deterministic default
 costs about 4 % more.
 
@@ -26,7 +27,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import openmm
 
-from .model import DPDModel, create_simulation, standard_fluid, suspension
+from .model import DPDModel, build_system, create_simulation, standard_fluid, suspension
 from .rigid import sphere
 from .units import kelvin
 
@@ -79,6 +80,13 @@ def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list
     simulation.context.setVelocities(velocities)
     rows.append(("openmm-dpd", time_steps(simulation.integrator.step, n, min_seconds)))
     del simulation
+    fused = build_system(
+        model.params, model.bead_types, model.box_lengths, seed, positions=positions, fused=True
+    )
+    simulation = create_simulation(fused, dt=dt, deterministic=False)
+    simulation.context.setVelocities(velocities)
+    rows.append(("openmm-dpd/fused", time_steps(simulation.integrator.step, n, min_seconds)))
+    del simulation
     verlet = openmm.VerletIntegrator(dt)
     context = _peer_context(model, verlet, positions, velocities)
     rows.append(("openmm-verlet", time_steps(verlet.step, n, min_seconds)))
@@ -101,6 +109,7 @@ def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list
             }
         )
     out[0]["ratio_a_over_b"] = ms["openmm-dpd"] / ms["openmm-verlet"]
+    out[1]["ratio_fused_over_b"] = ms["openmm-dpd/fused"] / ms["openmm-verlet"]
     out[0]["ratio_c_over_a"] = ms["openmm-dpdintegrator"] / ms["openmm-dpd"]
     return out
 
@@ -156,6 +165,11 @@ def _print_table(rows: list[dict]) -> None:
                 f"N = {row['n_particles']}: a/b (openmm-dpd / openmm-verlet) = "
                 f"{row['ratio_a_over_b']:.2f}, c/a (openmm-dpdintegrator / openmm-dpd) = "
                 f"{row['ratio_c_over_a']:.1f}"
+            )
+        if "ratio_fused_over_b" in row:
+            print(
+                f"N = {row['n_particles']}: openmm-dpd/fused / openmm-verlet = "
+                f"{row['ratio_fused_over_b']:.2f}"
             )
 
 

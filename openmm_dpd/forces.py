@@ -173,10 +173,11 @@ class _PairComputation:
     It is not picklable with its Context (an XmlSerializer round trip keeps the tables only).
     """
 
-    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid):
+    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative):
         self.beads = beads  # particles that take part (None: all); frames do not
         self.rigid = rigid
         self.thermostat = bool(np.any(gamma > 0))
+        self.conservative = bool(conservative)  # the fused path: a w e in the same pass
         self.gamma = gamma
         self.a = a
         self.r_cut = r_cut
@@ -244,7 +245,7 @@ class _PairComputation:
             # mid-step the sites sit where the last step left them.  This force is evaluated
             # first (its own group), so placing them here serves every force of the step.
             context.computeVirtualSites()
-        if not self.thermostat:  # present only to place the sites of rigid bodies
+        if not (self.thermostat or self.conservative):  # only places rigid bodies' sites
             self.last_step = step
             return 0.0, np.zeros_like(positions)
         if self.rigid is not None:
@@ -285,6 +286,7 @@ class _PairComputation:
             step,
             dt,
             self.compute_virial,
+            self.conservative,
         )
         if self.beads is not None:
             everything = np.zeros_like(positions)
@@ -316,7 +318,9 @@ class PairForce:
 
     ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
     have each evaluation also store the conservative and dissipative + random pair virials in
-    ``last_virial`` (shape (2, 3, 3)); it costs nothing when off.
+    ``last_virial`` (shape (2, 3, 3)); it costs nothing when off.  With ``conservative`` (the
+    fused path) the same pass also adds the conservative force a w e, so the System needs no
+    ``CustomNonbondedForce`` (and then reports no conservative energy).
     """
 
     def __init__(
@@ -325,6 +329,7 @@ class PairForce:
         bead_types: Sequence[str],
         seed: int,
         rigid: RigidBodies | None = None,
+        conservative: bool = False,
     ) -> None:
         bead_types = list(bead_types)
         if (
@@ -350,6 +355,7 @@ class PairForce:
             body_of if beads is None else body_of[beads],
             beads,
             rigid,
+            conservative,
         )
         self.force = openmm.PythonForce(
             self._computation,
@@ -380,13 +386,19 @@ class PairForce:
         return self._computation.thermostat
 
     @property
+    def conservative(self) -> bool:
+        """Whether this force also computes the conservative force (the fused path)."""
+        return self._computation.conservative
+
+    @property
     def last_virial(self) -> np.ndarray | None:
         """(2, 3, 3) conservative and dissipative + random virial of the last evaluation."""
         return self._computation.last_virial
 
     @property
     def last_forces(self) -> np.ndarray | None:
-        """Dissipative + random forces (N, 3) of the last evaluation, sites included."""
+        """Dissipative + random (fused: + conservative) forces (N, 3) of the last evaluation,
+        sites included."""
         cache = self._computation._cache
         return None if cache is None else cache[2]
 

@@ -152,6 +152,7 @@ def build_system(
     exclude_bonded: bool = False,
     bodies: Sequence[PlacedBody] = (),
     polymers: Sequence[Sequence[int]] = (),
+    fused: bool = False,
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
@@ -160,7 +161,9 @@ def build_system(
     repulsion between bonded beads unless ``exclude_bonded``); ``exclusions`` lists further
     bead pairs without repulsion.  ``bodies`` are rigid bodies, appended after the free beads.
     ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
-    must be a contiguous run of indices.
+    must be a contiguous run of indices.  ``fused`` computes the conservative force in the DPD
+    kernel's own pass instead of a ``CustomNonbondedForce`` (faster; no exclusions, and the
+    System then reports no conservative energy).
     """
     bead_types = list(bead_types)
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
@@ -201,18 +204,24 @@ def build_system(
             bead_types += [FRAME_TYPE] * len(frame_positions) + list(body.template.bead_types)
         everything = np.concatenate(chunks)
     exclusions = list(exclusions) + (bonds if exclude_bonded else [])
+    if fused and exclusions:
+        raise ValueError(
+            "the fused pair path has no exclusions (the kernel computes every pair within "
+            "the cutoff); build with fused=False to exclude pairs"
+        )
     body_of = None
     if rigid is not None:
         body_of = np.full(len(bead_types), -1)
         body_of[rigid.site_particles] = rigid.site_body
     conservative = conservative_force(params, bead_types, exclusions, body_of)
-    system.addForce(conservative)
+    if not fused:
+        system.addForce(conservative)
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
     # bodies always need it: besides the thermostat it places their sites mid-step
-    if np.any(params.tables(used)["gamma"] > 0) or rigid is not None:
-        pair = PairForce(params, bead_types, seed, rigid=rigid)
+    if np.any(params.tables(used)["gamma"] > 0) or rigid is not None or fused:
+        pair = PairForce(params, bead_types, seed, rigid=rigid, conservative=fused)
         system.addForce(pair.force)
     return DPDModel(
         system=system,

@@ -144,8 +144,10 @@ def _required(value, key: str, shape: str) -> float:
 @dataclass
 class IntegratorSpec:
     """Time step, λ, velocity scheme ("lambda" or "self-consistent"), production and
-    equilibration steps, platform (CPU or Reference), and the watchdog's runaway
-    temperature ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped)."""
+    equilibration steps, platform (CPU or Reference), the watchdog's runaway temperature
+    ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped), and
+    ``fused_pairs``: the conservative force in the DPD kernel's own pass (faster, no
+    exclusions) instead of a ``CustomNonbondedForce``."""
 
     dt: float = 0.04
     lambda_: float = 0.65
@@ -155,6 +157,7 @@ class IntegratorSpec:
     platform: str = "CPU"
     threads: int | None = None
     max_kT: float | None = None
+    fused_pairs: bool = False
 
 
 @dataclass
@@ -641,6 +644,7 @@ def build(scene: Scene) -> BuiltScene:
         exclude_bonded=bond.exclude_bonded,
         bodies=placed,
         polymers=polymers,
+        fused=scene.integrator.fused_pairs,
     )
     return BuiltScene(scene=scene, model=model, polymers=polymers)
 

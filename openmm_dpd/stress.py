@@ -124,9 +124,13 @@ def hand_over_virial(
     virial = np.zeros((3, 3))
     if model.bodies is None or not len(model.bodies):
         return virial
-    bead_forces, _ = _conservative_pass(model, positions)
-    if model.pair is not None and model.pair.last_forces is not None:
-        bead_forces = bead_forces + model.pair.last_forces
+    pair = model.pair
+    if pair is not None and pair.conservative and pair.last_forces is not None:
+        bead_forces = pair.last_forces  # the fused pass holds the conservative part too
+    else:
+        bead_forces, _ = _conservative_pass(model, positions)
+        if pair is not None and pair.last_forces is not None:
+            bead_forces = bead_forces + pair.last_forces
     for frame, d, sites, d_sites in _body_levers(model, positions):
         virial += d.T @ frame_forces[frame] - d_sites.T @ bead_forces[sites]
     return virial
@@ -182,7 +186,7 @@ def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | N
     evaluation (``step`` must be that step); without one, a conservative-only kernel pass.
     """
     pair = model.pair
-    if pair is None or not pair.thermostat:
+    if pair is None or not (pair.thermostat or pair.conservative):
         pairs = _conservative_pass(model, positions)[1]
     else:
         if pair.last_virial is None or pair.last_step != step:

@@ -463,3 +463,13 @@ def test_pair_gaussian_symmetric(seed: int, step: int, i: int, j: int) -> None:
     assert abs(theta - naive.pair_gaussian_scalar(seed, step, i, j)) <= THETA_TOL * max(
         1.0, abs(theta)
     )
+
+
+def test_virials_do_not_depend_on_the_fused_mode(case: tuple[System, int, int]) -> None:
+    """virial[0] is the conservative, virial[1] the dissipative + random part, fused or not."""
+    s, seed, step = case
+    args = (s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma, s.sigma, s.a,
+            s.r_cut, seed, step, DT, True)  # fmt: skip
+    _, split = pair_forces(*args, False)
+    _, fused = pair_forces(*args, True)
+    np.testing.assert_allclose(fused, split, rtol=1e-12, atol=1e-12)
