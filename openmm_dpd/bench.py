@@ -4,10 +4,15 @@
 ``step`` times, on the standard fluid at each size, (a) this package's full DPD step (and
 the same with the fused pair path, ``openmm-dpd/fused``), (b) OpenMM's ``VerletIntegrator``
 with the same conservative force only, and (c) OpenMM's built-in ``DPDIntegrator`` with the
-same conservative force and γ, and prints ms/step, particle-steps per second and the ratios
-a/b, fused/b and c/a.  Every engine runs with OpenMM's
+same conservative force and γ, and (d) LAMMPS from the PyPI ``lammps`` package when it is
+installed (``pair_style dpd`` with ``fix mvv/dpd``, and with ``fix nve``; 2 OpenMP threads),
+and prints ms/step, particle-steps per second, the cost per particle-step (linearity) and the
+ratios a/b, fused/b, c/a and to LAMMPS.  Every engine runs with OpenMM's
 default (non-deterministic) CPU force summation; ``create_simulation``'s deterministic default
 costs about 4 % more.
+
+``profile`` splits one step at N = 24000 into the pair kernel, OpenMM's conservative force
+and the rest (the integrator script and the PythonForce round trip).
 
 ``effects`` runs one scene after another through ``openmm-dpd run``'s own runner, adding one
 effect at a time to the standard fluid (box 10, N = 3000, Δt = 0.02), and prints what each
@@ -96,6 +101,7 @@ def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list
     # the built-in integrator is single-threaded and slow: a shorter window is enough
     rows.append(("openmm-dpdintegrator", time_steps(dpd.step, n, min_seconds / 4)))
     del context
+    rows.extend(_lammps_rows(n_target, dt, min_seconds, seed))
     ms = dict(rows)
     out = []
     for engine, ms_per_step in rows:
@@ -111,7 +117,61 @@ def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list
     out[0]["ratio_a_over_b"] = ms["openmm-dpd"] / ms["openmm-verlet"]
     out[1]["ratio_fused_over_b"] = ms["openmm-dpd/fused"] / ms["openmm-verlet"]
     out[0]["ratio_c_over_a"] = ms["openmm-dpdintegrator"] / ms["openmm-dpd"]
+    if "lammps" in ms:
+        for row in out[:2]:
+            row["ratio_to_lammps"] = ms["lammps"] / row["ms_per_step"]
     return out
+
+
+def _lammps(threads: int = 2):
+    """A LAMMPS instance from the PyPI ``lammps`` package with the OPENMP package on
+    ``threads`` threads, or None when it is not installed (the benchmark installs nothing).
+
+    The PyPI wheel links MPI; the ``mpich`` wheel puts libmpi in the environment's lib
+    folder, which the loader does not search, so it is preloaded from there when present.
+    """
+    import ctypes
+    import glob
+
+    for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12")):
+        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    try:
+        from lammps import lammps
+    except ImportError:
+        return None
+    try:
+        return lammps(cmdargs=["-log", "none", "-screen", "none", "-sf", "omp", "-pk", "omp",
+                               str(threads)])  # fmt: skip
+    except OSError:
+        return None
+
+
+def _lammps_rows(n_target: int, dt: float, min_seconds: float, seed: int) -> list[tuple]:
+    """LAMMPS on the same fluid: ``pair_style dpd`` with ``fix mvv/dpd`` (λ = 0.65, the
+    same scheme) and with ``fix nve`` (skin 0.5), both on 2 OpenMP threads."""
+    box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
+    n = round(3.0 * box**3)
+    rows = []
+    for engine, style, fix, skin in (
+        ("lammps", "mdpd", "mvv/dpd 0.65", 0.3),
+        ("lammps/nve", "atomic", "nve", 0.5),
+    ):
+        lmp = _lammps()
+        if lmp is None:
+            return []
+        for command in (
+            "units lj", f"atom_style {style}", "comm_modify vel yes",
+            f"region box block 0 {box} 0 {box} 0 {box}", "create_box 1 box",
+            f"create_atoms 1 random {n} {seed + 12345} box", "mass 1 1.0",
+            f"pair_style dpd 1.0 1.0 {seed + 34387}", f"pair_coeff 1 1 25.0 {GAMMA} 1.0",
+            f"neighbor {skin} bin", "neigh_modify every 1 delay 0 check yes",
+            f"timestep {dt}", f"fix 1 all {fix}", "thermo 0", "run 100",
+        ):  # fmt: skip
+            lmp.command(command)
+        rows.append((engine, time_steps(lambda k, lmp=lmp: lmp.command(f"run {k}"), n,
+                                        min_seconds)))  # fmt: skip
+        lmp.close()
+    return rows
 
 
 def _bench_suspension(n_target: int, dt: float, min_seconds: float, seed: int) -> list[dict]:
@@ -153,12 +213,34 @@ def _machine() -> str:
 
 
 def _print_table(rows: list[dict]) -> None:
-    print(f"{'engine':<24}{'N':>8}{'ms/step':>12}{'Mparticle-steps/s':>20}{'x openmm-dpd':>14}")
+    print(
+        f"{'engine':<24}{'N':>8}{'ms/step':>12}{'Mparticle-steps/s':>20}"
+        f"{'us/particle-step':>18}{'x openmm-dpd':>14}"
+    )
     for row in rows:
         print(
             f"{row['engine']:<24}{row['n_particles']:>8}{row['ms_per_step']:>12.2f}"
-            f"{row['particle_steps_per_s'] / 1e6:>20.3f}{row['ratio_to_openmm_dpd']:>14.2f}"
+            f"{row['particle_steps_per_s'] / 1e6:>20.3f}"
+            f"{1e6 / row['particle_steps_per_s']:>18.3f}{row['ratio_to_openmm_dpd']:>14.2f}"
         )
+    if not any(row["engine"] == "lammps" for row in rows):
+        print("lammps: not installed (pip install 'lammps[mpi]'), its rows are skipped")
+    for row in rows:
+        if "ratio_to_lammps" in row:
+            print(
+                f"N = {row['n_particles']}: {row['engine']} throughput / lammps (mvv/dpd) = "
+                f"{row['ratio_to_lammps']:.2f}"
+            )
+    sizes = sorted({row["n_particles"] for row in rows})
+    for engine in ("openmm-dpd", "openmm-dpd/fused"):
+        cost = {r["n_particles"]: 1 / r["particle_steps_per_s"] for r in rows
+                if r["engine"] == engine}  # fmt: skip
+        if len(sizes) >= 2 and all(n in cost for n in sizes[-2:]):
+            small, large = sizes[-2:]
+            print(
+                f"{engine}: cost per particle-step at N = {large} is "
+                f"{cost[large] / cost[small]:.2f}x that at N = {small} (linearity)"
+            )
     for row in rows:
         if "ratio_a_over_b" in row:
             print(
@@ -276,11 +358,71 @@ def _effects_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _profile_command(args: argparse.Namespace) -> int:
+    """Where one step's time goes: the pair kernel alone (split: D + R; fused: C + D + R),
+    OpenMM's conservative force alone, and the whole step; the rest is the integrator
+    script's per-DOF passes and the PythonForce round trip."""
+    from . import _kernels
+
+    box = round((args.n / 3.0) ** (1.0 / 3.0), 6)
+    model, positions, velocities = _equilibrated(box, args.seed)
+    n = model.n_particles
+    tables = model.params.tables({"W"})
+    sigma = np.sqrt(2.0 * tables["gamma"] * model.params.kT)
+    types = np.zeros(n, np.int64)
+    bodies = np.full(n, -1, np.int64)
+
+    def kernel(fused: bool):
+        def run(k: int) -> None:
+            for _ in range(k):
+                _kernels.pair_forces(positions, velocities, types, bodies, model.box_lengths,
+                                     tables["gamma"], sigma, tables["a"], tables["r_cut"],
+                                     1, 1, args.dt, False, fused)  # fmt: skip
+
+        return run
+
+    verlet = openmm.VerletIntegrator(args.dt)
+    context = _peer_context(model, verlet, positions, velocities)
+
+    def conservative(k: int) -> None:
+        for _ in range(k):
+            context.getState(getForces=True)
+
+    timings = {}
+    timings["pair kernel, split (D + R)"] = time_steps(kernel(False), n, args.min_seconds)
+    timings["pair kernel, fused (C + D + R)"] = time_steps(kernel(True), n, args.min_seconds)
+    timings["OpenMM conservative force alone"] = time_steps(conservative, n, args.min_seconds)
+    for label, fused in (("whole step, split", False), ("whole step, fused", True)):
+        built = build_system(model.params, model.bead_types, model.box_lengths, args.seed,
+                             positions=positions, fused=fused)  # fmt: skip
+        simulation = create_simulation(built, dt=args.dt, deterministic=False)
+        simulation.context.setVelocities(velocities)
+        timings[label] = time_steps(simulation.integrator.step, n, args.min_seconds)
+        del simulation
+    split_rest = (
+        timings["whole step, split"]
+        - timings["pair kernel, split (D + R)"]
+        - timings["OpenMM conservative force alone"]
+    )
+    fused_rest = timings["whole step, fused"] - timings["pair kernel, fused (C + D + R)"]
+    timings["rest of the split step (integrator script, Python round trip)"] = split_rest
+    timings["rest of the fused step (integrator script, Python round trip)"] = fused_rest
+    print(f"standard DPD fluid, N = {n}, dt = {args.dt}, CPU platform; {_machine()}")
+    for label, ms in timings.items():
+        print(f"{label:<64}{ms:>9.2f} ms")
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({"machine": _machine(), "n_particles": n, "ms": timings}, handle, indent=2)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m openmm_dpd.bench")
     commands = parser.add_subparsers(dest="command", required=True)
     step = commands.add_parser("step", help="time one full DPD step against OpenMM's peers")
-    step.add_argument("--sizes", default="3000,24000", help="particle counts (3000,24000)")
+    step.add_argument(
+        "--sizes", default="3000,24000,192000", help="particle counts (3000,24000,192000)"
+    )
     step.add_argument("--dt", type=float, default=0.04, help="time step (0.04)")
     step.add_argument("--min-seconds", type=float, default=3.0, help="timing window per row")
     step.add_argument("--seed", type=int, default=1)
@@ -293,6 +435,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     step.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     step.set_defaults(run=_step_command)
+    profile = commands.add_parser("profile", help="where one DPD step's time goes")
+    profile.add_argument("--n", type=int, default=24000, help="particle count (24000)")
+    profile.add_argument("--dt", type=float, default=0.04, help="time step (0.04)")
+    profile.add_argument("--min-seconds", type=float, default=2.0, help="timing window")
+    profile.add_argument("--seed", type=int, default=1)
+    profile.add_argument("--json", metavar="FILE", help="write the timings as JSON")
+    profile.set_defaults(run=_profile_command)
     effects = commands.add_parser("effects", help="what each effect of a scene costs per step")
     effects.add_argument("--box", type=float, default=10.0, help="box edge (10: N = 3000)")
     effects.add_argument("--steps", type=int, default=300, help="timed steps per scene (300)")

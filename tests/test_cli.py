@@ -192,3 +192,13 @@ def test_bench_module_help():
     assert done.returncode == 0, done.stderr
     for option in ("--sizes", "--dt", "--min-seconds", "--seed", "--json"):
         assert option in done.stdout, done.stdout
+
+
+def test_bench_profile_runs_and_accounts_for_the_step(tmp_path):
+    # a smoke run at a small N (what it prints is a measurement, not a test of speed)
+    from openmm_dpd.bench import main as bench
+
+    path = tmp_path / "profile.json"
+    assert bench(["profile", "--n", "800", "--min-seconds", "0.05", "--json", str(path)]) == 0
+    ms = json.loads(path.read_text())["ms"]
+    assert ms["whole step, fused"] > 0 and ms["pair kernel, fused (C + D + R)"] > 0
