@@ -62,7 +62,7 @@ def _variant(scene: Scene, dt: float, lambda_: float, scheme: str) -> Scene:
     return dataclasses.replace(scene, integrator=integrator)
 
 
-def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: RDFCollector):
+def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, make_rdf):
     """OpenMM's DPDIntegrator on the scene's conservative force (and bonds), sampled like
     the package's own runs; its pressure is the conservative + bond virial plus kinetic."""
     if scene.bodies:
@@ -71,6 +71,7 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: 
     split = dataclasses.replace(scene.integrator, fused_pairs=False)
     frictionless = dataclasses.replace(scene, pairs=pairs, integrator=split)
     model = build(frictionless).model  # the same System without the pair force
+    rdf = make_rdf(model)
     params = scene.params()
     spec = scene.integrator
     integrator = openmm.DPDIntegrator(kelvin(scene.kT), 0.0, 1.0, spec.dt)
@@ -102,11 +103,12 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: 
         samples["kT"].append(kinetic_temperature(v, masses, dof))
         sigma = stress_tensor(masses, v, configurational_virial(model, x, None), model.volume)
         samples["pressure"].append(float(-np.trace(sigma) / 3))
-        rdf.report(None, state)
-    return samples, time.perf_counter() - start, done
+        if done % rdf.interval == 0:  # as often as the package's own runs collect
+            rdf.report(None, state)
+    return samples, time.perf_counter() - start, done, rdf
 
 
-def _own_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: RDFCollector):
+def _own_run(scene: Scene, start, steps: int, settle: int, interval: int, make_rdf):
     from .runner import simulation_for
 
     built = build(scene)
@@ -119,10 +121,11 @@ def _own_run(scene: Scene, start, steps: int, settle: int, interval: int, rdf: R
     recorder = ObservableReporter(
         model, interval, pressure=True, bodies=model.bodies is not None and len(model.bodies) > 0
     )
+    rdf = make_rdf(model)
     simulation.reporters += [recorder, rdf]
     began = time.perf_counter()
     simulation.step(steps)
-    return recorder.samples, time.perf_counter() - began, steps
+    return recorder.samples, time.perf_counter() - began, steps, rdf
 
 
 def equilibrated_state(scene: Scene, steps: int, dt: float = 0.02) -> tuple[np.ndarray, ...]:
@@ -154,13 +157,16 @@ def _measure(
 ) -> tuple[dict, dict | None]:
     variant = _variant(scene, dt, lambda_, scheme)
     out = scene.output
-    rdf = RDFCollector(build(variant).model, interval * 5, out.rdf_r_max, out.rdf_bins)
+
+    def make_rdf(model) -> RDFCollector:
+        return RDFCollector(model, interval * 5, out.rdf_r_max, out.rdf_bins)
+
     row = {c: None for c in COLUMNS}
     row.update(scheme=scheme, dt=dt, **{"lambda": lambda_ if scheme == "lambda" else None})
     run = _peer_run if scheme == PEER else _own_run
     try:
         settle = max(20, round(settle_time / dt))
-        samples, wall, done = run(variant, start, steps, settle, interval, rdf)
+        samples, wall, done, rdf = run(variant, start, steps, settle, interval, make_rdf)
     except (FloatingPointError, openmm.OpenMMException) as error:
         row.update(stable=False, blew_up_at_step=_step_of(error))
         return row, None

@@ -183,8 +183,6 @@ class _Checkpoints:
 
     def due(self, step: int) -> int:
         """Steps until the next checkpoint."""
-        if not self.interval:
-            return 1 << 62
         return self.interval - (step - self.production_start) % self.interval
 
     def write(self, simulation, frames: int, rows: int) -> None:

@@ -557,7 +557,6 @@ class BuiltScene:
 
     scene: Scene
     model: DPDModel
-    polymers: list[list[int]]
 
     @property
     def needs_virial(self) -> bool:
@@ -646,7 +645,7 @@ def build(scene: Scene) -> BuiltScene:
         polymers=polymers,
         fused=scene.integrator.fused_pairs,
     )
-    return BuiltScene(scene=scene, model=model, polymers=polymers)
+    return BuiltScene(scene=scene, model=model)
 
 
 def standard_fluid_scene(steps: int = 2000, equilibration: int = 500) -> Scene:
