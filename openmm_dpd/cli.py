@@ -229,7 +229,7 @@ def _run_accuracy(args: argparse.Namespace) -> int:
         scene = dataclasses.replace(scene, box=[5.0])
     quick = args.quick
     defaults = {
-        "dts": [0.02, 0.05, 0.08] if quick else [0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1],
+        "dts": [0.02, 0.08, 0.1] if quick else [0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1],
         "lambdas": [0.5, 0.65] if quick else [0.5, 0.55, 0.6, 0.65, 0.7],
         "steps": 1000 if quick else 3000,
         "equilibrate": 1000 if quick else 2000,

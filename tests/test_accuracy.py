@@ -49,8 +49,10 @@ def test_outputs_and_columns(quick):
 
 def test_temperature_errors_shrink_with_the_time_step(quick):
     _, result = quick
+    # dt = 0.02 against 0.1: the λ = 0.65 bias at 0.08 (~0.04) is too close to the noise of
+    # a quick run (one CI run fell short of 3 combined standard errors); at 0.1 it is ~0.2
     for lam in (0.5, 0.65):
-        small, large = _row(result, "lambda", 0.02, lam), _row(result, "lambda", 0.08, lam)
+        small, large = _row(result, "lambda", 0.02, lam), _row(result, "lambda", 0.1, lam)
         assert abs(large["kT_error"]) - abs(small["kT_error"]) > 3 * _sigma(small, large)
     # the self-consistent update removes most of the λ scheme's bias at large Δt
     sc, plain = _row(result, "self-consistent", 0.08), _row(result, "lambda", 0.08, 0.5)
