@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import openmm
 
-from .model import create_simulation, particle_masses
+from .model import _platform_properties, create_simulation, particle_masses
 from .observables import ObservableReporter, degrees_of_freedom, estimate, kinetic_temperature
 from .reporters import RDFCollector
 from .scene import Scene, build
@@ -83,7 +83,8 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, make_
             pair = params[first, second]
             integrator.addTypePair(names.index(first), names.index(second), pair.gamma, pair.r_cut)
     platform = openmm.Platform.getPlatformByName(spec.platform)
-    context = openmm.Context(model.system, integrator, platform)
+    properties = _platform_properties(model.system, spec.platform, spec.threads, spec.deterministic)
+    context = openmm.Context(model.system, integrator, platform, properties)
     context.setPositions(start[0])
     context.setVelocities(start[1])
     masses = particle_masses(model.system)

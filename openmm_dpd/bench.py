@@ -8,8 +8,8 @@ same conservative force and γ, and (d) LAMMPS from the PyPI ``lammps`` package 
 installed (``pair_style dpd`` with ``fix mvv/dpd``, and with ``fix nve``; 2 OpenMP threads),
 and prints ms/step, particle-steps per second, the cost per particle-step (linearity) and the
 ratios a/b, fused/b, c/a and to LAMMPS.  Every engine runs with OpenMM's
-default (non-deterministic) CPU force summation; ``create_simulation``'s deterministic default
-costs about 4 % more.
+default CPU threads (``deterministic=False``): ``create_simulation``'s deterministic default
+gives the split path's ``CustomNonbondedForce`` one thread, which costs 1.5x at N = 24000.
 
 ``profile`` splits one step at N = 24000 into the pair kernel, OpenMM's conservative force
 and the rest (the integrator script and the PythonForce round trip).

@@ -314,6 +314,31 @@ def standard_fluid(
     return build_system(params, ["W"] * n, lengths, seed, positions=rng.random((n, 3)) * lengths)
 
 
+def _platform_properties(
+    system: openmm.System, platform: str, threads: int | None = None, deterministic: bool = True
+) -> dict[str, str]:
+    """The Context's platform properties: OpenMM's CPU thread count, one where a
+    deterministic run of ``system`` needs it, else ``threads`` (None: OpenMM's choice)."""
+    if platform != "CPU":
+        return {}
+    if threads is not None and threads < 1:
+        raise ValueError(f"threads = {threads}: must be at least 1 (or None: OpenMM's choice)")
+    summed_in_parallel = any(
+        isinstance(force, openmm.CustomNonbondedForce) for force in system.getForces()
+    )
+    if not (deterministic and summed_in_parallel):
+        return {"Threads": str(threads)} if threads else {}
+    if threads is not None and threads > 1:
+        raise ValueError(
+            f"threads = {threads} with a deterministic run: OpenMM's CPU CustomNonbondedForce "
+            "sums its forces in an order that changes from run to run on more than one "
+            "thread; use deterministic=False (scene: integrator.deterministic = false) to "
+            "run it on several threads, or the fused pair path, which is deterministic on "
+            "any number"
+        )
+    return {"Threads": "1"}
+
+
 def create_simulation(
     model: DPDModel,
     dt: float = 0.04,
@@ -330,9 +355,13 @@ def create_simulation(
 
     Positions come from ``model.positions``; velocities are drawn at k_BT (centre-of-mass
     motion removed) with ``velocity_seed`` (default: the model's seed).  ``deterministic``
-    makes the CPU platform sum forces in a fixed order (about 4 % slower), so that a seeded
-    run is the same run every time.  ``scheme`` picks the integrator's velocity update
-    (see :class:`DPDVerletIntegrator`).
+    makes a seeded run the same run every time.  The package's own pair kernel always sums
+    in a fixed order; OpenMM's CPU ``CustomNonbondedForce`` does not on more than one thread
+    (its ``DeterministicForces`` property covers PME only), so on the split path a
+    deterministic run gives OpenMM one thread (measured: 1.5x the step time at N = 24000,
+    none at 3000) while the kernel keeps every core; the fused path pays nothing.
+    ``threads`` sets OpenMM's CPU threads.  ``scheme`` picks the integrator's velocity
+    update (see :class:`DPDVerletIntegrator`).
     """
     if platform not in SUPPORTED_PLATFORMS:
         raise ValueError(
@@ -347,11 +376,7 @@ def create_simulation(
         scheme=scheme,
         constraint_tolerance=constraint_tolerance,
     )
-    properties = {}
-    if platform == "CPU":
-        properties["DeterministicForces"] = "true" if deterministic else "false"
-        if threads:
-            properties["Threads"] = str(threads)
+    properties = _platform_properties(model.system, platform, threads, deterministic)
     simulation = app.Simulation(
         model.topology,
         model.system,

@@ -79,6 +79,7 @@ def simulation_for(built: BuiltScene, record_constraint_forces: bool | None = No
         lambda_=spec.lambda_,
         platform=spec.platform,
         threads=spec.threads,
+        deterministic=spec.deterministic,
         record_constraint_forces=record_constraint_forces,
         scheme=spec.scheme,
     )

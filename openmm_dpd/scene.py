@@ -145,9 +145,10 @@ def _required(value, key: str, shape: str) -> float:
 class IntegratorSpec:
     """Time step, λ, velocity scheme ("lambda" or "self-consistent"), production and
     equilibration steps, platform (CPU or Reference), the watchdog's runaway temperature
-    ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped), and
+    ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped),
     ``fused_pairs``: the conservative force in the DPD kernel's own pass (faster, no
-    exclusions) instead of a ``CustomNonbondedForce``."""
+    exclusions) instead of a ``CustomNonbondedForce``, and ``deterministic``: a seeded run is
+    the same run every time (see :func:`openmm_dpd.create_simulation`)."""
 
     dt: float = 0.04
     lambda_: float = 0.65
@@ -158,6 +159,7 @@ class IntegratorSpec:
     threads: int | None = None
     max_kT: float | None = None
     fused_pairs: bool = False
+    deterministic: bool = True
 
 
 @dataclass

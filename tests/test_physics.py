@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import state_arrays
 
-from openmm_dpd import ObservableReporter, create_simulation, standard_fluid
+from openmm_dpd import ObservableReporter, build_system, create_simulation, standard_fluid
 
 N_SIDE = 10.0  # N = 3000 at rho = 3
 SAMPLES = 2000
@@ -29,7 +29,8 @@ def _measure(state, dt, lambda_, samples=SAMPLES, platform="CPU", box=N_SIDE, se
     if state is not None:
         simulation.context.setPositions(state[0])
         simulation.context.setVelocities(state[1])
-    simulation.step(round(2.0 / dt))  # two time units to settle into this (dt, lambda)
+    # two time units to settle into this (dt, lambda); from random positions, 12
+    simulation.step(round((2.0 if state is not None else 12.0) / dt))
     recorder = ObservableReporter(model, reportInterval=1, pressure=True)
     simulation.reporters.append(recorder)
     simulation.step(samples)
@@ -59,6 +60,31 @@ def test_small_dt_temperature_and_pressure(equilibrated):
     assert ok, detail
     ok, detail = _within(stats["pressure"], 23.6, 23.75)
     assert ok, detail
+
+
+@pytest.mark.parametrize("fused", [False, True], ids=["split", "fused"])
+def test_a_seeded_cpu_run_is_the_same_run_every_time(fused):
+    def final_positions():
+        base = standard_fluid(box=5.0, seed=3)
+        model = build_system(
+            base.params, base.bead_types, 5.0, 3, positions=base.positions, fused=fused
+        )
+        simulation = create_simulation(model, dt=0.04, platform="CPU")
+        simulation.step(300)  # far enough for a reordered float sum to part the runs
+        return state_arrays(simulation)[0]
+
+    np.testing.assert_array_equal(final_positions(), final_positions())
+
+
+def test_a_deterministic_split_run_refuses_several_openmm_threads():
+    with pytest.raises(ValueError, match="deterministic=False"):
+        create_simulation(standard_fluid(box=4.0), platform="CPU", threads=2)
+    with pytest.raises(ValueError, match="at least 1"):
+        create_simulation(standard_fluid(box=4.0), platform="CPU", threads=0)
+    simulation = create_simulation(
+        standard_fluid(box=4.0), platform="CPU", threads=2, deterministic=False
+    )
+    assert simulation.context.getPlatform().getPropertyValue(simulation.context, "Threads") == "2"
 
 
 def test_reference_and_cpu_platforms_give_the_same_statistics():

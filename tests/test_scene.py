@@ -232,3 +232,16 @@ def test_counts_and_densities_place_the_beads_asked_for():
     assert 0.85 * 2.5 * 7 * 7 * 8 < types.count("W") < 2.5 * 7 * 7 * 8
     exact = Scene(box=[5.0], types={"W": TypeSpec(count=123)}, pairs={"default": PairSpec()})
     assert build(exact).model.n_particles == 123
+
+
+def test_integrator_threads_and_determinism_reach_the_cpu_platform(tmp_path):
+    from openmm_dpd.runner import simulation_for
+
+    several = _file(tmp_path, BASE + "\n[integrator]\nthreads = 2\ndeterministic = false\n")
+    simulation = simulation_for(build(load_scene(several)))
+    assert simulation.context.getPlatform().getPropertyValue(simulation.context, "Threads") == "2"
+    simulation = simulation_for(build(load_scene(_file(tmp_path, BASE))))
+    assert simulation.context.getPlatform().getPropertyValue(simulation.context, "Threads") == "1"
+    refused = _file(tmp_path, BASE + "\n[integrator]\nthreads = 2\n")
+    with pytest.raises(ValueError, match=r"integrator\.deterministic = false"):
+        simulation_for(build(load_scene(refused)))
