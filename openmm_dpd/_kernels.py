@@ -4,26 +4,36 @@ Everything here sees plain float64/int64 arrays only; units, validation and Open
 
 The pair noise is counter-based: θ_ij is a pure function of (seed, step, min(i, j), max(i, j)),
 built from the SplitMix64 finaliser (Steele, Lea & Flood 2014) chained over the four keys and
-turned into a standard normal by Box–Muller.  So θ_ij = θ_ji by construction, any
-re-evaluation of a step gives the same force, a restart continues the same stream, and a
-post-processor can regenerate the noise of any stored step.
+turned into a standard normal by Marsaglia & Tsang's ziggurat (2000; 128 strips, the strip,
+sign and uniform taken from separate bits of one 64-bit hash, as in Doornik 2005): ~99 % of
+draws cost one multiply and one compare, the rest (wedges, the tail beyond r = 3.44) re-hash.
+So θ_ij = θ_ji by construction, any re-evaluation of a step gives the same force, a restart
+continues the same stream, and a post-processor can regenerate the noise of any stored step.
 
-The pair loop is full-shell: every bead sums over all its neighbours itself, so the threads
-write disjoint rows and the result does not depend on the thread count.  Each pair is thus
-evaluated twice; both halves draw the same θ and give forces that are exact negatives.
+The pair loop is half-shell (each pair once, its force added to both beads) over x-slabs of
+cells that are coloured so that no two slabs running at once write the same beads: every
+bead's sum has a fixed order, so the result does not depend on the thread count.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
 from numba import njit, prange
 
-# OpenMP's spinning worker threads fight OpenMM's own thread pool for the cores (measured: a
-# 17-fold slowdown when another process holds a core); numba's workqueue threads sleep.
-numba.config.THREADING_LAYER = "workqueue"
+# numba's workqueue threads sleep between calls and take ~0.15 ms to wake for each parallel
+# region (measured in the fused step at N = 24000: ~5 ms more per step than OpenMP).  OpenMP's
+# workers wake in microseconds; their spin-wait is bounded here so that idle workers give the
+# cores back to OpenMM's threads (with another process holding a core, a spin count of 2e4
+# kept the step at its idle-machine time, 2e5 cost 40 %).  The count takes effect only if this
+# process has not started numba's OpenMP runtime yet; workqueue is the fallback (TBB, tried
+# last, spins as well).
+os.environ.setdefault("GOMP_SPINCOUNT", "20000")
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+numba.config.THREADING_LAYER = "default"
 
 __all__ = ["pair_forces", "pair_gaussian"]
 
@@ -35,7 +45,6 @@ _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _TWO_POW_M53 = 2.0**-53
-_TWO_PI = 2.0 * math.pi
 
 
 @njit(inline="always")
@@ -51,13 +60,50 @@ def _step_key(seed, step):
     return _mix64(_mix64(seed + _GOLDEN) + step * _GOLDEN)
 
 
+def _ziggurat_tables(strips: int = 128, r: float = 3.442619855899, v: float = 9.91256303526217e-3):
+    """Strip edges x_0 > x_1 = r > ... > x_strips = 0 of equal area v under f(x) = exp(-x²/2),
+    x_0 = v/f(r) the base strip's virtual width (it holds the tail), and f at each edge."""
+    x = np.empty(strips + 1)
+    x[0] = v / math.exp(-0.5 * r * r)
+    x[1] = r
+    for k in range(1, strips - 1):
+        x[k + 1] = math.sqrt(-2.0 * math.log(v / x[k] + math.exp(-0.5 * x[k] * x[k])))
+    x[strips] = 0.0
+    return x, np.array([math.exp(-0.5 * edge * edge) for edge in x])
+
+
+_ZIG_X, _ZIG_F = _ziggurat_tables()
+_ZIG_R = 3.442619855899
+_S7 = np.uint64(7)
+_LOW7 = np.uint64(127)
+_ONE = np.uint64(1)
+
+
 @njit(inline="always")
 def _gaussian(step_key, lo, hi):
-    h3 = _mix64(_mix64(step_key + np.uint64(lo) * _GOLDEN) + np.uint64(hi) * _GOLDEN)
-    h4 = _mix64(h3 + _GOLDEN)
-    u1 = (np.float64(h3 >> _S11) + 0.5) * _TWO_POW_M53
-    u2 = np.float64(h4 >> _S11) * _TWO_POW_M53
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
+    h = _mix64(_mix64(step_key + np.uint64(lo) * _GOLDEN) + np.uint64(hi) * _GOLDEN)
+    while True:
+        strip = int(h & _LOW7)
+        negative = (h >> _S7) & _ONE
+        z = np.float64(h >> _S11) * _TWO_POW_M53 * _ZIG_X[strip]
+        if z < _ZIG_X[strip + 1]:  # inside the strip's rectangle under the curve
+            return -z if negative else z
+        h = _mix64(h + _GOLDEN)
+        if strip == 0:  # the tail beyond r (Marsaglia 1964)
+            while True:
+                u1 = (np.float64(h >> _S11) + 0.5) * _TWO_POW_M53
+                h = _mix64(h + _GOLDEN)
+                u2 = (np.float64(h >> _S11) + 0.5) * _TWO_POW_M53
+                h = _mix64(h + _GOLDEN)
+                t = -math.log(u1) / _ZIG_R
+                if -2.0 * math.log(u2) > t * t:
+                    return -(_ZIG_R + t) if negative else _ZIG_R + t
+        y = _ZIG_F[strip] + np.float64(h >> _S11) * _TWO_POW_M53 * (
+            _ZIG_F[strip + 1] - _ZIG_F[strip]
+        )
+        if y < math.exp(-0.5 * z * z):  # inside the wedge
+            return -z if negative else z
+        h = _mix64(h + _GOLDEN)
 
 
 @njit(cache=True)
@@ -95,9 +141,9 @@ def cell_grid(box_lengths: np.ndarray, r_cut_max: float) -> np.ndarray:
 def _bin_into_cells(positions, box, grid):
     n = positions.shape[0]
     wrapped = np.empty((n, 3))
-    cell_xyz = np.empty((n, 3), np.int64)
     cell_of = np.empty(n, np.int64)
     for i in range(n):
+        cell = 0
         for d in range(3):
             x = positions[i, d] - box[d] * math.floor(positions[i, d] / box[d])
             if x >= box[d]:  # floor can round a tiny negative up to exactly L
@@ -105,8 +151,8 @@ def _bin_into_cells(positions, box, grid):
             wrapped[i, d] = x
             k = int(x * grid[d] / box[d])
             # clamped both ways: memory stays safe whatever the caller's guard lets through
-            cell_xyz[i, d] = max(0, min(k, grid[d] - 1))
-        cell_of[i] = (cell_xyz[i, 0] * grid[1] + cell_xyz[i, 1]) * grid[2] + cell_xyz[i, 2]
+            cell = cell * grid[d] + max(0, min(k, grid[d] - 1))
+        cell_of[i] = cell
     n_cells = grid[0] * grid[1] * grid[2]
     cell_start = np.zeros(n_cells + 1, np.int64)
     for i in range(n):
@@ -118,7 +164,7 @@ def _bin_into_cells(positions, box, grid):
     for i in range(n):
         order[fill[cell_of[i]]] = i
         fill[cell_of[i]] += 1
-    return wrapped, cell_xyz, cell_start, order
+    return wrapped, cell_start, order
 
 
 @njit(cache=True)
@@ -139,132 +185,199 @@ def _forward_offsets(grid):
 
 
 @njit(inline="always")
-def _pair(
-    si, sj, pos, vel, typ, bod, orig, box, half, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt,
-    compute_virial, conservative, forces, virial,
-):  # fmt: skip
-    """Add the dissipative + random force of one pair to both beads (and its virial)."""
-    if bod[si] >= 0 and bod[sj] == bod[si]:
-        return
-    dx = pos[si, 0] - pos[sj, 0]
-    if dx > half[0]:
-        dx -= box[0]
-    elif dx < -half[0]:
-        dx += box[0]
-    dy = pos[si, 1] - pos[sj, 1]
-    if dy > half[1]:
-        dy -= box[1]
-    elif dy < -half[1]:
-        dy += box[1]
-    dz = pos[si, 2] - pos[sj, 2]
-    if dz > half[2]:
-        dz -= box[2]
-    elif dz < -half[2]:
-        dz += box[2]
-    r2 = dx * dx + dy * dy + dz * dz
-    ti = typ[si]
-    tj = typ[sj]
-    rc = r_cut[ti, tj]
-    if r2 >= rc * rc or r2 == 0.0:
-        return
-    r = math.sqrt(r2)
-    ex = dx / r
-    ey = dy / r
-    ez = dz / r
-    w = 1.0 - r / rc
-    e_dot_v = (
-        ex * (vel[si, 0] - vel[sj, 0])
-        + ey * (vel[si, 1] - vel[sj, 1])
-        + ez * (vel[si, 2] - vel[sj, 2])
-    )
-    i = orig[si]
-    j = orig[sj]
-    theta = _gaussian(step_key, min(i, j), max(i, j))
-    f_dr = -gamma[ti, tj] * w * w * e_dot_v + sigma[ti, tj] * w * theta * inv_sqrt_dt
-    f = f_dr + a[ti, tj] * w if conservative else f_dr
-    fx = f * ex
-    fy = f * ey
-    fz = f * ez
-    forces[si, 0] += fx
-    forces[si, 1] += fy
-    forces[si, 2] += fz
-    forces[sj, 0] -= fx
-    forces[sj, 1] -= fy
-    forces[sj, 2] -= fz
-    if compute_virial:
-        fc = a[ti, tj] * w * r
-        ft = f_dr * r  # virial[1] is the dissipative + random part in either mode
-        ee = (ex * ex, ey * ey, ez * ez, ex * ey, ex * ez, ey * ez)
-        for k in range(6):
-            virial[0, k] += fc * ee[k]
-            virial[1, k] += ft * ee[k]
+def _image(d, length, half, one_layer):
+    """Minimum image along a dimension searched as one layer (fewer than three cells)."""
+    if one_layer:
+        if d > half:
+            return d - length
+        if d < -half:
+            return d + length
+    return d
+
+
+@njit(inline="never", cache=True)
+def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start, offsets,
+                gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+                rc2_max, fx, fy, fz, out_virial):  # fmt: skip
+    """The half-shell pairs of one x-slab of cells: forces added to (fx, fy, fz), the
+    slab's conservative and dissipative + random virial (Voigt order) into ``out_virial``.
+    A neighbour cell across a periodic face is searched with its image shift, so no pair
+    needs a minimum-image test (except along a dimension of one layer); the neighbours'
+    bounds and shifts are found once per cell, not per bead."""
+    lx, ly, lz = box[0], box[1], box[2]
+    hx, hy, hz = 0.5 * lx, 0.5 * ly, 0.5 * lz
+    gx, gy, gz = grid[0], grid[1], grid[2]
+    one_x, one_y, one_z = gx < 3, gy < 3, gz < 3
+    n_off = offsets.shape[0]
+    first = np.empty(n_off + 1, np.int64)
+    last = np.empty(n_off + 1, np.int64)
+    shift = np.zeros((n_off + 1, 3))
+    w0 = w1 = w2 = w3 = w4 = w5 = 0.0
+    d0 = d1 = d2 = d3 = d4 = d5 = 0.0
+    for cy in range(gy):
+        for cz in range(gz):
+            c = (slab * gy + cy) * gz + cz
+            for k in range(n_off):
+                nx = slab + offsets[k, 0]
+                ny = cy + offsets[k, 1]
+                nz = cz + offsets[k, 2]
+                sx = sy = sz = 0.0
+                if nx >= gx:
+                    nx -= gx
+                    sx = lx
+                elif nx < 0:
+                    nx += gx
+                    sx = -lx
+                if ny >= gy:
+                    ny -= gy
+                    sy = ly
+                elif ny < 0:
+                    ny += gy
+                    sy = -ly
+                if nz >= gz:
+                    nz -= gz
+                    sz = lz
+                elif nz < 0:
+                    nz += gz
+                    sz = -lz
+                nc = (nx * gy + ny) * gz + nz
+                first[k + 1] = cell_start[nc]
+                last[k + 1] = cell_start[nc + 1]
+                shift[k + 1, 0] = sx
+                shift[k + 1, 1] = sy
+                shift[k + 1, 2] = sz
+            for si in range(cell_start[c], cell_start[c + 1]):
+                xi, yi, zi = px[si], py[si], pz[si]
+                uxi, uyi, uzi = vx[si], vy[si], vz[si]
+                ti, bi, oi = typ[si], bod[si], order[si]
+                fxi = fyi = fzi = 0.0
+                first[0] = si + 1
+                last[0] = cell_start[c + 1]
+                for k in range(n_off + 1):
+                    xs = xi - shift[k, 0]
+                    ys = yi - shift[k, 1]
+                    zs = zi - shift[k, 2]
+                    for sj in range(first[k], last[k]):
+                        dx = _image(xs - px[sj], lx, hx, one_x)
+                        dy = _image(ys - py[sj], ly, hy, one_y)
+                        dz = _image(zs - pz[sj], lz, hz, one_z)
+                        r2 = dx * dx + dy * dy + dz * dz
+                        if r2 >= rc2_max or r2 == 0.0:
+                            continue
+                        tj = typ[sj]
+                        rc = r_cut[ti, tj]
+                        if r2 >= rc * rc or (bi >= 0 and bod[sj] == bi):
+                            continue
+                        r = math.sqrt(r2)
+                        inv_r = 1.0 / r
+                        ex, ey, ez = dx * inv_r, dy * inv_r, dz * inv_r
+                        w = 1.0 - r / rc
+                        e_dot_v = ex * (uxi - vx[sj]) + ey * (uyi - vy[sj]) + ez * (uzi - vz[sj])
+                        oj = order[sj]
+                        theta = _gaussian(step_key, min(oi, oj), max(oi, oj))
+                        f_dr = (
+                            -gamma[ti, tj] * w * e_dot_v + sigma[ti, tj] * theta * inv_sqrt_dt
+                        ) * w
+                        f_c = a[ti, tj] * w
+                        f = f_dr + f_c if conservative else f_dr
+                        fxj, fyj, fzj = f * ex, f * ey, f * ez
+                        fxi += fxj
+                        fyi += fyj
+                        fzi += fzj
+                        fx[sj] -= fxj
+                        fy[sj] -= fyj
+                        fz[sj] -= fzj
+                        if compute_virial:
+                            cr = f_c * r
+                            dr = f_dr * r
+                            w0 += cr * ex * ex
+                            w1 += cr * ey * ey
+                            w2 += cr * ez * ez
+                            w3 += cr * ex * ey
+                            w4 += cr * ex * ez
+                            w5 += cr * ey * ez
+                            d0 += dr * ex * ex
+                            d1 += dr * ey * ey
+                            d2 += dr * ez * ez
+                            d3 += dr * ex * ey
+                            d4 += dr * ex * ez
+                            d5 += dr * ey * ez
+                fx[si] += fxi
+                fy[si] += fyi
+                fz[si] += fzi
+    v = out_virial
+    v[0], v[1], v[2], v[3], v[4], v[5] = w0, w1, w2, w3, w4, w5
+    v[6], v[7], v[8], v[9], v[10], v[11] = d0, d1, d2, d3, d4, d5
 
 
 @njit(parallel=True, cache=True)
-def _dpd_pairs(
-    wrapped, velocities, types, bodies, box, grid, cell_xyz, cell_start, order,
-    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+def _colour_slabs(
+    px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start, offsets,
+    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative, rc2_max,
+    fx, fy, fz, slab_virial,
 ):  # fmt: skip
-    """Half-shell pair loop over x-slabs of cells, coloured so that no two slabs run at once
-    that write the same beads; every bead's sum thus has a fixed order whatever the thread
-    count.  Bead data is copied into cell order so that memory follows space."""
-    n = wrapped.shape[0]
-    half = 0.5 * box
-    pos = np.empty((n, 3))
-    vel = np.empty((n, 3))
-    typ = np.empty(n, np.int64)
-    bod = np.empty(n, np.int64)
-    for s in prange(n):
-        i = order[s]
-        for d in range(3):
-            pos[s, d] = wrapped[i, d]
-            vel[s, d] = velocities[i, d]
-        typ[s] = types[i]
-        bod[s] = bodies[i]
-    offsets = _forward_offsets(grid)
-    forces_sorted = np.zeros((n, 3))
-    n_slabs = grid[0]
-    slab_virial = np.zeros((n_slabs, 2, 6))
-    # slab k writes slabs k and k + 1: even slabs, then odd, then (for odd counts) the last
-    n_colours = 1 if n_slabs == 1 else (2 if n_slabs % 2 == 0 else 3)
+    """The slabs in parallel, coloured so that no two slabs run at once that write the same
+    beads: slab k writes slabs k and k + 1, so even slabs, then odd, then (for odd counts)
+    the last.  Every bead's sum thus has a fixed order whatever the thread count.  Nothing
+    else happens here: NumPy calls in a parallel function become parallel regions of their
+    own, each ~0.15 ms to start."""
+    gx = grid[0]
+    n_colours = 1 if gx == 1 else (2 if gx % 2 == 0 else 3)
     for colour in range(n_colours):
-        for slab in prange(n_slabs):
-            mine = (
-                0 if n_slabs == 1 else (2 if (n_colours == 3 and slab == n_slabs - 1) else slab % 2)
-            )
+        for slab in prange(gx):
+            mine = 0 if gx == 1 else (2 if (n_colours == 3 and slab == gx - 1) else slab % 2)
             if mine != colour:
                 continue
-            virial = slab_virial[slab]
-            for cy in range(grid[1]):
-                for cz in range(grid[2]):
-                    c = (slab * grid[1] + cy) * grid[2] + cz
-                    for si in range(cell_start[c], cell_start[c + 1]):
-                        for sj in range(si + 1, cell_start[c + 1]):
-                            _pair(
-                                si, sj, pos, vel, typ, bod, order, box, half, gamma, sigma, a,
-                                r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
-                                forces_sorted,
-                                virial,
-                            )  # fmt: skip
-                        for k in range(offsets.shape[0]):
-                            nx = (slab + offsets[k, 0]) % grid[0]
-                            ny = (cy + offsets[k, 1]) % grid[1]
-                            nz = (cz + offsets[k, 2]) % grid[2]
-                            nc = (nx * grid[1] + ny) * grid[2] + nz
-                            for sj in range(cell_start[nc], cell_start[nc + 1]):
-                                _pair(
-                                    si, sj, pos, vel, typ, bod, order, box, half, gamma, sigma,
-                                    a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
-                                    forces_sorted, virial,
-                                )  # fmt: skip
-    forces = np.empty((n, 3))
-    for s in prange(n):
+            _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start,
+                        offsets, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial,
+                        conservative, rc2_max, fx, fy, fz, slab_virial[slab])  # fmt: skip
+
+
+@njit(cache=True)
+def _dpd_pairs(
+    wrapped, velocities, types, bodies, box, grid, cell_start, order,
+    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+):  # fmt: skip
+    """All pairs: bead data copied into cell order (one array per component) so that memory
+    follows space, the slabs' pairs, and the forces and virial back in the caller's order."""
+    n = wrapped.shape[0]
+    px = np.empty(n)
+    py = np.empty(n)
+    pz = np.empty(n)
+    vx = np.empty(n)
+    vy = np.empty(n)
+    vz = np.empty(n)
+    typ = np.empty(n, np.int64)
+    bod = np.empty(n, np.int64)
+    for s in range(n):
         i = order[s]
-        for d in range(3):
-            forces[i, d] = forces_sorted[s, d]
+        px[s] = wrapped[i, 0]
+        py[s] = wrapped[i, 1]
+        pz[s] = wrapped[i, 2]
+        vx[s] = velocities[i, 0]
+        vy[s] = velocities[i, 1]
+        vz[s] = velocities[i, 2]
+        typ[s] = types[i]
+        bod[s] = bodies[i]
+    fx = np.zeros(n)
+    fy = np.zeros(n)
+    fz = np.zeros(n)
+    slab_virial = np.zeros((grid[0], 12))
+    rc2_max = np.max(r_cut) ** 2
+    _colour_slabs(px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start,
+                  _forward_offsets(grid), gamma, sigma, a, r_cut, step_key, inv_sqrt_dt,
+                  compute_virial, conservative, rc2_max, fx, fy, fz, slab_virial)  # fmt: skip
+    forces = np.empty((n, 3))
+    for s in range(n):
+        i = order[s]
+        forces[i, 0] = fx[s]
+        forces[i, 1] = fy[s]
+        forces[i, 2] = fz[s]
     total = np.zeros((2, 6))
-    for slab in range(n_slabs):
-        total += slab_virial[slab]
+    for slab in range(grid[0]):
+        for k in range(6):
+            total[0, k] += slab_virial[slab, k]
+            total[1, k] += slab_virial[slab, 6 + k]
     return forces, total
 
 
@@ -317,7 +430,7 @@ def pair_forces(
             f"{step}: the run has blown up; use a smaller dt"
         )
     grid = cell_grid(box, float(np.max(r_cut)))
-    wrapped, cell_xyz, cell_start, order = _bin_into_cells(positions, box, grid)
+    wrapped, cell_start, order = _bin_into_cells(positions, box, grid)
     forces, virial = _dpd_pairs(
         wrapped,
         velocities,
@@ -325,7 +438,6 @@ def pair_forces(
         np.ascontiguousarray(body_index, dtype=np.int64),
         box,
         grid,
-        cell_xyz,
         cell_start,
         order,
         np.ascontiguousarray(gamma, dtype=np.float64),

@@ -7,7 +7,10 @@ with the same conservative force only, and (c) OpenMM's built-in ``DPDIntegrator
 same conservative force and γ, and (d) LAMMPS from the PyPI ``lammps`` package when it is
 installed (``pair_style dpd`` with ``fix mvv/dpd``, and with ``fix nve``; 2 OpenMP threads),
 and prints ms/step, particle-steps per second, the cost per particle-step (linearity) and the
-ratios a/b, fused/b, c/a and to LAMMPS.  Every engine runs with OpenMM's
+ratios a/b, fused/b, c/a and to LAMMPS; then a ~10 % suspension on both pair paths against
+the pure fluid.  All engines of a size stay alive and are timed in turn, ``--repeats``
+rounds, each keeping its best round, so that a slow spell of a shared machine cannot favour
+one engine.  Every engine runs with OpenMM's
 default CPU threads (``deterministic=False``): ``create_simulation``'s deterministic default
 gives the split path's ``CustomNonbondedForce`` one thread, which costs 1.5x at N = 24000.
 
@@ -75,36 +78,56 @@ def _peer_context(model: DPDModel, integrator: openmm.Integrator, positions, vel
     return context
 
 
-def _bench_size(n_target: int, dt: float, min_seconds: float, seed: int) -> list[dict]:
+def _round_robin(
+    steppers: dict[str, Callable[[int], None]],
+    n: int,
+    min_seconds: float,
+    repeats: int,
+    windows: dict[str, float] | None = None,
+) -> dict[str, float]:
+    """ms per step of each engine: every engine is timed once per round, ``repeats`` rounds,
+    and its best round counts, so that a slow spell of a shared machine hits all alike."""
+    windows = windows or {}
+    best = dict.fromkeys(steppers, float("inf"))
+    for _ in range(max(1, repeats)):
+        for name, step in steppers.items():
+            best[name] = min(best[name], time_steps(step, n, min_seconds * windows.get(name, 1)))
+    return best
+
+
+def _bench_size(
+    n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3
+) -> list[dict]:
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, seed)
     n = model.n_particles
-    rows = []
     simulation = create_simulation(model, dt=dt, deterministic=False)
     simulation.context.setPositions(positions)
     simulation.context.setVelocities(velocities)
-    rows.append(("openmm-dpd", time_steps(simulation.integrator.step, n, min_seconds)))
-    del simulation
     fused = build_system(
         model.params, model.bead_types, model.box_lengths, seed, positions=positions, fused=True
     )
-    simulation = create_simulation(fused, dt=dt, deterministic=False)
-    simulation.context.setVelocities(velocities)
-    rows.append(("openmm-dpd/fused", time_steps(simulation.integrator.step, n, min_seconds)))
-    del simulation
+    fused_simulation = create_simulation(fused, dt=dt, deterministic=False)
+    fused_simulation.context.setVelocities(velocities)
     verlet = openmm.VerletIntegrator(dt)
-    context = _peer_context(model, verlet, positions, velocities)
-    rows.append(("openmm-verlet", time_steps(verlet.step, n, min_seconds)))
-    del context
     dpd = openmm.DPDIntegrator(kelvin(model.params.kT), GAMMA, 1.0, dt)
-    context = _peer_context(model, dpd, positions, velocities)
+    contexts = [_peer_context(model, integrator, positions, velocities)
+                for integrator in (verlet, dpd)]  # fmt: skip
+    steppers = {
+        "openmm-dpd": simulation.integrator.step,
+        "openmm-dpd/fused": fused_simulation.integrator.step,
+        "openmm-verlet": verlet.step,
+        "openmm-dpdintegrator": dpd.step,
+    }
+    lammps = _lammps_instances(n_target, dt, seed)
+    steppers.update({engine: lmp.step for engine, lmp in lammps.items()})
     # the built-in integrator is single-threaded and slow: a shorter window is enough
-    rows.append(("openmm-dpdintegrator", time_steps(dpd.step, n, min_seconds / 4)))
-    del context
-    rows.extend(_lammps_rows(n_target, dt, min_seconds, seed))
-    ms = dict(rows)
+    ms = _round_robin(steppers, n, min_seconds, repeats, {"openmm-dpdintegrator": 0.25})
+    for lmp in lammps.values():
+        lmp.close()
+    del contexts, simulation, fused_simulation
     out = []
-    for engine, ms_per_step in rows:
+    for engine, ms_per_step in ms.items():
         out.append(
             {
                 "engine": engine,
@@ -146,19 +169,33 @@ def _lammps(threads: int = 2):
         return None
 
 
-def _lammps_rows(n_target: int, dt: float, min_seconds: float, seed: int) -> list[tuple]:
+class _LammpsRun:
+    """One LAMMPS instance: ``step(k)`` runs k steps, ``close()`` frees it."""
+
+    def __init__(self, lmp) -> None:
+        self._lmp = lmp
+
+    def step(self, k: int) -> None:
+        self._lmp.command(f"run {k}")
+
+    def close(self) -> None:
+        self._lmp.close()
+
+
+def _lammps_instances(n_target: int, dt: float, seed: int) -> dict[str, _LammpsRun]:
     """LAMMPS on the same fluid: ``pair_style dpd`` with ``fix mvv/dpd`` (λ = 0.65, the
-    same scheme) and with ``fix nve`` (skin 0.5), both on 2 OpenMP threads."""
+    same scheme) and with ``fix nve`` (skin 0.5), both on 2 OpenMP threads; none when the
+    ``lammps`` package is missing."""
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
     n = round(3.0 * box**3)
-    rows = []
+    runs = {}
     for engine, style, fix, skin in (
         ("lammps", "mdpd", "mvv/dpd 0.65", 0.3),
         ("lammps/nve", "atomic", "nve", 0.5),
     ):
         lmp = _lammps()
         if lmp is None:
-            return []
+            return {}
         for command in (
             "units lj", f"atom_style {style}", "comm_modify vel yes",
             f"region box block 0 {box} 0 {box} 0 {box}", "create_box 1 box",
@@ -168,41 +205,45 @@ def _lammps_rows(n_target: int, dt: float, min_seconds: float, seed: int) -> lis
             f"timestep {dt}", f"fix 1 all {fix}", "thermo 0", "run 100",
         ):  # fmt: skip
             lmp.command(command)
-        rows.append((engine, time_steps(lambda k, lmp=lmp: lmp.command(f"run {k}"), n,
-                                        min_seconds)))  # fmt: skip
-        lmp.close()
-    return rows
+        runs[engine] = _LammpsRun(lmp)
+    return runs
 
 
-def _bench_suspension(n_target: int, dt: float, min_seconds: float, seed: int) -> list[dict]:
+def _bench_suspension(
+    n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3
+) -> list[dict]:
     """Spheres of R = 2 at ~10 % volume fraction in the box of ``n_target`` fluid beads,
-    against the same box of pure fluid, timed side by side."""
+    on each pair path, against the same box of pure fluid, timed side by side."""
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
     template = sphere(2.0, "W")
     n_bodies = max(1, round(0.10 * box**3 / (4.0 / 3.0 * np.pi * 2.0**3)))
-    timings = []
-    for engine, model in (
-        ("openmm-dpd", standard_fluid(box=box, seed=seed)),
-        ("openmm-dpd/suspension", suspension(template, n_bodies, box=box, seed=seed)),
-    ):
-        simulation = create_simulation(model, dt=dt, deterministic=False)
+    models = {
+        "openmm-dpd": standard_fluid(box=box, seed=seed),
+        "openmm-dpd/suspension": suspension(template, n_bodies, box=box, seed=seed),
+        "openmm-dpd/fused-suspension": suspension(
+            template, n_bodies, box=box, seed=seed, fused=True
+        ),
+    }
+    simulations = {
+        engine: create_simulation(model, dt=dt, deterministic=False)
+        for engine, model in models.items()
+    }
+    for simulation in simulations.values():
         simulation.step(50)
-        timings.append(
-            (engine, model.n_particles, time_steps(simulation.integrator.step, 0, min_seconds))
-        )
-        del simulation
-    fluid_ms = timings[0][2]
+    steppers = {engine: sim.integrator.step for engine, sim in simulations.items()}
+    ms = _round_robin(steppers, 0, min_seconds, repeats)
+    del simulations
     return [
         {
             "engine": engine,
-            "n_particles": n,
-            "ms_per_step": ms,
-            "particle_steps_per_s": n / ms * 1e3,
-            "bodies": 0 if k == 0 else n_bodies,
-            "beads_per_body": 0 if k == 0 else len(template.positions),
-            "ratio_to_fluid": ms / fluid_ms,
+            "n_particles": models[engine].n_particles,
+            "ms_per_step": ms[engine],
+            "particle_steps_per_s": models[engine].n_particles / ms[engine] * 1e3,
+            "bodies": 0 if engine == "openmm-dpd" else n_bodies,
+            "beads_per_body": 0 if engine == "openmm-dpd" else len(template.positions),
+            "ratio_to_fluid": ms[engine] / ms["openmm-dpd"],
         }
-        for k, (engine, n, ms) in enumerate(timings)
+        for engine in models
     ]
 
 
@@ -262,17 +303,20 @@ def _step_command(args: argparse.Namespace) -> int:
     print(f"standard DPD fluid, dt = {args.dt}, CPU platform; {_machine()}")
     rows = []
     for n in sizes:
-        rows.extend(_bench_size(n, args.dt, args.min_seconds, args.seed))
+        rows.extend(_bench_size(n, args.dt, args.min_seconds, args.seed, args.repeats))
     _print_table(rows)
     if args.suspension:
-        suspended = _bench_suspension(args.suspension, args.dt, args.min_seconds, args.seed)
-        fluid, bodies = suspended
-        print(
-            f"suspension: {bodies['bodies']} spheres of {bodies['beads_per_body']} beads "
-            f"(~10 % volume) in the N = {fluid['n_particles']} box: "
-            f"{bodies['ms_per_step']:.2f} ms/step vs {fluid['ms_per_step']:.2f} for pure fluid, "
-            f"ratio {bodies['ratio_to_fluid']:.2f}"
+        suspended = _bench_suspension(
+            args.suspension, args.dt, args.min_seconds, args.seed, args.repeats
         )
+        fluid = suspended[0]
+        for bodies in suspended[1:]:
+            print(
+                f"{bodies['engine']}: {bodies['bodies']} spheres of {bodies['beads_per_body']} "
+                f"beads (~10 % volume) in the N = {fluid['n_particles']} box: "
+                f"{bodies['ms_per_step']:.2f} ms/step vs {fluid['ms_per_step']:.2f} for pure "
+                f"fluid (split path), ratio {bodies['ratio_to_fluid']:.2f}"
+            )
         rows.extend(suspended)
     if args.json:
         with open(args.json, "w") as handle:
@@ -424,8 +468,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--sizes", default="3000,24000,192000", help="particle counts (3000,24000,192000)"
     )
     step.add_argument("--dt", type=float, default=0.04, help="time step (0.04)")
-    step.add_argument("--min-seconds", type=float, default=3.0, help="timing window per row")
+    step.add_argument("--min-seconds", type=float, default=1.5, help="timing window per row")
     step.add_argument("--seed", type=int, default=1)
+    step.add_argument(
+        "--repeats", type=int, default=3, help="rounds over all engines; each keeps its best (3)"
+    )
     step.add_argument(
         "--suspension",
         type=int,

@@ -214,21 +214,12 @@ class _PairComputation:
         return context
 
     def _discover_context(self) -> openmm.Context:
-        # A Context made by openmm.app.Simulation (or by hand) is found through its integrator,
-        # which an integrator may serve only once: the match is unique.
         if self._integrator_this is None:
             raise RuntimeError(
                 "the DPD pair force has no DPDVerletIntegrator: create the integrator with "
                 "DPDVerletIntegrator(system, ...) for the System that holds this force"
             )
-        for obj in gc.get_objects():
-            if isinstance(obj, openmm.Context):
-                if int(obj.getIntegrator().this) == self._integrator_this:
-                    return obj
-        raise RuntimeError(
-            "no live Context found for this DPD pair force; call "
-            "integrator.bind(context) after creating the Context"
-        )
+        return context_of_integrator(self._integrator_this)
 
     # -- the force evaluation ---------------------------------------------------------------
     def __call__(self, state: openmm.State):
@@ -296,6 +287,21 @@ class _PairComputation:
         self.last_virial = virial
         self._cache = (key, positions.copy(), forces)
         return 0.0, forces
+
+
+def context_of_integrator(integrator_this: int) -> openmm.Context:
+    """The live Context that runs the integrator whose SWIG pointer is ``integrator_this``.
+
+    A Context made by ``openmm.app.Simulation`` (or by hand) is found through its integrator,
+    which an integrator may serve only once: the match is unique."""
+    for obj in gc.get_objects():
+        if isinstance(obj, openmm.Context):
+            if int(obj.getIntegrator().this) == integrator_this:
+                return obj
+    raise RuntimeError(
+        "no live Context found for this DPD integrator; call "
+        "integrator.bind(context) after creating the Context"
+    )
 
 
 _COMPUTATIONS: weakref.WeakValueDictionary[int, _PairComputation] = weakref.WeakValueDictionary()

@@ -19,6 +19,7 @@ and the noise counter, so a restart continues the uninterrupted run bit for bit.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 import openmm
@@ -28,6 +29,7 @@ from .forces import (
     ITERATION_PARAMETER,
     PAIR_FORCE_GROUP,
     STEP_PARAMETER,
+    context_of_integrator,
     pair_force_of,
 )
 from .units import to_reduced
@@ -94,6 +96,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             )
         super().__init__(dt)
         self._pair = pair_force_of(system)
+        self._context_ref: weakref.ref | None = None
+        self._last_positions: np.ndarray | None = None
         self._constrained = system.getNumConstraints() > 0
         self._record = bool(record_constraint_forces) and self._constrained
         self.scheme = scheme
@@ -113,10 +117,16 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             )
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
-        self.addGlobalVariable("moved", 0.0)
+        # 1 until a(t) holds the forces of the current positions (see step)
+        self.addGlobalVariable("moved", 1.0)
         self.addPerDofVariable("a", 0.0)
         self.addPerDofVariable("xlast", 0.0)
-        if self._pair is not None:
+        # a computation may read one force group only: with other groups (or iterations) the
+        # pair acceleration is kept in a_pair; alone (the fused fluid) it is read directly
+        self._keeps_pair_acceleration = self._pair is not None and (
+            bool(self._groups) or self._iterate
+        )
+        if self._keeps_pair_acceleration:
             self.addPerDofVariable("a_pair", 0.0)
         if self._pair is not None and (len(self._groups) > 1 or self._iterate):
             self.addPerDofVariable("a_rest", 0.0)
@@ -151,17 +161,22 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputePerDof("a_rest", f"{'a_rest + ' if k else ''}f{group}/m")
         return "a_rest"
 
+    @staticmethod
+    def _total(pair: str, rest: str) -> str:
+        return pair if rest == "0" else f"{pair} + {rest}"
+
     def _build_script(self) -> None:
         has_pair = self._pair is not None
         pair = f"f{PAIR_FORCE_GROUP}/m"
         if has_pair:
             self.addComputeGlobal(DT_PARAMETER, "dt")
-        # mass-weighted so that massless virtual sites, which no step moves, never count
-        self.addComputeSum("moved", "m*(x - xlast)^2")
         self.beginIfBlock("moved > 0")
-        if has_pair:
+        self.addComputeGlobal("moved", "0")
+        if has_pair and self._keeps_pair_acceleration:
             self.addComputePerDof("a_pair", pair)
-            self.addComputePerDof("a", f"a_pair + {self._non_pair_forces()}")
+            self.addComputePerDof("a", self._total("a_pair", self._non_pair_forces()))
+        elif has_pair:
+            self.addComputePerDof("a", pair)
         else:
             self.addComputePerDof("a", "f/m")
         self.endBlock()
@@ -187,13 +202,17 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
             if self._iterate:
                 self.addComputeGlobal(ITERATION_PARAMETER, "0")
-            self.addComputePerDof("a_pair", pair)
             rest = self._non_pair_forces()
+            acceleration = pair
+            if self._keeps_pair_acceleration:
+                self.addComputePerDof("a_pair", pair)
+                acceleration = "a_pair"
             if self._iterate:
                 self._self_consistent_velocity(pair, rest)
             else:
-                self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*(a_pair + {rest})")
-            self.addComputePerDof("a", f"a_pair + {rest}")
+                total = self._total(acceleration, rest)
+                self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*({total})")
+            self.addComputePerDof("a", self._total(acceleration, rest))
         else:
             self.addComputePerDof("a", "f/m")
             self.addComputePerDof("v", "v + 0.5*dt*a")
@@ -203,7 +222,6 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addConstrainVelocities()
             if self._record:
                 self.addComputePerDof("dv_constraint", "v - v_unconstrained")
-        self.addComputePerDof("xlast", "x")
 
     def _self_consistent_velocity(self, pair: str, rest: str) -> None:
         """v(t+Δt) = v(t+Δt/2) + Δt/2 a(x(t+Δt), v(t+Δt)) solved by fixed-point iteration:
@@ -211,14 +229,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         relative change Σ m Δv² / Σ m v² falls below the tolerance squared
         (``sc_iterations`` counts the evaluations of the last step)."""
         self.addComputePerDof("v_half", "v - (lambda_ - 0.5)*dt*a")
-        self.addComputePerDof("v", f"v_half + 0.5*dt*(a_pair + {rest})")
+        self.addComputePerDof("v", f"v_half + 0.5*dt*({self._total('a_pair', rest)})")
         self.addComputeGlobal("sc_iterations", "1")
         self.addComputeGlobal("sc_go", "1")
         self.beginWhileBlock("sc_go > 0.5")
         self.addComputeGlobal(ITERATION_PARAMETER, f"{ITERATION_PARAMETER} + 1")
         self.addComputePerDof("a_pair", pair)
         self.addComputePerDof("v_previous", "v")
-        self.addComputePerDof("v", f"v_half + 0.5*dt*(a_pair + {rest})")
+        self.addComputePerDof("v", f"v_half + 0.5*dt*({self._total('a_pair', rest)})")
         self.addComputeSum("sc_change", "m*(v - v_previous)^2")
         self.addComputeSum("sc_norm", "m*v^2")
         self.addComputeGlobal("sc_iterations", "sc_iterations + 1")
@@ -255,9 +273,41 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         return self.getGlobalVariableByName("lambda_")
 
     def bind(self, context: openmm.Context) -> None:
-        """Tie the DPD pair force to ``context`` (done automatically on first use)."""
+        """Tie the integrator and the DPD pair force to ``context`` (done automatically on
+        first use)."""
+        self._context_ref = weakref.ref(context)
         if self._pair is not None:
             self._pair.bind(context)
+
+    def _context(self) -> openmm.Context:
+        context = self._context_ref() if self._context_ref is not None else None
+        if context is None:
+            context = context_of_integrator(int(self.this))
+            self._context_ref = weakref.ref(context)
+        return context
+
+    def step(self, steps: int) -> None:
+        """Advance ``steps`` steps.
+
+        a(t) is carried from step to step; it is recomputed first only where the positions
+        differ from where the last step left them (first step, ``setPositions``, a
+        minimiser, a State from elsewhere).  That check runs here, once per call, instead of
+        a per-DOF pass in every step: nothing but a call between steps can move the
+        particles, as the script has no step that lets a barostat act.  The end positions are
+        kept in the per-DOF ``xlast`` too, so that a checkpoint carries them (a restored a
+        then stays valid, and the continuation is bit for bit).
+        """
+        context = self._context()
+        positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+        if self._last_positions is None or not np.array_equal(positions, self._last_positions):
+            # moved from outside, or a checkpoint restored the positions, a and xlast
+            xlast = np.asarray(self.getPerDofVariableByName("xlast"))
+            moved = not np.array_equal(positions, xlast)
+            self.setGlobalVariableByName("moved", 1.0 if moved else 0.0)
+        super().step(steps)
+        positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+        self.setPerDofVariableByName("xlast", positions)
+        self._last_positions = positions
 
     def pretty_format(self) -> str:
         """The integrator script, one computation per line."""

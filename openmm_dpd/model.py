@@ -274,12 +274,14 @@ def suspension(
     gamma: float = 4.5,
     kT: float = 1.0,
     seed: int = 1,
+    fused: bool = False,
 ) -> DPDModel:
     """Rigid bodies of one ``template`` in the standard fluid (solvent type ``W``).
 
     Bodies are placed at random without overlap, the solvent fills the box at ``density`` and
     the solvent beads inside a body are removed.  The body beads interact with the solvent
     and with each other like solvent beads (a, γ); declare other types by building by hand.
+    ``fused`` as in :func:`build_system`.
     """
     params = _uniform_parameters(["W", *sorted(set(template.bead_types) - {"W"})], a, gamma, kT)
     lengths = _box(box, 1.0)
@@ -288,7 +290,7 @@ def suspension(
     solvent = rng.random((round(density * float(np.prod(lengths))), 3)) * lengths
     solvent = solvent[outside_bodies(solvent, placed, lengths)]
     return build_system(
-        params, ["W"] * len(solvent), lengths, seed, positions=solvent, bodies=placed
+        params, ["W"] * len(solvent), lengths, seed, positions=solvent, bodies=placed, fused=fused
     )
 
 

@@ -2,8 +2,9 @@
 
 Nothing here is shared with ``openmm_dpd``: the pair noise is re-derived from the SplitMix64
 recipe (vectorised on ``np.uint64`` arrays, plus a pure-Python big-integer version to check
-it), and the forces and virials come from an O(N^2) sweep over every pair i < j with the
-minimum image taken on the raw, unwrapped coordinate differences.
+it) and Marsaglia & Tsang's ziggurat (its tables rebuilt here from their definition), and the
+forces and virials come from an O(N^2) sweep over every pair i < j with the minimum image
+taken on the raw, unwrapped coordinate differences.
 """
 
 from __future__ import annotations
@@ -55,13 +56,63 @@ def pair_hashes(
     return h3, h4
 
 
+# Marsaglia & Tsang's ziggurat for N(0, 1): 128 strips of equal area V, rightmost edge R.
+ZIG_STRIPS = 128
+ZIG_R = 3.442619855899
+ZIG_V = 9.91256303526217e-3
+
+
+def _density(x: float) -> float:
+    return math.exp(-0.5 * x * x)
+
+
+def _strip_edges() -> list[float]:
+    """x_0 = V / f(R) (the base strip's width, tail included), x_1 = R, then each next edge
+    where the strip above encloses area V: x_{k+1} = f^-1(V / x_k + f(x_k)); x_128 = 0."""
+    edges = [ZIG_V / _density(ZIG_R), ZIG_R]
+    while len(edges) < ZIG_STRIPS:
+        x = edges[-1]
+        edges.append(math.sqrt(-2.0 * math.log(ZIG_V / x + _density(x))))
+    return [*edges, 0.0]
+
+
+ZIG_EDGES = _strip_edges()
+ZIG_HEIGHTS = [_density(x) for x in ZIG_EDGES]
+
+
+def _uniform53(h: int) -> float:
+    return float(h >> 11) * 2.0**-53
+
+
+def ziggurat(h: int) -> float:
+    """N(0, 1) from the 64-bit hash h: strip = low 7 bits, sign = bit 7, uniform = top 53
+    bits; a draw outside the strip's inner rectangle moves on to the next hash mix64(h + G)."""
+    while True:
+        strip, negative = h & 127, (h >> 7) & 1
+        z = _uniform53(h) * ZIG_EDGES[strip]
+        if z < ZIG_EDGES[strip + 1]:
+            return -z if negative else z
+        h = _mix64_int((h + GOLDEN) & MASK64)
+        if strip == 0:  # tail: t = -ln(u1)/R, accepted where -2 ln(u2) > t^2
+            while True:
+                u1 = _uniform53(h) + 2.0**-54
+                h = _mix64_int((h + GOLDEN) & MASK64)
+                u2 = _uniform53(h) + 2.0**-54
+                h = _mix64_int((h + GOLDEN) & MASK64)
+                t = -math.log(u1) / ZIG_R
+                if -2.0 * math.log(u2) > t * t:
+                    return -(ZIG_R + t) if negative else ZIG_R + t
+        low, high = ZIG_HEIGHTS[strip], ZIG_HEIGHTS[strip + 1]
+        if low + _uniform53(h) * (high - low) < math.exp(-0.5 * z * z):
+            return -z if negative else z
+        h = _mix64_int((h + GOLDEN) & MASK64)
+
+
 def pair_gaussian(seed: int, step: int, i: ArrayLike, j: ArrayLike) -> NDArray[np.float64]:
-    """Box-Muller standard normal theta_ij; float64 array of the broadcast shape of i, j."""
+    """Ziggurat standard normal theta_ij of h3; float64 array of the broadcast shape of i, j."""
     shape = np.broadcast_shapes(np.shape(i), np.shape(j))
-    h3, h4 = pair_hashes(seed, step, i, j)
-    u1 = ((h3 >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
-    u2 = (h4 >> np.uint64(11)).astype(np.float64) * 2.0**-53
-    theta = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+    h3, _ = pair_hashes(seed, step, i, j)
+    theta = np.array([ziggurat(int(h)) for h in h3.ravel()], dtype=np.float64)
     return theta.reshape(shape)
 
 
@@ -73,16 +124,13 @@ def _mix64_int(z: int) -> int:
 
 
 def pair_gaussian_scalar(seed: int, step: int, i: int, j: int) -> float:
-    """The same theta from exact Python integers and ``math``: a check on the NumPy version."""
+    """The same theta with h3 from exact Python integers: a check on the NumPy hashes."""
     lo, hi = min(i, j), max(i, j)
     h0 = _mix64_int((seed + GOLDEN) & MASK64)
     h1 = _mix64_int((h0 + step * GOLDEN) & MASK64)
     h2 = _mix64_int((h1 + lo * GOLDEN) & MASK64)
     h3 = _mix64_int((h2 + hi * GOLDEN) & MASK64)
-    h4 = _mix64_int((h3 + GOLDEN) & MASK64)
-    u1 = (float(h3 >> 11) + 0.5) * 2.0**-53
-    u2 = float(h4 >> 11) * 2.0**-53
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+    return ziggurat(h3)
 
 
 # --------------------------------------------------------------------------- pair forces

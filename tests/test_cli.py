@@ -202,3 +202,19 @@ def test_bench_profile_runs_and_accounts_for_the_step(tmp_path):
     assert bench(["profile", "--n", "800", "--min-seconds", "0.05", "--json", str(path)]) == 0
     ms = json.loads(path.read_text())["ms"]
     assert ms["whole step, fused"] > 0 and ms["pair kernel, fused (C + D + R)"] > 0
+
+
+def test_bench_step_times_every_engine_side_by_side(tmp_path):
+    # a smoke run at a small N: every engine gets a row, the ratios are reported, the
+    # suspension is timed on both pair paths (the numbers themselves are not tested)
+    from openmm_dpd.bench import main as bench
+
+    path = tmp_path / "step.json"
+    argv = ["step", "--sizes", "400", "--min-seconds", "0.02", "--repeats", "2"]
+    assert bench([*argv, "--suspension", "2500", "--json", str(path)]) == 0
+    rows = json.loads(path.read_text())["rows"]
+    engines = {row["engine"] for row in rows}
+    assert {"openmm-dpd", "openmm-dpd/fused", "openmm-verlet", "openmm-dpdintegrator"} <= engines
+    assert {"openmm-dpd/suspension", "openmm-dpd/fused-suspension"} <= engines
+    assert all(row["ms_per_step"] > 0 for row in rows)
+    assert "ratio_fused_over_b" in rows[1] and "ratio_a_over_b" in rows[0]

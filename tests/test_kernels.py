@@ -418,7 +418,7 @@ def test_pair_gaussian_statistics() -> None:
     uncorrelated even when they share a factor (E[x y x z] = E[x^2] E[y] E[z] = 0), so that
     mean has standard error exactly 1/sqrt(n_products).  Every check allows 5 standard errors;
     all inputs are fixed, so the test is deterministic (a correct generator fails one of these
-    ~12 checks with probability ~1e-5).
+    25 checks with probability ~1e-5).
     """
     seed, steps = 20240917, np.arange(100)
     lo = np.arange(100, dtype=np.int64)[:, None]
@@ -435,7 +435,8 @@ def test_pair_gaussian_statistics() -> None:
     within(float(x.mean()), 0.0, 1.0 / math.sqrt(n), "mean")
     within(float(x.var(ddof=1)), 1.0, math.sqrt(2.0 / (n - 1)), "variance")
     within(float(np.mean(x**4)), 3.0, math.sqrt(96.0 / n), "fourth moment")
-    for q in (-2.0, -1.0, 0.0, 1.0, 2.0):
+    for q in np.arange(-4.0, 4.01, 0.5):  # the tails beyond 3.44 come from the ziggurat's tail
+        q = float(q)
         p = 0.5 * math.erfc(-q / math.sqrt(2.0))
         within(float(np.mean(x < q)), p, math.sqrt(p * (1.0 - p) / n), f"P(theta < {q})")
 

@@ -273,13 +273,13 @@ def test_step_uses_the_forces_of_its_own_positions():
     simulation.step(3)
     integrator = simulation.integrator
     a = np.array(integrator.getPerDofVariableByName("a"))
-    a_pair = np.array(integrator.getPerDofVariableByName("a_pair"))
     masses = particle_masses(model.system)
     massive = masses > 0
-    state = simulation.context.getState(getForces=True, groups={0})
-    conservative = state.getForces(asNumpy=True)._value
-    used = masses[massive, None] * (a - a_pair)[massive]
-    np.testing.assert_allclose(used, conservative[massive], atol=1e-9)
+    # every group at the step's end positions; the pair force returns the step's own
+    # (cached) forces, so the total differs from m a only if some force was stale
+    state = simulation.context.getState(getForces=True)
+    total = state.getForces(asNumpy=True)._value
+    np.testing.assert_allclose(masses[massive, None] * a[massive], total[massive], atol=1e-9)
 
 
 # -- bad input ---------------------------------------------------------------------------------
