@@ -404,8 +404,9 @@ def _effects_command(args: argparse.Namespace) -> int:
 
 def _profile_command(args: argparse.Namespace) -> int:
     """Where one step's time goes: the pair kernel alone (split: D + R; fused: C + D + R),
-    OpenMM's conservative force alone, and the whole step; the rest is the integrator
-    script's per-DOF passes and the PythonForce round trip."""
+    OpenMM's conservative force alone and its conservative-only step, and the whole step; the
+    rest is the integrator script's per-DOF passes and the PythonForce round trip (for the
+    split path: beyond the conservative-only step)."""
     from . import _kernels
 
     box = round((args.n / 3.0) ** (1.0 / 3.0), 6)
@@ -432,10 +433,18 @@ def _profile_command(args: argparse.Namespace) -> int:
         for _ in range(k):
             context.getState(getForces=True)
 
+    stepping = openmm.VerletIntegrator(args.dt)
+    moving = _peer_context(model, stepping, positions, velocities)
+
     timings = {}
     timings["pair kernel, split (D + R)"] = time_steps(kernel(False), n, args.min_seconds)
     timings["pair kernel, fused (C + D + R)"] = time_steps(kernel(True), n, args.min_seconds)
     timings["OpenMM conservative force alone"] = time_steps(conservative, n, args.min_seconds)
+    # as beads move, the CustomNonbondedForce also rebuilds its neighbour list
+    timings["OpenMM conservative-only step (VerletIntegrator)"] = time_steps(
+        stepping.step, n, args.min_seconds
+    )
+    del moving
     for label, fused in (("whole step, split", False), ("whole step, fused", True)):
         built = build_system(model.params, model.bead_types, model.box_lengths, args.seed,
                              positions=positions, fused=fused)  # fmt: skip
@@ -446,7 +455,7 @@ def _profile_command(args: argparse.Namespace) -> int:
     split_rest = (
         timings["whole step, split"]
         - timings["pair kernel, split (D + R)"]
-        - timings["OpenMM conservative force alone"]
+        - timings["OpenMM conservative-only step (VerletIntegrator)"]
     )
     fused_rest = timings["whole step, fused"] - timings["pair kernel, fused (C + D + R)"]
     timings["rest of the split step (integrator script, Python round trip)"] = split_rest
