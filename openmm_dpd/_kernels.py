@@ -185,6 +185,16 @@ def _forward_offsets(grid):
 
 
 @njit(inline="always")
+def _periodic_cell(index, cells, length):
+    """A neighbour's cell index taken into the box, and the shift of its periodic image."""
+    if index >= cells:
+        return index - cells, length
+    if index < 0:
+        return index + cells, -length
+    return index, 0.0
+
+
+@njit(inline="always")
 def _image(d, length, half, one_layer):
     """Minimum image along a dimension searched as one layer (fewer than three cells)."""
     if one_layer:
@@ -212,34 +222,14 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
     first = np.empty(n_off + 1, np.int64)
     last = np.empty(n_off + 1, np.int64)
     shift = np.zeros((n_off + 1, 3))
-    w0 = w1 = w2 = w3 = w4 = w5 = 0.0
-    d0 = d1 = d2 = d3 = d4 = d5 = 0.0
+    virial = np.zeros(12)
     for cy in range(gy):
         for cz in range(gz):
             c = (slab * gy + cy) * gz + cz
             for k in range(n_off):
-                nx = slab + offsets[k, 0]
-                ny = cy + offsets[k, 1]
-                nz = cz + offsets[k, 2]
-                sx = sy = sz = 0.0
-                if nx >= gx:
-                    nx -= gx
-                    sx = lx
-                elif nx < 0:
-                    nx += gx
-                    sx = -lx
-                if ny >= gy:
-                    ny -= gy
-                    sy = ly
-                elif ny < 0:
-                    ny += gy
-                    sy = -ly
-                if nz >= gz:
-                    nz -= gz
-                    sz = lz
-                elif nz < 0:
-                    nz += gz
-                    sz = -lz
+                nx, sx = _periodic_cell(slab + offsets[k, 0], gx, lx)
+                ny, sy = _periodic_cell(cy + offsets[k, 1], gy, ly)
+                nz, sz = _periodic_cell(cz + offsets[k, 2], gz, lz)
                 nc = (nx * gy + ny) * gz + nz
                 first[k + 1] = cell_start[nc]
                 last[k + 1] = cell_start[nc + 1]
@@ -287,27 +277,17 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
                         fx[sj] -= fxj
                         fy[sj] -= fyj
                         fz[sj] -= fzj
-                        if compute_virial:
+                        if compute_virial:  # conservative, then D + R, Voigt order
                             cr = f_c * r
                             dr = f_dr * r
-                            w0 += cr * ex * ex
-                            w1 += cr * ey * ey
-                            w2 += cr * ez * ez
-                            w3 += cr * ex * ey
-                            w4 += cr * ex * ez
-                            w5 += cr * ey * ez
-                            d0 += dr * ex * ex
-                            d1 += dr * ey * ey
-                            d2 += dr * ez * ez
-                            d3 += dr * ex * ey
-                            d4 += dr * ex * ez
-                            d5 += dr * ey * ez
+                            ee = (ex * ex, ey * ey, ez * ez, ex * ey, ex * ez, ey * ez)
+                            for q in range(6):
+                                virial[q] += cr * ee[q]
+                                virial[6 + q] += dr * ee[q]
                 fx[si] += fxi
                 fy[si] += fyi
                 fz[si] += fzi
-    v = out_virial
-    v[0], v[1], v[2], v[3], v[4], v[5] = w0, w1, w2, w3, w4, w5
-    v[6], v[7], v[8], v[9], v[10], v[11] = d0, d1, d2, d3, d4, d5
+    out_virial[:] = virial
 
 
 @njit(parallel=True, cache=True)
