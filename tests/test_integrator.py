@@ -281,3 +281,20 @@ def test_self_consistent_scheme_converges_within_each_step():
     assert change <= 1e-12 * norm  # the default tolerance, 1e-6, squared
     with pytest.raises(ValueError, match="scheme"):
         DPDVerletIntegrator(model.system, scheme="leapfrog")
+
+
+def test_a_state_from_another_run_gets_its_own_acceleration():
+    # a State holds no per-DOF a: loaded into a running simulation, the first step must
+    # compute a(t) at the new positions, exactly as a fresh simulation from that State does
+    _, source = small_simulation(seed=8)
+    source.step(25)
+    state = source.context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    _, running = small_simulation()
+    running.step(10)
+    running.context.setState(state)
+    running.step(5)
+    _, fresh = small_simulation()
+    fresh.context.setState(state)
+    fresh.step(5)
+    # (had the running one kept its stale a, their first half kicks would differ)
+    assert np.array_equal(state_arrays(running)[0], state_arrays(fresh)[0])
