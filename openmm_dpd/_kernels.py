@@ -31,6 +31,7 @@ from numba import njit, prange
 # kept the step at its idle-machine time, 2e5 cost 40 %).  The count takes effect only if this
 # process has not started numba's OpenMP runtime yet; workqueue is the fallback (TBB, tried
 # last, spins as well).
+SETS_SPINCOUNT = "GOMP_SPINCOUNT" not in os.environ  # so that a peer can be run without it
 os.environ.setdefault("GOMP_SPINCOUNT", "20000")
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 numba.config.THREADING_LAYER = "default"

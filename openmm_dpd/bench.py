@@ -156,17 +156,23 @@ def _lammps(threads: int = 2):
     import ctypes
     import glob
 
+    from . import _kernels
+
     for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12")):
         ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    # LAMMPS loads its own OpenMP runtime, which reads GOMP_SPINCOUNT as it loads: it gets
+    # the environment the user gave, not the package's bound (measured: 2-5 % slower with it)
+    ours = os.environ.pop("GOMP_SPINCOUNT") if _kernels.SETS_SPINCOUNT else None
     try:
         from lammps import lammps
-    except ImportError:
-        return None
-    try:
+
         return lammps(cmdargs=["-log", "none", "-screen", "none", "-sf", "omp", "-pk", "omp",
                                str(threads)])  # fmt: skip
-    except OSError:
+    except (ImportError, OSError):
         return None
+    finally:
+        if ours is not None:
+            os.environ["GOMP_SPINCOUNT"] = ours
 
 
 class _LammpsRun:
