@@ -74,7 +74,7 @@ def _ziggurat_tables(strips: int = 128, r: float = 3.442619855899, v: float = 9.
 
 
 _ZIG_X, _ZIG_F = _ziggurat_tables()
-_ZIG_R = 3.442619855899
+_ZIG_R = float(_ZIG_X[1])  # where the tail begins
 _S7 = np.uint64(7)
 _LOW7 = np.uint64(127)
 _ONE = np.uint64(1)
