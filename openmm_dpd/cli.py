@@ -221,8 +221,8 @@ def _add_accuracy(commands) -> None:
 def _run_accuracy(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from .accuracy import SCHEMES, accuracy_sweep, advise, markdown_table, write_outputs
     from .scene import load_scene, standard_fluid_scene
+    from .studies.accuracy import SCHEMES, accuracy_sweep, advise, markdown_table, write_outputs
 
     scene = load_scene(args.scene) if args.scene else standard_fluid_scene()
     if args.quick and not args.scene:
@@ -291,7 +291,7 @@ def _add_stability(commands) -> None:
 
 
 def _run_stability(args: argparse.Namespace) -> int:
-    from .stability import markdown, stability_map
+    from .studies.stability import markdown, stability_map
 
     a_values = [25.0, 100.0] if args.quick else _floats(args.a, "--a")
     gammas = [4.5] if args.quick else _floats(args.gamma, "--gamma")
@@ -328,7 +328,7 @@ def _add_crosscheck(commands) -> None:
 
 
 def _run_crosscheck(args: argparse.Namespace) -> int:
-    from .crosscheck import crosscheck
+    from .studies.crosscheck import crosscheck
 
     factory = None
     if args.scene:

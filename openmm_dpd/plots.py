@@ -3,11 +3,13 @@ snapshot of a slab of the final configuration coloured by bead type."""
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["plot_run"]
+__all__ = ["pareto_front", "plot_accuracy", "plot_run"]
 
 
 def _snapshot(axis, model, positions: np.ndarray) -> None:
@@ -87,8 +89,6 @@ def plot_accuracy(result: dict, pareto_path, dt_path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .accuracy import pareto_front
-
     rows = [r for r in result["rows"] if r["stable"]]
 
     def label(row):
@@ -138,3 +138,17 @@ def plot_accuracy(result: dict, pareto_path, dt_path) -> None:
     figure.tight_layout()
     figure.savefig(dt_path, dpi=110)
     plt.close(figure)
+
+
+def pareto_front(rows: Sequence[dict], error: str = "kT_error") -> list[dict]:
+    """The stable points that no other point beats in both cost and |error|."""
+    stable = sorted(
+        (r for r in rows if r["stable"] and r[error] is not None),
+        key=lambda r: r["wall_s_per_time_unit"],
+    )
+    front, best = [], math.inf
+    for row in stable:
+        if abs(row[error]) < best:
+            front.append(row)
+            best = abs(row[error])
+    return front

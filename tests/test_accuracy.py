@@ -10,8 +10,8 @@ import math
 
 import pytest
 
-from openmm_dpd.accuracy import COLUMNS, advise
 from openmm_dpd.cli import main
+from openmm_dpd.studies.accuracy import COLUMNS, advise
 
 
 @pytest.fixture(scope="module")

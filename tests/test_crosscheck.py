@@ -1,4 +1,4 @@
-"""The quaternion route against the RATTLE route (``openmm_dpd.crosscheck``).
+"""The quaternion route against the RATTLE route (``openmm_dpd.studies.crosscheck``).
 
 Both routes integrate one sphere of R = 1.2 in the standard fluid from the same state with
 the same noise; the bounds are the issue's (calibrated on an independent NumPy experiment),
@@ -12,8 +12,8 @@ import pytest
 
 import openmm_dpd as dpd
 from openmm_dpd.cli import main
-from openmm_dpd.crosscheck import crosscheck
 from openmm_dpd.quaternion import QuaternionRoute
+from openmm_dpd.studies.crosscheck import crosscheck
 
 ROW_KEYS = {
     "dt",

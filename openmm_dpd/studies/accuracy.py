@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,12 +22,12 @@ from pathlib import Path
 import numpy as np
 import openmm
 
-from .model import _platform_properties, create_simulation, particle_masses
-from .observables import ObservableReporter, degrees_of_freedom, estimate, kinetic_temperature
-from .reporters import RDFCollector
-from .scene import Scene, build
-from .stress import configurational_virial, stress_tensor
-from .units import kelvin
+from ..model import _platform_properties, create_simulation, particle_masses
+from ..observables import ObservableReporter, degrees_of_freedom, estimate, kinetic_temperature
+from ..reporters import RDFCollector
+from ..scene import Scene, build
+from ..stress import configurational_virial, stress_tensor
+from ..units import kelvin
 
 __all__ = ["PEER", "SCHEMES", "accuracy_sweep", "advise", "markdown_table"]
 
@@ -110,7 +109,7 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, make_
 
 
 def _own_run(scene: Scene, start, steps: int, settle: int, interval: int, make_rdf):
-    from .runner import simulation_for
+    from ..runner import simulation_for
 
     built = build(scene)
     model = built.model
@@ -346,7 +345,7 @@ def markdown_table(result: dict) -> str:
 
 def write_outputs(result: dict, directory: str | Path) -> dict[str, str]:
     """accuracy.csv, accuracy.md and the two PNG plots in ``directory``."""
-    from .plots import plot_accuracy
+    from ..plots import plot_accuracy
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -364,17 +363,3 @@ def write_outputs(result: dict, directory: str | Path) -> dict[str, str]:
     files["markdown"].write_text(markdown_table(result) + "\n")
     plot_accuracy(result, files["pareto"], files["error_vs_dt"])
     return {k: str(v) for k, v in files.items()}
-
-
-def pareto_front(rows: Sequence[dict], error: str = "kT_error") -> list[dict]:
-    """The stable points that no other point beats in both cost and |error|."""
-    stable = sorted(
-        (r for r in rows if r["stable"] and r[error] is not None),
-        key=lambda r: r["wall_s_per_time_unit"],
-    )
-    front, best = [], math.inf
-    for row in stable:
-        if abs(row[error]) < best:
-            front.append(row)
-            best = abs(row[error])
-    return front

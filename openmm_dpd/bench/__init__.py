@@ -35,9 +35,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import openmm
 
-from .model import DPDModel, build_system, create_simulation, standard_fluid, suspension
-from .rigid import sphere
-from .units import kelvin
+from ..model import DPDModel, build_system, create_simulation, standard_fluid, suspension
+from ..rigid import sphere
+from ..units import kelvin
 
 __all__ = ["main", "time_steps"]
 
@@ -156,7 +156,7 @@ def _lammps(threads: int = 2):
     import ctypes
     import glob
 
-    from . import _kernels
+    from .. import _kernels
 
     for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12")):
         ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
@@ -334,7 +334,7 @@ def _effect_scenes(box: float):
     """(label, scene) pairs: the standard fluid with one effect added at a time."""
     import dataclasses
 
-    from .scene import BodySpec, OutputSpec, PairSpec, PolymerSpec, TypeSpec, standard_fluid_scene
+    from ..scene import BodySpec, OutputSpec, PairSpec, PolymerSpec, TypeSpec, standard_fluid_scene
 
     base = standard_fluid_scene()
     base = dataclasses.replace(
@@ -380,7 +380,7 @@ def _effect_scenes(box: float):
 def _effects_command(args: argparse.Namespace) -> int:
     import tempfile
 
-    from .runner import run_scene
+    from ..runner import run_scene
 
     print(f"each effect's cost per step, standard fluid box {args.box}; {_machine()}")
     rows = []
@@ -413,7 +413,7 @@ def _profile_command(args: argparse.Namespace) -> int:
     OpenMM's conservative force alone and its conservative-only step, and the whole step; the
     rest is the integrator script's per-DOF passes and the PythonForce round trip (for the
     split path: beyond the conservative-only step)."""
-    from . import _kernels
+    from .. import _kernels
 
     box = round((args.n / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, args.seed)

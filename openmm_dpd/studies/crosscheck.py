@@ -16,10 +16,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .model import Constraints, DPDModel, create_simulation, particle_masses, suspension
-from .quaternion import QuaternionRoute
-from .rigid import sphere
-from .stress import (
+from ..model import Constraints, DPDModel, create_simulation, particle_masses, suspension
+from ..quaternion import QuaternionRoute
+from ..rigid import sphere
+from ..stress import (
     configurational_virial,
     hand_over_virial,
     infer_constraint_forces,

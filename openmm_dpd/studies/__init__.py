@@ -1,0 +1,6 @@
+"""Studies: commands that drive whole runs and read their results, above the run machinery.
+
+``accuracy`` (what accuracy costs in time), ``stability`` (the largest stable Δt), ``crosscheck``
+(the RATTLE route against the quaternion route).  A study may use everything below it (scenes,
+the runner, observables); nothing below imports a study.
+"""
