@@ -13,6 +13,7 @@ from pathlib import Path
 
 import openmm
 
+from ._memory import check_bead_count
 from .model import create_simulation, standard_fluid
 from .observables import ObservableReporter
 
@@ -63,6 +64,12 @@ def _add_fluid(commands) -> None:
 
 def _run_fluid(args: argparse.Namespace) -> int:
     _check_writable(args.json)
+    n = check_bead_count(
+        args.density * args.box**3,
+        f"--box {args.box:g} at --density {args.density:g}",
+        "use a smaller --box or --density",
+    )
+    print(f"building the standard DPD fluid: N = {n:,} beads", flush=True)
     model = standard_fluid(
         box=args.box, density=args.density, a=args.a, gamma=args.gamma, kT=args.kT, seed=args.seed
     )
@@ -135,7 +142,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     import dataclasses
 
     from .runner import run_scene
-    from .scene import load_scene, standard_fluid_scene
+    from .scene import bead_plan, load_scene, standard_fluid_scene
 
     scene = load_scene(args.scene) if args.scene else standard_fluid_scene()
     if args.equilibrate is not None or args.platform:
@@ -149,6 +156,11 @@ def _run_scene(args: argparse.Namespace) -> int:
         scene = dataclasses.replace(scene, integrator=integrator)
     _check_writable(args.summary)
     print(f"{scene.name}: {args.scene or 'built-in'}", flush=True)
+    plan = bead_plan(scene)
+    kinds = ", ".join(f"{name} {n:,}" for name, n in plan.counts.items() if n)
+    print(f"building N = {plan.total:,} beads ({kinds})", flush=True)
+    for warning in plan.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     result = run_scene(
         scene,
         steps=args.steps,
@@ -173,7 +185,8 @@ def _run_scene(args: argparse.Namespace) -> int:
     for key, path in result.files.items():
         print(f"  {key}: {path}")
     for warning in summary["warnings"]:
-        print(f"warning: {warning}", file=sys.stderr)
+        if warning not in plan.warnings:  # those were said before the run
+            print(f"warning: {warning}", file=sys.stderr)
     if result.interrupted:
         print("interrupted: the files above hold what was written", file=sys.stderr)
         return 130

@@ -13,6 +13,7 @@ import numpy as np
 import openmm
 from openmm import app
 
+from ._memory import check_bead_count
 from .forces import SUPPORTED_PLATFORMS, PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
@@ -169,6 +170,9 @@ def build_system(
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
     if not all_types:
         raise ValueError("a DPD system needs at least one bead")
+    check_bead_count(
+        len(all_types), f"{len(all_types)} beads for build_system", "build a smaller system"
+    )
     used = set(all_types)
     params.type_index(all_types)  # unknown type names raise here, naming the type
     box = _box(box_lengths, params.max_cutoff(used))
@@ -285,6 +289,11 @@ def suspension(
     """
     params = _uniform_parameters(["W", *sorted(set(template.bead_types) - {"W"})], a, gamma, kT)
     lengths = _box(box, 1.0)
+    check_bead_count(
+        float(density) * float(np.prod(lengths)) + float(n_bodies) * len(template.positions),
+        f"suspension(box = {box}, density = {float(density):g}, n_bodies = {n_bodies})",
+        "use a smaller box, density or n_bodies",
+    )
     placed = place_bodies([template] * int(n_bodies), lengths, seed, gap=0.0)
     rng = np.random.default_rng(seed)
     solvent = rng.random((round(density * float(np.prod(lengths))), 3)) * lengths
@@ -311,7 +320,11 @@ def standard_fluid(
         raise ValueError(f"density = {density} must be > 0 (the standard fluid has 3)")
     params = _uniform_parameters(["W"], a, gamma, kT)
     lengths = _box(box, 1.0)
-    n = round(density * float(np.prod(lengths)))
+    n = check_bead_count(
+        density * float(np.prod(lengths)),
+        f"standard_fluid(box = {box}, density = {float(density):g})",
+        "use a smaller box or density",
+    )
     rng = np.random.default_rng(seed)
     return build_system(params, ["W"] * n, lengths, seed, positions=rng.random((n, 3)) * lengths)
 

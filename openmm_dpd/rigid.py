@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import openmm
 
+from ._memory import check_bead_count
+
 __all__ = [
     "BodyKinematics",
     "BodyTemplate",
@@ -128,6 +130,12 @@ def _filled(kind: str, size: tuple[float, ...], bead_type: str, density: float, 
         half = np.array([size[1], size[1], size[0]])
     else:
         half = np.array([size[1], size[1], 0.5 * size[0] + size[1]])
+    check_bead_count(
+        np.prod(2 * np.ceil(half / spacing) + 1),
+        f"body {name!r} ({kind} of size {', '.join(f'{x:g}' for x in size)} at bead density "
+        f"{density:g}): its bead lattice",
+        "use a smaller body or bead density",
+    )
     grid = _lattice(half, spacing)
     points = grid[probe.inside(grid)]
     return BodyTemplate(name, points, (bead_type,) * len(points), kind, size, spacing)
@@ -143,7 +151,14 @@ def sphere(
     if not shell:
         return _filled("sphere", (float(radius),), bead_type, density, name)
     spacing = density ** (-1.0 / 3.0)
-    n = max(4, round(4.0 * math.pi * radius**2 / spacing**2))
+    n = max(
+        4,
+        check_bead_count(
+            4.0 * math.pi * radius**2 / spacing**2,
+            f"body {name!r} (shell of radius {radius:g} at bead density {density:g})",
+            "use a smaller body or bead density",
+        ),
+    )
     k = np.arange(n) + 0.5
     polar = np.arccos(1.0 - 2.0 * k / n)
     azimuth = math.pi * (1.0 + math.sqrt(5.0)) * k

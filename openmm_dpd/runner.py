@@ -299,6 +299,7 @@ def run_scene(
         if wanted and interval > production
     ]
     built = build(scene)
+    warnings += built.warnings
     model = built.model
     simulation = simulation_for(built)
     started = time.perf_counter()

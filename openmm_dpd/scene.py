@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ._memory import check_bead_count
 from .integrator import SCHEMES
 from .model import DPDModel, build_system, outside_bodies
 from .params import DPDParameters
@@ -34,6 +35,7 @@ from .rigid import BodyTemplate, place_bodies, rod, sphere, spheroid
 
 __all__ = [
     "OBSERVABLES",
+    "BeadPlan",
     "BodySpec",
     "BuiltScene",
     "IntegratorSpec",
@@ -43,6 +45,7 @@ __all__ = [
     "Scene",
     "SceneError",
     "TypeSpec",
+    "bead_plan",
     "build",
     "load_scene",
     "scene_from_dict",
@@ -559,6 +562,7 @@ class BuiltScene:
 
     scene: Scene
     model: DPDModel
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def needs_virial(self) -> bool:
@@ -622,12 +626,87 @@ def _free_beads(scene: Scene, placed, rng: np.random.Generator):
     return types, positions, bonds, polymers
 
 
+@dataclass
+class BeadPlan:
+    """How many beads of each type a scene asks for, known before anything is built (free
+    beads given by ``density`` are counted before the bodies displace some), the templates
+    of its body groups, and warnings about types that will have no beads."""
+
+    counts: dict[str, int]
+    templates: list[BodyTemplate]
+    warnings: list[str]
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+def bead_plan(scene: Scene) -> BeadPlan:
+    """Count the scene's beads, refusing before any allocation a size that this machine's
+    memory cannot hold (the message names the key that set it) and a ``count`` or
+    ``density`` that gives a type no bead at all."""
+    volume = float(np.prod(scene.box_lengths))
+    counts = dict.fromkeys(scene.types, 0)
+    causes: dict[str, float] = {}
+    for name, spec in scene.types.items():
+        if spec.density is not None:
+            key = f"types.{name}.density = {spec.density:g} (box volume {volume:g})"
+            n = check_bead_count(spec.density * volume, key, "lower the density or the box")
+            if spec.density > 0 and n == 0:
+                raise SceneError(
+                    f"types.{name}.density = {spec.density:g} gives {spec.density * volume:.3g} "
+                    f"beads in the box (volume {volume:g}), which rounds to none; raise the "
+                    f"density or the box, or remove type {name}"
+                )
+        else:
+            key = f"types.{name}.count = {spec.count}"
+            n = check_bead_count(spec.count or 0, key, "lower the count")
+        counts[name] += n
+        causes[key] = n
+    for k, polymer in enumerate(scene.polymers):
+        key = f"polymers[{k}].count = {polymer.count} chains of {len(polymer.sequence)} beads"
+        check_bead_count(polymer.count * len(polymer.sequence), key, "use fewer chains")
+        for bead in polymer.sequence:
+            counts[bead] += polymer.count
+        causes[key] = polymer.count * len(polymer.sequence)
+    templates = []
+    for k, body in enumerate(scene.bodies):
+        template = body.template()
+        templates.append(template)
+        key = f"bodies[{k}].count = {body.count} bodies of {len(template.positions)} beads"
+        check_bead_count(body.count * len(template.positions), key, "use fewer bodies")
+        counts[body.type] += body.count * len(template.positions)
+        causes[key] = body.count * len(template.positions)
+    if len(causes) > 1:
+        largest = max(causes, key=causes.get)
+        check_bead_count(sum(causes.values()), f"the scene (largest part: {largest})",
+                         "make the scene smaller")  # fmt: skip
+    warnings = [
+        f"type {name!r} has no beads in this scene ({_why_empty(scene, name)}); it takes no "
+        "part in the run"
+        for name, n in counts.items()
+        if n == 0
+    ]
+    return BeadPlan(counts=counts, templates=templates, warnings=warnings)
+
+
+def _why_empty(scene: Scene, name: str) -> str:
+    spec = scene.types[name]
+    if spec.count is not None:
+        return f"types.{name}.count = 0"
+    if spec.density is not None:
+        return f"types.{name}.density = 0"
+    return "no count or density, and no polymer or body of it"
+
+
 def build(scene: Scene) -> BuiltScene:
     """Compile ``scene`` into a System with only the effects it asks for."""
+    plan = bead_plan(scene)
     params = scene.params()
     box = scene.box_lengths
     rng = np.random.default_rng(scene.seed)
-    templates = [body.template() for body in scene.bodies for _ in range(body.count)]
+    templates = [t for t, body in zip(plan.templates, scene.bodies, strict=True)
+                 for _ in range(body.count)]  # fmt: skip
     placed = place_bodies(templates, box, scene.seed) if templates else []
     types, positions, bonds, polymers = _free_beads(scene, placed, rng)
     bond = scene.polymers[0] if scene.polymers else PolymerSpec(["_", "_"])
@@ -647,7 +726,14 @@ def build(scene: Scene) -> BuiltScene:
         polymers=polymers,
         fused=scene.integrator.fused_pairs,
     )
-    return BuiltScene(scene=scene, model=model)
+    present = set(model.bead_types)
+    warnings = list(plan.warnings) + [
+        f"type {name!r}: every bead of types.{name}.density = {spec.density:g} fell inside a "
+        "rigid body and was removed; it takes no part in the run"
+        for name, spec in scene.types.items()
+        if spec.density and plan.counts[name] and name not in present
+    ]
+    return BuiltScene(scene=scene, model=model, warnings=warnings)
 
 
 def standard_fluid_scene(steps: int = 2000, equilibration: int = 500) -> Scene:

@@ -17,6 +17,8 @@ gives the split path's ``CustomNonbondedForce`` one thread, which costs 1.5x at 
 ``profile`` splits one step at N = 24000 into the pair kernel, OpenMM's conservative force
 and the rest (the integrator script and the PythonForce round trip).
 
+``memory`` measures the peak memory per bead of a run (the size limit's rule).
+
 ``effects`` runs one scene after another through ``openmm-dpd run``'s own runner, adding one
 effect at a time to the standard fluid (box 10, N = 3000, Δt = 0.02), and prints what each
 costs per step: a scene pays only for the effects it calls for.
@@ -475,6 +477,33 @@ def _profile_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _memory_command(args: argparse.Namespace) -> int:
+    """Peak resident memory per bead of a standard fluid run, the measurement behind the
+    size limit of :mod:`openmm_dpd._memory` (one size per process: the peak of one run
+    would hide another's)."""
+
+    def peak() -> int:
+        with open("/proc/self/status") as handle:
+            return next(int(line.split()[1]) * 1024 for line in handle if "VmHWM" in line)
+
+    from ..observables import ObservableReporter
+
+    before = peak()
+    model = standard_fluid(box=args.box)
+    if args.fused:
+        model = build_system(model.params, model.bead_types, model.box_lengths, 1,
+                             positions=model.positions, fused=True)  # fmt: skip
+    simulation = create_simulation(model, dt=0.04)
+    simulation.reporters.append(ObservableReporter(model, reportInterval=1, pressure=True))
+    simulation.step(5)
+    grown = peak() - before
+    n = model.n_particles
+    path = "fused" if args.fused else "split"
+    print(f"N = {n} ({path} path): peak {grown / 2**20:.0f} MiB over the imports, "
+          f"{grown / n:.0f} bytes per bead; {_machine()}")  # fmt: skip
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m openmm_dpd.bench")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -509,6 +538,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     effects.add_argument("--steps", type=int, default=300, help="timed steps per scene (300)")
     effects.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     effects.set_defaults(run=_effects_command)
+    memory = commands.add_parser("memory", help="peak memory per bead of a run")
+    memory.add_argument("--box", type=float, default=40.0, help="box edge (40: N = 192000)")
+    memory.add_argument("--fused", action="store_true", help="the fused pair path")
+    memory.set_defaults(run=_memory_command)
     args = parser.parse_args(argv)
     return args.run(args)
 
