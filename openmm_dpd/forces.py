@@ -6,9 +6,11 @@
   cannot express (they depend on pair velocities and per-pair symmetric noise).  They run in an
   ``openmm.PythonForce`` that reads the live mid-step velocities of its Context — during the
   force evaluation of :class:`~openmm_dpd.integrator.DPDVerletIntegrator` those are the
-  predictor velocities ṽ — and calls the compiled kernel.  The noise is keyed on the context
-  parameters ``dpd_seed`` and ``dpd_step`` (so checkpoints carry the stream), σ on ``dpd_kT``
-  and the Δt^(-1/2) scaling on ``dpd_dt``, which the integrator sets.
+  predictor velocities ṽ — and calls the compiled kernel (the numba route, Reference and CPU),
+  or, chosen by platform (:mod:`openmm_dpd._native`), in the native plugin's Force (OpenCL and
+  CUDA).  The noise is keyed on the context parameters ``dpd_seed`` and ``dpd_step`` (so
+  checkpoints carry the stream), σ on ``dpd_kT`` and the Δt^(-1/2) scaling on ``dpd_dt``,
+  which the integrator sets.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import openmm
 
-from . import _kernels
+from . import _kernels, _native
 from .params import DPDParameters
 from .rigid import FRAME_TYPE, RigidBodies
 
@@ -33,7 +35,6 @@ DT_PARAMETER = "dpd_dt"
 # the self-consistent scheme re-evaluates the pair force within a step: a new iteration
 # number invalidates OpenMM's forces (velocities alone would not) and the force's cache
 ITERATION_PARAMETER = "dpd_iteration"
-SUPPORTED_PLATFORMS = ("Reference", "CPU")
 # The pair force has a force group of its own so that the integrator evaluates it alone: its
 # kernel then has every core, and it reads the velocities before anything else changes them.
 PAIR_FORCE_GROUP = 31
@@ -189,22 +190,32 @@ class _PairComputation:
         self._context_ref = None
         self._integrator_this: int | None = None
         self._cache: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
+        self.native: _native.NativePairForce | None = None  # the native route, when chosen
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state.update(_context_ref=None, _integrator_this=None, _cache=None)
+        state.update(_context_ref=None, _integrator_this=None, _cache=None, native=None)
         return state
 
     # -- binding to a Context ---------------------------------------------------------------
     def bind(self, context: openmm.Context) -> None:
         platform = context.getPlatform().getName()
-        if platform not in SUPPORTED_PLATFORMS:
+        if self.native is None and platform not in _native.NUMBA_PLATFORMS:
             raise RuntimeError(
-                f"the DPD pair force runs on the {' and '.join(SUPPORTED_PLATFORMS)} platforms, "
-                f"not {platform}: its PythonForce reads the Context mid-step, which is only safe "
-                "where forces are computed synchronously; choose platform='CPU'"
+                f"the DPD pair force's numba route runs on the "
+                f"{' and '.join(_native.NUMBA_PLATFORMS)} platforms, not {platform}: its "
+                "PythonForce reads the Context mid-step, which is only safe where forces are "
+                "computed synchronously; create the simulation with "
+                f"openmm_dpd.create_simulation(model, platform={platform!r}), which uses the "
+                "native plugin there"
             )
         self._context_ref = weakref.ref(context)
+
+    def last_native(self, forces: bool = False):
+        """(step, virial, forces) of the native force's last evaluation, or None."""
+        if self._context_ref is None and self._integrator_this is None:
+            return None
+        return self.native.last(self._context(), forces)
 
     def _context(self) -> openmm.Context:
         context = self._context_ref() if self._context_ref is not None else None
@@ -305,6 +316,8 @@ def context_of_integrator(integrator_this: int) -> openmm.Context:
 
 
 _COMPUTATIONS: weakref.WeakValueDictionary[int, _PairComputation] = weakref.WeakValueDictionary()
+# a native force (owned by its System) holds no Python object: its computation is kept here
+_KEEP_ALIVE: dict[int, _PairComputation] = {}
 
 
 class PairForce:
@@ -363,20 +376,75 @@ class PairForce:
             rigid,
             conservative,
         )
-        self.force = openmm.PythonForce(
+        # what the native force needs: per particle, its table row, body and noise index
+        key = np.full(len(bead_types), -1, dtype=np.int64)
+        key[is_bead] = np.arange(int(is_bead.sum()))
+        type_of = np.zeros(len(bead_types), dtype=np.int64)
+        type_of[is_bead] = self._computation.type_index
+        self._native_tables = dict(
+            type=type_of, body=body_of, key=key, gamma=tables["gamma"], a=tables["a"],
+            r_cut=tables["r_cut"],
+        )  # fmt: skip
+        self._frames = [frame.particles for frame in rigid.frames] if rigid is not None else []
+        self._seed = int(seed)
+        self._kT = float(params.kT)
+        self.force = self._python_force()
+
+    def _python_force(self) -> openmm.PythonForce:
+        force = openmm.PythonForce(
             self._computation,
             {
                 STEP_PARAMETER: 0.0,
-                SEED_PARAMETER: float(seed),
-                KT_PARAMETER: float(params.kT),
+                SEED_PARAMETER: float(self._seed),
+                KT_PARAMETER: self._kT,
                 DT_PARAMETER: 0.0,
                 ITERATION_PARAMETER: 0.0,
             },
         )
-        self.force.setUsesPeriodicBoundaryConditions(True)
-        self.force.setName("DPD dissipative+random")
-        self.force.setForceGroup(PAIR_FORCE_GROUP)
-        _COMPUTATIONS[int(self.force.this)] = self._computation
+        force.setUsesPeriodicBoundaryConditions(True)
+        self._label(force)
+        return force
+
+    def _label(self, force: openmm.Force) -> None:
+        force.setName("DPD dissipative+random")
+        force.setForceGroup(PAIR_FORCE_GROUP)
+        _COMPUTATIONS[int(force.this)] = self._computation
+
+    @property
+    def route(self) -> str:
+        """``"numba"`` (the PythonForce) or ``"native"`` (the plugin's DPDPairForce)."""
+        return "numba" if self._computation.native is None else "native"
+
+    def use_route(self, system: openmm.System, route: str) -> None:
+        """Put this route's force into ``system`` in place of the other's (see
+        :func:`openmm_dpd._native.route_for`); a Context made before keeps the old one, so
+        this is refused once a Context has run the force."""
+        if route == self.route:
+            return
+        if self._computation._context_ref is not None and self._computation._context_ref():
+            raise RuntimeError(
+                f"the DPD pair force of this System already runs on the {self.route} route in "
+                "a Context; build a fresh model (e.g. openmm_dpd.build_system) for another "
+                "platform"
+            )
+        pointer = int(self.force.this)
+        index = next(k for k, f in enumerate(system.getForces()) if int(f.this) == pointer)
+        system.removeForce(index)
+        _COMPUTATIONS.pop(pointer, None)
+        _KEEP_ALIVE.pop(pointer, None)
+        if route == "native":
+            native = _native.NativePairForce(
+                system, self._native_tables, self._frames, self.conservative, self._seed, self._kT
+            )
+            native.set_compute_virial(self._computation.compute_virial)
+            self._computation.native = native
+            self.force = native.force
+            self._label(self.force)
+            _KEEP_ALIVE[int(self.force.this)] = self._computation
+        else:
+            self._computation.native = None
+            self.force = self._python_force()
+            system.addForce(self.force)
 
     @property
     def compute_virial(self) -> bool:
@@ -385,6 +453,8 @@ class PairForce:
     @compute_virial.setter
     def compute_virial(self, value: bool) -> None:
         self._computation.compute_virial = bool(value)
+        if self._computation.native is not None:
+            self._computation.native.set_compute_virial(bool(value))
 
     @property
     def thermostat(self) -> bool:
@@ -399,18 +469,27 @@ class PairForce:
     @property
     def last_virial(self) -> np.ndarray | None:
         """(2, 3, 3) conservative and dissipative + random virial of the last evaluation."""
+        if self._computation.native is not None:
+            last = self._computation.last_native()
+            return last[1] if last is not None and self.compute_virial else None
         return self._computation.last_virial
 
     @property
     def last_forces(self) -> np.ndarray | None:
         """Dissipative + random (fused: + conservative) forces (N, 3) of the last evaluation,
         sites included."""
+        if self._computation.native is not None:
+            last = self._computation.last_native(forces=True)
+            return None if last is None else last[2]
         cache = self._computation._cache
         return None if cache is None else cache[2]
 
     @property
     def last_step(self) -> int | None:
         """The ``dpd_step`` of the last evaluation (the step its virial belongs to)."""
+        if self._computation.native is not None:
+            last = self._computation.last_native()
+            return None if last is None else last[0]
         return self._computation.last_step
 
     def bind(self, context: openmm.Context) -> None:

@@ -13,8 +13,9 @@ import numpy as np
 import openmm
 from openmm import app
 
+from . import _native
 from ._memory import check_bead_count
-from .forces import SUPPORTED_PLATFORMS, PairForce, bond_force, conservative_force
+from .forces import PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
 from .rigid import (
@@ -365,6 +366,8 @@ def create_simulation(
     deterministic: bool = True,
     scheme: str = "lambda",
     constraint_tolerance: float = 1e-10,
+    precision: str | None = None,
+    route: str | None = None,
 ) -> app.Simulation:
     """An ``openmm.app.Simulation`` of ``model`` with :class:`DPDVerletIntegrator`.
 
@@ -377,12 +380,16 @@ def create_simulation(
     none at 3000) while the kernel keeps every core; the fused path pays nothing.
     ``threads`` sets OpenMM's CPU threads.  ``scheme`` picks the integrator's velocity
     update (see :class:`DPDVerletIntegrator`).
+
+    ``platform`` also chooses the pair force's route (:func:`openmm_dpd._native.route_for`):
+    the numba kernel on Reference and CPU, the native plugin on OpenCL and CUDA, where
+    ``precision`` is ``"mixed"`` (default), ``"double"`` or ``"single"``.  ``route="native"``
+    runs the plugin's C++ kernel on Reference/CPU too (slower there; for comparisons).
     """
-    if platform not in SUPPORTED_PLATFORMS:
-        raise ValueError(
-            f"platform {platform!r} is not supported; use one of {SUPPORTED_PLATFORMS} "
-            "(the pair force reads the Context mid-step, which GPU platforms do not allow)"
-        )
+    chosen = _native.route_for(platform, route)
+    extra = _native.platform_properties(platform, precision)
+    if model.pair is not None:
+        model.pair.use_route(model.system, chosen)
     integrator = DPDVerletIntegrator(
         model.system,
         dt=dt,
@@ -391,14 +398,22 @@ def create_simulation(
         scheme=scheme,
         constraint_tolerance=constraint_tolerance,
     )
-    properties = _platform_properties(model.system, platform, threads, deterministic)
-    simulation = app.Simulation(
-        model.topology,
-        model.system,
-        integrator,
-        openmm.Platform.getPlatformByName(platform),
-        properties,
-    )
+    properties = _platform_properties(model.system, platform, threads, deterministic) | extra
+    try:
+        simulation = app.Simulation(
+            model.topology,
+            model.system,
+            integrator,
+            openmm.Platform.getPlatformByName(platform),
+            properties,
+        )
+    except openmm.OpenMMException as error:
+        if "Precision" in extra and "precision" in str(error).lower():
+            raise ValueError(
+                f"the {platform} device here cannot run precision = {extra['Precision']!r} "
+                f"({error}); use precision='single', or a device with double-precision support"
+            ) from error
+        raise
     integrator.bind(simulation.context)
     if model.positions is not None:
         _refuse_coincident(model)

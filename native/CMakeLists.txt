@@ -1,0 +1,129 @@
+# The native DPD pair-force plugin for OpenMM: built at `pip install` (scikit-build-core) against
+# the OpenMM wheel in the build environment, which pyproject.toml pins to the version the
+# package runs with (the C++ ABI must match).  Without a C++ compiler nothing is built and the
+# package runs on its numba route (Reference and CPU platforms); the OpenCL plugin is built
+# where the OpenCL headers and loader are found, the CUDA one where nvcc's toolkit and
+# OpenMM's CUDA platform library (the openmm-cuda-* wheel) are.
+cmake_minimum_required(VERSION 3.18)
+project(openmm_dpd_native LANGUAGES NONE)
+
+set(DPD_INSTALL_DIR "openmm_dpd/_lib")
+set(DPD_REPORT "")
+macro(dpd_note text)
+    message(STATUS "openmm-dpd native: ${text}")
+    list(APPEND DPD_REPORT "${text}")
+endmacro()
+
+function(dpd_write_build_info)
+    string(REPLACE ";" "\",\n    \"" notes "${DPD_REPORT}")
+    file(WRITE "${CMAKE_BINARY_DIR}/build_info.json"
+        "{\n  \"openmm_version\": \"${OPENMM_VERSION}\",\n  \"plugins\": [${DPD_BUILT}],\n"
+        "  \"notes\": [\n    \"${notes}\"\n  ]\n}\n")
+    install(FILES "${CMAKE_BINARY_DIR}/build_info.json" DESTINATION ${DPD_INSTALL_DIR})
+endfunction()
+
+include(CheckLanguage)
+check_language(CXX)
+if(NOT CMAKE_CXX_COMPILER)
+    set(OPENMM_VERSION "")
+    set(DPD_BUILT "")
+    dpd_note("no C++ compiler found: the native plugin is not built; install g++ (apt-get install g++) and reinstall for the OpenCL/CUDA route")
+    dpd_write_build_info()
+    return()
+endif()
+enable_language(CXX)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+    set(CMAKE_BUILD_TYPE Release)
+endif()
+
+# OpenMM: the wheel's OpenMM.libs (headers, libOpenMM.so, plugins), found through Python
+if(NOT OPENMM_DIR)
+    find_package(Python COMPONENTS Interpreter REQUIRED)
+    execute_process(
+        COMMAND "${Python_EXECUTABLE}" -c
+            "import os, openmm; print(os.path.join(os.path.dirname(os.path.dirname(openmm.__file__)), 'OpenMM.libs')); print(openmm.version.full_version)"
+        OUTPUT_VARIABLE openmm_query RESULT_VARIABLE openmm_status OUTPUT_STRIP_TRAILING_WHITESPACE)
+    if(NOT openmm_status EQUAL 0)
+        message(FATAL_ERROR "openmm-dpd native: cannot import openmm in the build environment")
+    endif()
+    string(REPLACE "\n" ";" openmm_query "${openmm_query}")
+    list(GET openmm_query 0 OPENMM_DIR)
+    list(GET openmm_query 1 OPENMM_VERSION)
+endif()
+set(OPENMM_INCLUDE "${OPENMM_DIR}/include")
+set(OPENMM_LIB "${OPENMM_DIR}/lib")
+find_library(OPENMM_LIBRARY OpenMM PATHS "${OPENMM_LIB}" NO_DEFAULT_PATH REQUIRED)
+dpd_note("OpenMM ${OPENMM_VERSION} from ${OPENMM_DIR}")
+
+# relative: site-packages/openmm_dpd/_lib beside site-packages/OpenMM.libs (the build
+# environment's OpenMM is gone after the build; the running one is the same version)
+set(CMAKE_INSTALL_RPATH "$ORIGIN;$ORIGIN/../../OpenMM.libs/lib;$ORIGIN/../../OpenMM.libs/lib/plugins")
+set(CMAKE_BUILD_WITH_INSTALL_RPATH ON)
+# the host's noise must round as numba does: no fused multiply-adds
+add_compile_options(-ffp-contract=off)
+
+# the device sources, embedded as strings
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/kernels/preamble.cc" DPD_SOURCE_PREAMBLE)
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/dpd_noise.h" DPD_SOURCE_NOISE)
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/kernels/dpdPairs.cc" DPD_SOURCE_PAIRS)
+configure_file(common/DPDKernelSources.cpp.in "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp" @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+    common/kernels/preamble.cc common/dpd_noise.h common/kernels/dpdPairs.cc)
+
+# the API, the C interface for Python and the Reference/CPU kernel
+add_library(OpenMMDPD SHARED src/DPDPairForce.cpp src/capi.cpp reference/ReferenceDPDKernels.cpp)
+target_include_directories(OpenMMDPD PUBLIC include common "${OPENMM_INCLUDE}" PRIVATE reference)
+target_compile_definitions(OpenMMDPD PRIVATE DPD_OPENMM_VERSION="${OPENMM_VERSION}")
+target_link_libraries(OpenMMDPD PUBLIC "${OPENMM_LIBRARY}")
+install(TARGETS OpenMMDPD LIBRARY DESTINATION ${DPD_INSTALL_DIR})
+set(DPD_BUILT "\"Reference\"")
+
+set(DPD_COMMON_SOURCES common/CommonDPDKernels.cpp "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp")
+
+# OpenCL
+find_package(OpenCL QUIET)
+find_library(OPENMM_OPENCL_LIBRARY OpenMMOpenCL PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
+if(OpenCL_FOUND AND OPENMM_OPENCL_LIBRARY)
+    add_library(OpenMMDPDOpenCL SHARED opencl/OpenCLDPDFactory.cpp ${DPD_COMMON_SOURCES})
+    target_include_directories(OpenMMDPDOpenCL PRIVATE common "${OPENMM_INCLUDE}/openmm/opencl")
+    target_link_libraries(OpenMMDPDOpenCL PRIVATE OpenMMDPD "${OPENMM_OPENCL_LIBRARY}" OpenCL::OpenCL)
+    install(TARGETS OpenMMDPDOpenCL LIBRARY DESTINATION ${DPD_INSTALL_DIR})
+    string(APPEND DPD_BUILT ", \"OpenCL\"")
+    dpd_note("OpenCL plugin built")
+elseif(NOT OpenCL_FOUND)
+    dpd_note("OpenCL plugin not built: no OpenCL headers/loader (apt-get install ocl-icd-opencl-dev opencl-c-headers, then reinstall)")
+else()
+    dpd_note("OpenCL plugin not built: this OpenMM has no OpenCL platform library")
+endif()
+
+# CUDA: host code only (OpenMM compiles the device source at run time), but it needs cuda.h
+find_package(CUDAToolkit QUIET)
+find_library(OPENMM_CUDA_LIBRARY OpenMMCUDA PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
+if(CUDAToolkit_FOUND)
+    set(DPD_CUDA_SOURCES cuda/CudaDPDFactory.cpp ${DPD_COMMON_SOURCES})
+    if(OPENMM_CUDA_LIBRARY)
+        add_library(OpenMMDPDCUDA SHARED ${DPD_CUDA_SOURCES})
+        target_link_libraries(OpenMMDPDCUDA PRIVATE OpenMMDPD "${OPENMM_CUDA_LIBRARY}" CUDA::cuda_driver)
+        install(TARGETS OpenMMDPDCUDA LIBRARY DESTINATION ${DPD_INSTALL_DIR})
+        string(APPEND DPD_BUILT ", \"CUDA\"")
+        dpd_note("CUDA plugin built")
+    else()
+        # compiled (so CUDA builds are checked here) but not linked: no OpenMM CUDA platform to link
+        add_library(OpenMMDPDCUDACheck OBJECT ${DPD_CUDA_SOURCES})
+        target_link_libraries(OpenMMDPDCUDACheck PRIVATE OpenMMDPD)
+        set(cuda_target OpenMMDPDCUDACheck)
+        dpd_note("CUDA plugin compiled but not linked: OpenMM's CUDA platform is missing (pip install openmm-cuda-13, or openmm[cuda12], then reinstall)")
+    endif()
+    foreach(target OpenMMDPDCUDA OpenMMDPDCUDACheck)
+        if(TARGET ${target})
+            target_include_directories(${target} PRIVATE common "${OPENMM_INCLUDE}/openmm/cuda")
+            target_link_libraries(${target} PRIVATE CUDA::toolkit)
+        endif()
+    endforeach()
+else()
+    dpd_note("CUDA plugin not built: no CUDA toolkit (nvcc) found")
+endif()
+
+dpd_write_build_info()

@@ -1,0 +1,42 @@
+#ifndef OPENMM_DPD_COMMON_KERNELS_H_
+#define OPENMM_DPD_COMMON_KERNELS_H_
+
+/* The common-compute kernel of DPDPairForce: one implementation for the OpenCL and CUDA
+   platforms (each plugin hands it its ComputeContext). */
+
+#include "openmm_dpd/DPDKernels.h"
+#include "openmm/common/ComputeArray.h"
+#include "openmm/common/ComputeContext.h"
+#include <array>
+
+namespace OpenMMDPD {
+
+class CommonCalcDPDPairForceKernel : public CalcDPDPairForceKernel {
+public:
+    CommonCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc)
+        : CalcDPDPairForceKernel(name, platform), cc(cc) {}
+    void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
+    double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
+
+private:
+    void compile();
+    void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, bool full);
+    void uploadTable(double kT, bool noisy);
+    OpenMM::ComputeContext& cc;
+    std::vector<double> gamma, a, rCut;
+    int numTypes = 0, numBodies = 0, numSites = 0, threads = 0, blockSize = 0;
+    bool conservative = false, thermostat = false, compiled = false;
+    double tableKT = -1.0;
+    bool tableNoisy = false;
+    std::vector<double> zigX, zigF;
+    OpenMM::ComputeArray info, table, pairForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
+    OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
+    OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, compareKernel;
+    bool hasLast = false;
+    long long lastStep = 0, lastIteration = 0;
+};
+
+} // namespace OpenMMDPD
+
+#endif

@@ -1,0 +1,13 @@
+/* Definitions that let common/dpd_noise.h compile as device code (OpenCL or CUDA). */
+#ifdef __OPENCL_VERSION__
+#define DPD_U64(x) x##UL
+#pragma OPENCL FP_CONTRACT OFF
+#else
+#define DPD_U64(x) x##ULL
+#endif
+#define DPD_FN DEVICE
+#define DPD_GLOBAL GLOBAL
+#define DPD_LOG log
+#define DPD_EXP exp
+typedef mm_ulong dpd_u64;
+typedef mixed dpd_real;

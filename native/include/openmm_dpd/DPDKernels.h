@@ -1,0 +1,57 @@
+#ifndef OPENMM_DPD_KERNELS_H_
+#define OPENMM_DPD_KERNELS_H_
+
+/* The kernel interface of DPDPairForce, implemented per platform (Reference/CPU, common compute). */
+
+#include "openmm_dpd/DPDPairForce.h"
+#include "openmm/KernelImpl.h"
+#include "openmm/Platform.h"
+#include "openmm/System.h"
+#include "openmm/internal/ContextImpl.h"
+#include <cmath>
+#include <string>
+#include <vector>
+
+namespace OpenMMDPD {
+
+/* The global parameters of one evaluation, read from the Context. */
+struct DPDStepValues {
+    long long step, iteration;
+    unsigned long long seed;
+    double kT, dt;
+    static DPDStepValues read(OpenMM::ContextImpl& context) {
+        DPDStepValues v;
+        v.step = (long long) context.getParameter(DPDPairForce::stepParameter());
+        v.iteration = (long long) context.getParameter(DPDPairForce::iterationParameter());
+        v.seed = (unsigned long long) context.getParameter(DPDPairForce::seedParameter());
+        v.kT = context.getParameter(DPDPairForce::kTParameter());
+        v.dt = context.getParameter(DPDPairForce::dtParameter());
+        return v;
+    }
+    /* Before the first step there is no step length, hence no noise (as the Python route). */
+    bool noisy() const { return dt > 0.0; }
+    double invSqrtDt() const { return noisy() ? 1.0 / std::sqrt(dt) : 1.0; }
+};
+
+class CalcDPDPairForceKernel : public OpenMM::KernelImpl {
+public:
+    static std::string Name() { return "CalcDPDPairForce"; }
+    CalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform) : OpenMM::KernelImpl(name, platform) {}
+    virtual void initialize(const OpenMM::System& system, const DPDPairForce& force) = 0;
+    virtual double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) = 0;
+    /* See DPDPairForce::getLast. */
+    virtual bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) = 0;
+};
+
+/* sigma_ij = sqrt(2 gamma_ij kT), computed as numpy does in the Python route. */
+inline std::vector<double> sigmaTable(const std::vector<double>& gamma, double kT, bool noisy) {
+    std::vector<double> sigma(gamma.size(), 0.0);
+    if (noisy)
+        for (size_t k = 0; k < gamma.size(); k++)
+            sigma[k] = std::sqrt(2.0 * gamma[k] * kT);
+    return sigma;
+}
+
+} // namespace OpenMMDPD
+
+#endif

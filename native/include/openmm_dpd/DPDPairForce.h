@@ -1,0 +1,91 @@
+#ifndef OPENMM_DPD_PAIR_FORCE_H_
+#define OPENMM_DPD_PAIR_FORCE_H_
+
+/*
+ * DPDPairForce: the dissipative and random DPD pair forces (and, on the fused path, the
+ * conservative one) as a native OpenMM Force, for the DPDVerletIntegrator of openmm_dpd.
+ *
+ * It reads the Context's live velocities, which during the integrator's force evaluation are
+ * the predictor velocities; its noise is keyed on the global parameters dpd_seed and dpd_step
+ * (bumped by the integrator after the predictor, which invalidates the forces), sigma on dpd_kT
+ * and the 1/sqrt(dt) scaling on dpd_dt.  Rigid bodies: the beads of a body are virtual sites
+ * on a frame of 3 or 4 massive particles; a site moves with v = V + omega x d of its frame,
+ * frame particles take no part, and pairs inside one body are skipped.  The pair virial
+ * (conservative and dissipative + random) is accumulated when asked for.
+ */
+
+#include "openmm/Context.h"
+#include "openmm/Force.h"
+#include "openmm/Vec3.h"
+#include <string>
+#include <vector>
+
+namespace OpenMMDPD {
+
+class DPDPairForce : public OpenMM::Force {
+public:
+    static const char* stepParameter() { return "dpd_step"; }
+    static const char* seedParameter() { return "dpd_seed"; }
+    static const char* kTParameter() { return "dpd_kT"; }
+    static const char* dtParameter() { return "dpd_dt"; }
+    static const char* iterationParameter() { return "dpd_iteration"; }
+
+    /*
+     * pairKey[i]: the index of particle i in the noise's bead numbering (-1: inert, e.g. a
+     * frame particle); type[i] the row of the pair tables; body[i] the rigid body of a site
+     * (-1 for a free bead).  Tables are numTypes x numTypes, row-major, symmetric.
+     * zigX, zigF: the ziggurat's 129 strip edges and f(edge) (from openmm_dpd._kernels).
+     */
+    DPDPairForce(const std::vector<int>& type, const std::vector<int>& body, const std::vector<int>& pairKey,
+                 int numTypes, const std::vector<double>& gamma, const std::vector<double>& a,
+                 const std::vector<double>& rCut, bool conservative, double seed, double kT,
+                 const std::vector<double>& zigX, const std::vector<double>& zigF);
+    /* A rigid body's frame: its 3 or 4 massive particles (equal masses). */
+    int addBodyFrame(const std::vector<int>& frameParticles);
+
+    int getNumParticles() const { return (int) type.size(); }
+    int getNumTypes() const { return numTypes; }
+    const std::vector<int>& getTypes() const { return type; }
+    const std::vector<int>& getBodies() const { return body; }
+    const std::vector<int>& getPairKeys() const { return pairKey; }
+    const std::vector<double>& getGamma() const { return gamma; }
+    const std::vector<double>& getA() const { return a; }
+    const std::vector<double>& getRCut() const { return rCut; }
+    const std::vector<std::vector<int> >& getBodyFrames() const { return frames; }
+    const std::vector<double>& getZigguratX() const { return zigX; }
+    const std::vector<double>& getZigguratF() const { return zigF; }
+    bool getConservative() const { return conservative; }
+    bool getThermostat() const;
+    double getMaxCutoff() const;
+    double getDefaultSeed() const { return seed; }
+    double getDefaultKT() const { return kT; }
+
+    /* Whether each evaluation also accumulates the pair virial (read by getLastVirial). */
+    void setComputeVirial(bool compute) { computeVirial = compute; }
+    bool getComputeVirial() const { return computeVirial; }
+
+    /*
+     * What the last evaluation in `context` computed: whether there was one, its dpd_step,
+     * the virial W_ab = sum r_a F_b in Voigt order (xx yy zz xy xz yz), conservative then
+     * dissipative + random (12 numbers), and, if forces is not null, the pair forces on every
+     * particle (sites included, before OpenMM hands them to the frames).
+     */
+    bool getLast(OpenMM::Context& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces);
+
+    bool usesPeriodicBoundaryConditions() const override { return true; }
+
+protected:
+    OpenMM::ForceImpl* createImpl() const override;
+
+private:
+    std::vector<int> type, body, pairKey;
+    int numTypes;
+    std::vector<double> gamma, a, rCut, zigX, zigF;
+    std::vector<std::vector<int> > frames;
+    bool conservative, computeVirial;
+    double seed, kT;
+};
+
+} // namespace OpenMMDPD
+
+#endif

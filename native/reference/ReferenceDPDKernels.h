@@ -1,0 +1,44 @@
+#ifndef OPENMM_DPD_REFERENCE_KERNELS_H_
+#define OPENMM_DPD_REFERENCE_KERNELS_H_
+
+/* The Reference-platform kernel of DPDPairForce (C++, double precision, one thread); it also
+   serves the CPU platform, which derives from Reference. */
+
+#include "openmm_dpd/DPDKernels.h"
+#include "openmm/KernelFactory.h"
+#include <array>
+
+namespace OpenMMDPD {
+
+class ReferenceCalcDPDPairForceKernel : public CalcDPDPairForceKernel {
+public:
+    ReferenceCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform)
+        : CalcDPDPairForceKernel(name, platform) {}
+    void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
+    double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
+
+private:
+    void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const OpenMM::Vec3& box) const;
+    void pairs(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const OpenMM::Vec3& box,
+               const DPDStepValues& values, bool computeVirial);
+    std::vector<int> beads, type, body, key, sites;
+    std::vector<std::vector<int> > frames;
+    std::vector<double> gamma, a, rCut, zigX, zigF;
+    int numTypes = 0;
+    bool conservative = false, thermostat = false;
+    // the last evaluation: its key (step, iteration), positions, forces and virial
+    bool hasLast = false;
+    long long lastStep = 0, lastIteration = 0;
+    std::vector<OpenMM::Vec3> lastPositions, lastForces;
+    std::array<double, 12> lastVirial{};
+};
+
+class ReferenceDPDKernelFactory : public OpenMM::KernelFactory {
+public:
+    OpenMM::KernelImpl* createKernelImpl(std::string name, const OpenMM::Platform& platform, OpenMM::ContextImpl& context) const override;
+};
+
+} // namespace OpenMMDPD
+
+#endif
