@@ -57,7 +57,11 @@ def _add_fluid(commands) -> None:
         "--equilibrate", type=_integer_at_least(0), default=500, help="steps before sampling (500)"
     )
     p.add_argument("--seed", type=_integer_at_least(0), default=1, help="random seed (default 1)")
-    p.add_argument("--platform", default="CPU", help="OpenMM platform: CPU (default) or Reference")
+    p.add_argument(
+        "--platform",
+        default="CPU",
+        help="OpenMM platform: CPU (default), Reference, or OpenCL/CUDA (the native plugin)",
+    )
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
     p.set_defaults(run=_run_fluid)
 
@@ -127,7 +131,11 @@ def _add_run(commands) -> None:
     )
     p.add_argument("--output-dir", metavar="DIR", help="put every output file in DIR")
     p.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
-    p.add_argument("--platform", choices=("CPU", "Reference"), help="override the platform")
+    p.add_argument(
+        "--platform",
+        choices=("CPU", "Reference", "OpenCL", "CUDA"),
+        help="override the platform (OpenCL and CUDA run the native plugin)",
+    )
     p.add_argument(
         "--resume",
         action="store_true",

@@ -147,7 +147,8 @@ def _required(value, key: str, shape: str) -> float:
 @dataclass
 class IntegratorSpec:
     """Time step, λ, velocity scheme ("lambda" or "self-consistent"), production and
-    equilibration steps, platform (CPU or Reference), the watchdog's runaway temperature
+    equilibration steps, platform (CPU or Reference; OpenCL or CUDA through the native
+    plugin, in mixed precision), the watchdog's runaway temperature
     ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped),
     ``fused_pairs``: the conservative force in the DPD kernel's own pass (faster, no
     exclusions) instead of a ``CustomNonbondedForce``, and ``deterministic``: a seeded run is
@@ -337,8 +338,16 @@ def _validate(scene: Scene) -> None:
         raise SceneError(f"integrator.max_kT = {integrator.max_kT}: must be > 0")
     if integrator.steps < 0 or integrator.equilibration < 0:
         raise SceneError("integrator.steps and integrator.equilibration must be >= 0")
-    if integrator.platform not in ("CPU", "Reference"):
-        raise SceneError(f"integrator.platform = {integrator.platform!r}: use 'CPU' or 'Reference'")
+    if integrator.platform not in ("CPU", "Reference", "OpenCL", "CUDA"):
+        raise SceneError(
+            f"integrator.platform = {integrator.platform!r}: use 'CPU', 'Reference', 'OpenCL' "
+            "or 'CUDA'"
+        )
+    if integrator.platform in ("OpenCL", "CUDA") and scene.method() == "quaternion":
+        raise SceneError(
+            f"integrator.platform = {integrator.platform!r}: the quaternion method steps the "
+            "bodies in NumPy on 'CPU' or 'Reference'; use method = 'rattle' on a GPU platform"
+        )
     output = scene.output
     for name in output.observables:
         if name not in OBSERVABLES:

@@ -105,7 +105,7 @@ def test_fluid_printed_output(fluid_run):
         pytest.param(["--lambda", "1.5"], "lambda", id="lambda>1"),
         pytest.param(["--lambda", "-0.1"], "lambda", id="lambda<0"),
         pytest.param(["--platform", "CUDA"], "CUDA", id="platform-CUDA"),
-        pytest.param(["--platform", "OpenCL"], "OpenCL", id="platform-OpenCL"),
+        pytest.param(["--platform", "HIP"], "HIP", id="platform-HIP"),
         pytest.param(["--box", "1.5"], "box", id="box<2rc"),
         pytest.param(["--gamma", "-1"], "gamma", id="gamma<0"),
         pytest.param(["--a", "-25"], "repulsion a", id="a<0"),
