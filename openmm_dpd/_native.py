@@ -22,8 +22,8 @@ the noise has one definition (``tests/test_native.py`` compares θ bit for bit).
 from __future__ import annotations
 
 import ctypes
-import json
 import functools
+import json
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,14 @@ import openmm
 
 from . import _kernels
 
-__all__ = ["NATIVE_PLATFORMS", "NUMBA_PLATFORMS", "ROUTES", "NativePairForce", "availability", "route_for"]
+__all__ = [
+    "NATIVE_PLATFORMS",
+    "NUMBA_PLATFORMS",
+    "ROUTES",
+    "NativePairForce",
+    "availability",
+    "route_for",
+]
 
 NUMBA_PLATFORMS = ("Reference", "CPU")
 NATIVE_PLATFORMS = ("OpenCL", "CUDA")
@@ -94,7 +101,9 @@ def _load() -> ctypes.CDLL:
 
 
 def _openmm_platforms() -> list[str]:
-    return [openmm.Platform.getPlatform(k).getName() for k in range(openmm.Platform.getNumPlatforms())]
+    return [
+        openmm.Platform.getPlatform(k).getName() for k in range(openmm.Platform.getNumPlatforms())
+    ]
 
 
 def _declare(lib: ctypes.CDLL) -> None:
@@ -102,7 +111,22 @@ def _declare(lib: ctypes.CDLL) -> None:
     ip, dp = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
     lib.dpd_last_error.restype = ctypes.c_char_p
     lib.dpd_built_against.restype = ctypes.c_char_p
-    lib.dpd_force_create.argtypes = [i, ip, ip, ip, i, dp, dp, dp, i, d, d, dp, dp, ctypes.POINTER(p)]
+    lib.dpd_force_create.argtypes = [
+        i,
+        ip,
+        ip,
+        ip,
+        i,
+        dp,
+        dp,
+        dp,
+        i,
+        d,
+        d,
+        dp,
+        dp,
+        ctypes.POINTER(p),
+    ]
     lib.dpd_force_add_frame.argtypes = [p, i, ip]
     lib.dpd_force_add_to_system.argtypes = [p, p, ip]
     lib.dpd_force_delete.argtypes = [p]
@@ -179,7 +203,9 @@ def route_for(platform: str, route: str | None = None) -> str:
     if chosen == "native":
         missing = availability(platform)
         if missing is not None:
-            raise ValueError(f"platform {platform!r} is not available to the DPD pair force: {missing}")
+            raise ValueError(
+                f"platform {platform!r} is not available to the DPD pair force: {missing}"
+            )
     return chosen
 
 
@@ -221,7 +247,12 @@ class NativePairForce:
             pointer, _array = _ints(frame)
             _check(lib, lib.dpd_force_add_frame(handle, len(frame), pointer))
         index = ctypes.c_int()
-        _check(lib, lib.dpd_force_add_to_system(handle, ctypes.c_void_p(int(system.this)), ctypes.byref(index)))
+        _check(
+            lib,
+            lib.dpd_force_add_to_system(
+                handle, ctypes.c_void_p(int(system.this)), ctypes.byref(index)
+            ),
+        )
         self.pointer = handle.value
         self.n_particles = n
         self.index = index.value
@@ -249,7 +280,9 @@ class NativePairForce:
         )  # fmt: skip
         if not found.value:
             return None
-        tensors = np.stack([_kernels._voigt_to_tensor(virial[:6]), _kernels._voigt_to_tensor(virial[6:])])
+        tensors = np.stack(
+            [_kernels._voigt_to_tensor(virial[:6]), _kernels._voigt_to_tensor(virial[6:])]
+        )
         return int(step.value), tensors, out
 
 
@@ -262,7 +295,8 @@ def pair_gaussian(seed: int, step: int, i, j) -> np.ndarray:
     x, f = np.ascontiguousarray(_kernels._ZIG_X), np.ascontiguousarray(_kernels._ZIG_F)
     pointer = ctypes.POINTER(ctypes.c_longlong)
     lib.dpd_gaussian_many(
-        int(seed), int(step), len(out), i_arr.ctypes.data_as(pointer), j_arr.ctypes.data_as(pointer),
+        int(seed), int(step), len(out),
+        i_arr.ctypes.data_as(pointer), j_arr.ctypes.data_as(pointer),
         x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
         f.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
         out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),

@@ -47,7 +47,9 @@ needs_opencl = _needs("OpenCL")
 # ------------------------------------------------------------------------------ scenes
 def _fluid(fused=False, box=5.0, seed=4):
     base = dpd.standard_fluid(box=box, seed=seed)
-    return build_system(base.params, base.bead_types, box, seed, positions=base.positions, fused=fused)
+    return build_system(
+        base.params, base.bead_types, box, seed, positions=base.positions, fused=fused
+    )
 
 
 def _mixture(fused=False):
@@ -59,14 +61,18 @@ def _mixture(fused=False):
     params["A", "B"] = dict(a=40.0, gamma=6.0, r_cut=0.9)
     rng = np.random.default_rng(5)
     beads = ["A", "B"] * 190
-    return build_system(params, beads, 5.0, 6, positions=rng.random((len(beads), 3)) * 5.0, fused=fused)
+    return build_system(
+        params, beads, 5.0, 6, positions=rng.random((len(beads), 3)) * 5.0, fused=fused
+    )
 
 
 def _polymer():
     base = dpd.standard_fluid(box=5.0, seed=8)
     chains = [list(range(k, k + 10)) for k in range(0, 100, 10)]
     bonds = [(c[m], c[m + 1]) for c in chains for m in range(9)]
-    return build_system(base.params, base.bead_types, 5.0, 8, positions=base.positions, bonds=bonds, polymers=chains)
+    return build_system(
+        base.params, base.bead_types, 5.0, 8, positions=base.positions, bonds=bonds, polymers=chains
+    )
 
 
 def _suspension(fused=False):
@@ -93,7 +99,9 @@ def _pair_forces(simulation, model, velocities, step=17, dt=0.01):
 
 def _numba_forces(make, velocities, **kwargs):
     model = make()
-    return _pair_forces(dpd.create_simulation(model, platform="Reference"), model, velocities, **kwargs)
+    return _pair_forces(
+        dpd.create_simulation(model, platform="Reference"), model, velocities, **kwargs
+    )
 
 
 def _velocities(model, seed=3):
@@ -150,7 +158,9 @@ def test_native_reference_kernel_equals_numba(scene):
     make = SCENES[scene]
     model = make()
     v = _velocities(model)
-    native = _pair_forces(dpd.create_simulation(model, platform="Reference", route="native"), model, v)
+    native = _pair_forces(
+        dpd.create_simulation(model, platform="Reference", route="native"), model, v
+    )
     _assert_close(native, _numba_forces(make, v), 1e-12)
 
 
@@ -279,17 +289,20 @@ def test_a_platform_or_precision_the_build_lacks_says_what_to_install(monkeypatc
     if "CUDA" not in _native._openmm_platforms():
         with pytest.raises(ValueError, match=r"CUDA.*pip install openmm\[cuda12\]"):
             dpd.create_simulation(_fluid(), platform="CUDA")
-    with pytest.raises(ValueError, match="precision 'quad' is not known.*'mixed'"):
+    with pytest.raises(ValueError, match=r"precision 'quad' is not known.*'mixed'"):
         dpd.create_simulation(_fluid(), platform="OpenCL", precision="quad")
     with pytest.raises(ValueError, match="numba route runs on Reference and CPU only"):
         dpd.create_simulation(_fluid(), platform="OpenCL", route="numba")
     with pytest.raises(ValueError, match="applies to OpenCL and CUDA"):
         dpd.create_simulation(_fluid(), platform="CPU", precision="double")
-    lacking = dict(openmm_version="", plugins=["Reference"], notes=["OpenCL plugin not built: no OpenCL headers/loader (apt-get install ocl-icd-opencl-dev opencl-c-headers, then reinstall)"])  # fmt: skip
+    note = "OpenCL plugin not built: no OpenCL headers/loader (apt-get install ocl-icd-opencl-dev)"
+    lacking = dict(openmm_version="", plugins=["Reference"], notes=[note])
     monkeypatch.setattr(_native, "build_info", lambda: lacking)
     monkeypatch.setattr(_native, "_load", lambda: None)
     monkeypatch.setattr(_native, "_openmm_platforms", lambda: ["Reference", "CPU", "OpenCL"])
-    with pytest.raises(ValueError, match="without its OpenCL kernel.*apt-get install ocl-icd-opencl-dev"):
+    with pytest.raises(
+        ValueError, match=r"without its OpenCL kernel.*apt-get install ocl-icd-opencl-dev"
+    ):
         dpd.create_simulation(_fluid(), platform="OpenCL")
 
 

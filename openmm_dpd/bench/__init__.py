@@ -10,7 +10,10 @@ and prints ms/step, particle-steps per second, the cost per particle-step (linea
 ratios a/b, fused/b, c/a and to LAMMPS; then a ~10 % suspension on both pair paths against
 the pure fluid.  All engines of a size stay alive and are timed in turn, ``--repeats``
 rounds, each keeping its best round, so that a slow spell of a shared machine cannot favour
-one engine.  Every engine runs with OpenMM's
+one engine.  ``--platform`` (CPU default; OpenCL, CUDA through the native plugin, with
+``--precision``) runs the package and OpenMM's peers on that platform (LAMMPS rows only on the
+CPU); ``--routes`` adds, on Reference/CPU, the native plugin's C++ kernel beside the default
+numba route (``openmm-dpd/native``, ``openmm-dpd/fused-native``).  Every engine runs with OpenMM's
 default CPU threads (``deterministic=False``): ``create_simulation``'s deterministic default
 gives the split path's ``CustomNonbondedForce`` one thread, which costs 1.5x at N = 24000.
 
@@ -37,6 +40,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import openmm
 
+from .. import _native
 from ..model import DPDModel, build_system, create_simulation, standard_fluid, suspension
 from ..rigid import sphere
 from ..units import kelvin
@@ -68,13 +72,17 @@ def _equilibrated(box: float, seed: int) -> tuple[DPDModel, np.ndarray, np.ndarr
     return model, state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
 
 
-def _peer_context(model: DPDModel, integrator: openmm.Integrator, positions, velocities):
+def _peer_context(model: DPDModel, integrator: openmm.Integrator, positions, velocities,
+                  platform: str = "CPU", precision: str | None = None):  # fmt: skip
     system = openmm.System()
     for _ in range(model.n_particles):
         system.addParticle(1.0)
     system.setDefaultPeriodicBoxVectors(*model.system.getDefaultPeriodicBoxVectors())
     system.addForce(openmm.XmlSerializer.clone(model.conservative))
-    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName("CPU"))
+    context = openmm.Context(
+        system, integrator, openmm.Platform.getPlatformByName(platform),
+        _native.platform_properties(platform, precision),
+    )  # fmt: skip
     context.setPositions(positions)
     context.setVelocities(velocities)
     return context
@@ -98,36 +106,38 @@ def _round_robin(
 
 
 def _bench_size(
-    n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3
-) -> list[dict]:
+    n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3,
+    platform: str = "CPU", precision: str | None = None, routes: bool = False,
+) -> list[dict]:  # fmt: skip
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, seed)
     n = model.n_particles
-    simulation = create_simulation(model, dt=dt, deterministic=False)
-    simulation.context.setPositions(positions)
-    simulation.context.setVelocities(velocities)
-    fused = build_system(
-        model.params, model.bead_types, model.box_lengths, seed, positions=positions, fused=True
-    )
-    fused_simulation = create_simulation(fused, dt=dt, deterministic=False)
-    fused_simulation.context.setVelocities(velocities)
+    on = dict(platform=platform, precision=precision, deterministic=False)
+    simulations = {}
+    for engine, fused, route in (
+        ("openmm-dpd", False, None),
+        ("openmm-dpd/fused", True, None),
+        *((("openmm-dpd/native", False, "native"), ("openmm-dpd/fused-native", True, "native"))
+          if routes else ()),
+    ):  # fmt: skip
+        built = build_system(model.params, model.bead_types, model.box_lengths, seed,
+                             positions=positions, fused=fused)  # fmt: skip
+        simulation = create_simulation(built, dt=dt, route=route, **on)
+        simulation.context.setVelocities(velocities)
+        simulations[engine] = simulation
     verlet = openmm.VerletIntegrator(dt)
     dpd = openmm.DPDIntegrator(kelvin(model.params.kT), GAMMA, 1.0, dt)
-    contexts = [_peer_context(model, integrator, positions, velocities)
+    contexts = [_peer_context(model, integrator, positions, velocities, platform, precision)
                 for integrator in (verlet, dpd)]  # fmt: skip
-    steppers = {
-        "openmm-dpd": simulation.integrator.step,
-        "openmm-dpd/fused": fused_simulation.integrator.step,
-        "openmm-verlet": verlet.step,
-        "openmm-dpdintegrator": dpd.step,
-    }
-    lammps = _lammps_instances(n_target, dt, seed)
+    steppers = {engine: sim.integrator.step for engine, sim in simulations.items()}
+    steppers.update({"openmm-verlet": verlet.step, "openmm-dpdintegrator": dpd.step})
+    lammps = _lammps_instances(n_target, dt, seed) if platform == "CPU" else {}
     steppers.update({engine: lmp.step for engine, lmp in lammps.items()})
     # the built-in integrator is single-threaded and slow: a shorter window is enough
     ms = _round_robin(steppers, n, min_seconds, repeats, {"openmm-dpdintegrator": 0.25})
     for lmp in lammps.values():
         lmp.close()
-    del contexts, simulation, fused_simulation
+    del contexts, simulations
     out = []
     for engine, ms_per_step in ms.items():
         out.append(
@@ -139,6 +149,10 @@ def _bench_size(
                 "ratio_to_openmm_dpd": ms_per_step / ms["openmm-dpd"],
             }
         )
+    for row in out:
+        row["platform"] = platform
+        if platform in _native.NATIVE_PLATFORMS:
+            row["precision"] = precision or "mixed"
     out[0]["ratio_a_over_b"] = ms["openmm-dpd"] / ms["openmm-verlet"]
     out[1]["ratio_fused_over_b"] = ms["openmm-dpd/fused"] / ms["openmm-verlet"]
     out[0]["ratio_c_over_a"] = ms["openmm-dpdintegrator"] / ms["openmm-dpd"]
@@ -218,8 +232,9 @@ def _lammps_instances(n_target: int, dt: float, seed: int) -> dict[str, _LammpsR
 
 
 def _bench_suspension(
-    n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3
-) -> list[dict]:
+    n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3,
+    platform: str = "CPU", precision: str | None = None,
+) -> list[dict]:  # fmt: skip
     """Spheres of R = 2 at ~10 % volume fraction in the box of ``n_target`` fluid beads,
     on each pair path, against the same box of pure fluid, timed side by side."""
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
@@ -233,7 +248,9 @@ def _bench_suspension(
         ),
     }
     simulations = {
-        engine: create_simulation(model, dt=dt, deterministic=False)
+        engine: create_simulation(
+            model, dt=dt, deterministic=False, platform=platform, precision=precision
+        )
         for engine, model in models.items()
     }
     for simulation in simulations.values():
@@ -272,7 +289,7 @@ def _print_table(rows: list[dict]) -> None:
             f"{row['particle_steps_per_s'] / 1e6:>20.3f}"
             f"{1e6 / row['particle_steps_per_s']:>18.3f}{row['ratio_to_openmm_dpd']:>14.2f}"
         )
-    if not any(row["engine"] == "lammps" for row in rows):
+    if not any(row["engine"] == "lammps" for row in rows) and rows[0]["platform"] == "CPU":
         print("lammps: not installed (pip install 'lammps[mpi]'), its rows are skipped")
     for row in rows:
         if "ratio_to_lammps" in row:
@@ -308,15 +325,25 @@ def _step_command(args: argparse.Namespace) -> int:
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     if not sizes or min(sizes) < 100:
         raise ValueError(f"--sizes {args.sizes!r}: give particle counts >= 100, e.g. 3000,24000")
-    print(f"standard DPD fluid, dt = {args.dt}, CPU platform; {_machine()}")
+    _native.route_for(args.platform)  # a platform the build lacks: say what to install
+    if args.routes and args.platform not in _native.NUMBA_PLATFORMS:
+        raise ValueError(
+            f"--routes compares the two routes on Reference or CPU, not {args.platform}"
+        )
+    where = args.platform
+    if args.platform in _native.NATIVE_PLATFORMS:
+        where += f" ({args.precision or 'mixed'} precision, device: {_device(args.platform)})"
+    print(f"standard DPD fluid, dt = {args.dt}, {where} platform; {_machine()}")
     rows = []
     for n in sizes:
-        rows.extend(_bench_size(n, args.dt, args.min_seconds, args.seed, args.repeats))
+        rows.extend(_bench_size(n, args.dt, args.min_seconds, args.seed, args.repeats,
+                                args.platform, args.precision, args.routes))  # fmt: skip
     _print_table(rows)
     if args.suspension:
         suspended = _bench_suspension(
-            args.suspension, args.dt, args.min_seconds, args.seed, args.repeats
-        )
+            args.suspension, args.dt, args.min_seconds, args.seed, args.repeats,
+            args.platform, args.precision,
+        )  # fmt: skip
         fluid = suspended[0]
         for bodies in suspended[1:]:
             print(
@@ -328,8 +355,19 @@ def _step_command(args: argparse.Namespace) -> int:
         rows.extend(suspended)
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"machine": _machine(), "dt": args.dt, "rows": rows}, handle, indent=2)
+            json.dump({"machine": _machine(), "platform": where, "dt": args.dt, "rows": rows},
+                      handle, indent=2)  # fmt: skip
     return 0
+
+
+def _device(platform: str) -> str:
+    """The device OpenMM picks for ``platform`` (e.g. PoCL's CPU device for OpenCL here)."""
+    system = openmm.System()
+    system.addParticle(1.0)
+    context = openmm.Context(system, openmm.VerletIntegrator(0.01),
+                             openmm.Platform.getPlatformByName(platform))  # fmt: skip
+    name = {"OpenCL": "OpenCLDeviceName", "CUDA": "CudaDeviceName"}[platform]
+    return context.getPlatform().getPropertyValue(context, name)
 
 
 def _effect_scenes(box: float):
@@ -523,6 +561,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=24000,
         metavar="N",
         help="also time a ~10%% suspension in the box of N fluid beads (0: skip; 24000)",
+    )
+    step.add_argument(
+        "--platform",
+        default="CPU",
+        choices=_native.NUMBA_PLATFORMS + _native.NATIVE_PLATFORMS,
+        help="OpenMM platform of the package and OpenMM's peers (CPU)",
+    )
+    step.add_argument(
+        "--precision", choices=_native.PRECISIONS, help="OpenCL/CUDA precision (mixed)"
+    )
+    step.add_argument(
+        "--routes",
+        action="store_true",
+        help="also time the native plugin's C++ kernel on Reference/CPU beside numba",
     )
     step.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     step.set_defaults(run=_step_command)
