@@ -82,9 +82,11 @@ def conservative_force(
     has_frames = FRAME_TYPE in bead_types
     bodies = None
     if body_of is not None and np.any(np.asarray(body_of) >= 0):
-        # free beads get ids of their own (< 0), so only beads of one body share an id
-        bodies = [float(b) if b >= 0 else -1.0 - k for k, b in enumerate(body_of)]
-    apart = "*(1-delta(b1-b2))" if bodies is not None else ""
+        # free beads share the id -1, which step() leaves out: a pair is skipped only inside
+        # one body, and identical solvent beads stay identical, so that OpenMM's GPU platforms
+        # may reorder them for a tight neighbour list (ids of their own cost 4x its tiles)
+        bodies = [float(b) if b >= 0 else -1.0 for b in body_of]
+    apart = "*(1-delta(b1-b2)*step(b1))" if bodies is not None else ""
     one_cutoff = len({tables["r_cut"][k, m] for k in used for m in used}) == 1
     if len(used) == 1:
         pair = params[used_names[0], used_names[0]]

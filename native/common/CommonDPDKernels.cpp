@@ -11,14 +11,7 @@
 #include <cstdint>
 #include <map>
 
-#define DPD_FN static inline
-#define DPD_GLOBAL
-#define DPD_U64(x) x##ULL
-#define DPD_LOG std::log
-#define DPD_EXP std::exp
-typedef uint64_t dpd_u64;
-typedef double dpd_real;
-#include "dpd_noise.h"
+#include "dpd_host.h"
 
 using namespace OpenMM;
 using namespace OpenMMDPD;
@@ -87,7 +80,8 @@ void CommonCalcDPDPairForceKernel::compile() {
     defines["TILE_SIZE"] = cc.intToString(ComputeContext::TileSize);
     if (conservative)
         defines["CONSERVATIVE"] = "1";
-    ComputeProgram program = cc.compileProgram(DPDKernelSources::preamble + DPDKernelSources::noise + DPDKernelSources::pairs, defines);
+    ComputeProgram program = cc.compileProgram(DPDKernelSources::preamble + DPDKernelSources::noise + DPDKernelSources::rigid +
+                                                 DPDKernelSources::pairs, defines);
     invertKernel = program->createKernel("dpdInvertIndex");
     bodyKernel = program->createKernel("dpdBodyMotion");
     siteKernel = program->createKernel("dpdSiteVelocities");

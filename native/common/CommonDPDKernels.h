@@ -5,6 +5,8 @@
    platforms (each plugin hands it its ComputeContext). */
 
 #include "openmm_dpd/DPDKernels.h"
+#include "openmm/KernelFactory.h"
+#include "openmm/OpenMMException.h"
 #include "openmm/common/ComputeArray.h"
 #include "openmm/common/ComputeContext.h"
 #include <array>
@@ -36,6 +38,31 @@ private:
     bool hasLast = false;
     long long lastStep = 0, lastIteration = 0;
 };
+
+/* A platform plugin's kernel factory: the common kernel on the platform's first context. */
+template <class PlatformData>
+class CommonDPDKernelFactory : public OpenMM::KernelFactory {
+public:
+    OpenMM::KernelImpl* createKernelImpl(std::string name, const OpenMM::Platform& platform,
+                                         OpenMM::ContextImpl& context) const override {
+        PlatformData& data = *static_cast<PlatformData*>(context.getPlatformData());
+        if (name == CalcDPDPairForceKernel::Name())
+            return new CommonCalcDPDPairForceKernel(name, platform, *data.contexts[0]);
+        throw OpenMM::OpenMMException("the DPD plugin has no kernel " + name);
+    }
+};
+
+/* Registers the factory with the platform `name`, where this OpenMM has it. */
+template <class PlatformData>
+void registerCommonDPDKernels(const char* name) {
+    try {
+        OpenMM::Platform::getPlatformByName(name).registerKernelFactory(CalcDPDPairForceKernel::Name(),
+                                                                      new CommonDPDKernelFactory<PlatformData>());
+    }
+    catch (const std::exception&) {
+        // no such platform in this OpenMM: nothing to register
+    }
+}
 
 } // namespace OpenMMDPD
 

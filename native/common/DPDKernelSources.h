@@ -1,13 +1,13 @@
 #ifndef OPENMM_DPD_KERNEL_SOURCES_H_
 #define OPENMM_DPD_KERNEL_SOURCES_H_
 
-/* The device sources, embedded at build time from common/kernels and common/dpd_noise.h. */
+/* The device sources, embedded at build time from common/kernels, common/dpd_noise.h and common/dpd_rigid.h. */
 
 #include <string>
 
 namespace OpenMMDPD {
 struct DPDKernelSources {
-    static const std::string preamble, noise, pairs;
+    static const std::string preamble, noise, rigid, pairs;
 };
 } // namespace OpenMMDPD
 

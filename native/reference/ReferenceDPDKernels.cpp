@@ -7,14 +7,7 @@
 #include <cmath>
 #include <cstdint>
 
-#define DPD_FN static inline
-#define DPD_GLOBAL
-#define DPD_U64(x) x##ULL
-#define DPD_LOG std::log
-#define DPD_EXP std::exp
-typedef uint64_t dpd_u64;
-typedef double dpd_real;
-#include "dpd_noise.h"
+#include "dpd_host.h"
 
 using namespace OpenMM;
 using namespace OpenMMDPD;
@@ -79,24 +72,11 @@ void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vect
                 for (int s = 0; s < 3; s++)
                     second[r][s] += d[p][r] * d[p][s];
         }
-        double trace = second[0][0] + second[1][1] + second[2][2];
-        double I[3][3];
-        for (int r = 0; r < 3; r++)
-            for (int s = 0; s < 3; s++)
-                I[r][s] = (r == s ? trace : 0.0) - second[r][s];
-        double c00 = I[1][1] * I[2][2] - I[1][2] * I[2][1];
-        double c01 = I[1][2] * I[2][0] - I[1][0] * I[2][2];
-        double c02 = I[1][0] * I[2][1] - I[1][1] * I[2][0];
-        double det = I[0][0] * c00 + I[0][1] * c01 + I[0][2] * c02;
-        double inv[3][3] = {{c00, I[0][2] * I[2][1] - I[0][1] * I[2][2], I[0][1] * I[1][2] - I[0][2] * I[1][1]},
-                            {c01, I[0][0] * I[2][2] - I[0][2] * I[2][0], I[0][2] * I[1][0] - I[0][0] * I[1][2]},
-                            {c02, I[0][1] * I[2][0] - I[0][0] * I[2][1], I[0][0] * I[1][1] - I[0][1] * I[1][0]}};
-        Vec3 w;
-        for (int r = 0; r < 3; r++)
-            w[r] = (inv[r][0] * momentum[0] + inv[r][1] * momentum[1] + inv[r][2] * momentum[2]) / det;
+        double L[3] = {momentum[0], momentum[1], momentum[2]}, w[3];
+        dpdAngularVelocity(second, L, w);
         centre[b] = x[frame[0]] + mean;
         velocity[b] = vmean;
-        omega[b] = w;
+        omega[b] = Vec3(w[0], w[1], w[2]);
     }
     for (int i : sites) {
         Vec3 d = x[i] - centre[body[i]];

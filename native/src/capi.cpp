@@ -14,14 +14,7 @@
 #include <string>
 #include <vector>
 
-#define DPD_FN static inline
-#define DPD_GLOBAL
-#define DPD_U64(x) x##ULL
-#define DPD_LOG std::log
-#define DPD_EXP std::exp
-typedef uint64_t dpd_u64;
-typedef double dpd_real;
-#include "dpd_noise.h"
+#include "dpd_host.h"
 
 #ifndef DPD_OPENMM_VERSION
 #define DPD_OPENMM_VERSION "unknown"

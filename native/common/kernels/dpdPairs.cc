@@ -1,7 +1,7 @@
 /*
  * Device kernels of DPDPairForce (OpenMM common compute: compiled as OpenCL or CUDA).
  * Prepended by the host: the defines (NUM_TYPES, NUM_ATOMS, NUM_BLOCKS, TILE_SIZE,
- * CONSERVATIVE) and the noise source common/dpd_noise.h.
+ * CONSERVATIVE) and the shared sources common/dpd_noise.h and common/dpd_rigid.h.
  *
  * The pair walk follows OpenMM's neighbour list: the fixed tiles (the diagonal blocks and
  * those holding exclusions of other forces), then the interacting tiles of the list, each
@@ -63,21 +63,9 @@ KERNEL void dpdBodyMotion(int numBodies, GLOBAL const int4* RESTRICT frames, GLO
                 for (int c = 0; c < 3; c++)
                     s[r][c] += dp[r] * dp[c];
         }
-        mixed tr = s[0][0] + s[1][1] + s[2][2];
-        mixed I[3][3];
-        for (int r = 0; r < 3; r++)
-            for (int c = 0; c < 3; c++)
-                I[r][c] = (r == c ? tr : (mixed) 0) - s[r][c];
-        mixed c00 = I[1][1] * I[2][2] - I[1][2] * I[2][1];
-        mixed c01 = I[1][2] * I[2][0] - I[1][0] * I[2][2];
-        mixed c02 = I[1][0] * I[2][1] - I[1][1] * I[2][0];
-        mixed det = I[0][0] * c00 + I[0][1] * c01 + I[0][2] * c02;
-        mixed inv[3][3] = {{c00, I[0][2] * I[2][1] - I[0][1] * I[2][2], I[0][1] * I[1][2] - I[0][2] * I[1][1]},
-                           {c01, I[0][0] * I[2][2] - I[0][2] * I[2][0], I[0][2] * I[1][0] - I[0][0] * I[1][2]},
-                           {c02, I[0][1] * I[2][0] - I[0][0] * I[2][1], I[0][0] * I[1][1] - I[0][1] * I[1][0]}};
+        mixed Lv[3] = {L.x, L.y, L.z};
         mixed w[3];
-        for (int r = 0; r < 3; r++)
-            w[r] = (inv[r][0] * L.x + inv[r][1] * L.y + inv[r][2] * L.z) / det;
+        dpdAngularVelocity(s, Lv, w);
         bodyCentre[b] = make_mixed4(first.x + mean.x, first.y + mean.y, first.z + mean.z, 0);
         bodyVelocity[b] = make_mixed4(vmean.x, vmean.y, vmean.z, 0);
         bodyOmega[b] = make_mixed4(w[0], w[1], w[2], 0);
