@@ -19,14 +19,7 @@ using namespace std;
 
 void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
     ContextSelector selector(cc);
-    numTypes = force.getNumTypes();
-    gamma = force.getGamma();
-    a = force.getA();
-    rCut = force.getRCut();
-    zigX = force.getZigguratX();
-    zigF = force.getZigguratF();
-    conservative = force.getConservative();
-    thermostat = force.getThermostat();
+    read(force);
     int n = system.getNumParticles();
     // the neighbour list only: an interaction without source, as OpenMM's DPDIntegrator does
     cc.getNonbondedUtilities().addInteraction(true, true, false, force.getMaxCutoff(), vector<vector<int> >(), "",

@@ -13,7 +13,7 @@
 
 namespace OpenMMDPD {
 
-class CommonCalcDPDPairForceKernel : public CalcDPDPairForceKernel {
+class CommonCalcDPDPairForceKernel : public CalcDPDPairForceKernel, private DPDTables {
 public:
     CommonCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc)
         : CalcDPDPairForceKernel(name, platform), cc(cc) {}
@@ -26,12 +26,10 @@ private:
     void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, bool full);
     void uploadTable(double kT, bool noisy);
     OpenMM::ComputeContext& cc;
-    std::vector<double> gamma, a, rCut;
-    int numTypes = 0, numBodies = 0, numSites = 0, threads = 0, blockSize = 0;
-    bool conservative = false, thermostat = false, compiled = false;
+    int numBodies = 0, numSites = 0, threads = 0, blockSize = 0;
+    bool compiled = false;
     double tableKT = -1.0;
     bool tableNoisy = false;
-    std::vector<double> zigX, zigF;
     OpenMM::ComputeArray info, table, pairForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
     OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
     OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, compareKernel;

@@ -25,15 +25,8 @@ void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPD
     type = force.getTypes();
     body = force.getBodies();
     key = force.getPairKeys();
-    numTypes = force.getNumTypes();
-    gamma = force.getGamma();
-    a = force.getA();
-    rCut = force.getRCut();
-    zigX = force.getZigguratX();
-    zigF = force.getZigguratF();
+    read(force);
     frames = force.getBodyFrames();
-    conservative = force.getConservative();
-    thermostat = force.getThermostat();
     for (int i = 0; i < (int) key.size(); i++) {
         if (key[i] >= 0)
             beads.push_back(i);

@@ -10,7 +10,7 @@
 
 namespace OpenMMDPD {
 
-class ReferenceCalcDPDPairForceKernel : public CalcDPDPairForceKernel {
+class ReferenceCalcDPDPairForceKernel : public CalcDPDPairForceKernel, private DPDTables {
 public:
     ReferenceCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform)
         : CalcDPDPairForceKernel(name, platform) {}
@@ -24,9 +24,6 @@ private:
                const DPDStepValues& values, bool computeVirial);
     std::vector<int> beads, type, body, key, sites;
     std::vector<std::vector<int> > frames;
-    std::vector<double> gamma, a, rCut, zigX, zigF;
-    int numTypes = 0;
-    bool conservative = false, thermostat = false;
     // the last evaluation: its key (step, iteration), positions, forces and virial
     bool hasLast = false;
     long long lastStep = 0, lastIteration = 0;

@@ -33,6 +33,23 @@ struct DPDStepValues {
     double invSqrtDt() const { return noisy() ? 1.0 / std::sqrt(dt) : 1.0; }
 };
 
+/* What every kernel keeps of its force: the pair tables and the ziggurat's. */
+struct DPDTables {
+    int numTypes = 0;
+    std::vector<double> gamma, a, rCut, zigX, zigF;
+    bool conservative = false, thermostat = false;
+    void read(const DPDPairForce& force) {
+        numTypes = force.getNumTypes();
+        gamma = force.getGamma();
+        a = force.getA();
+        rCut = force.getRCut();
+        zigX = force.getZigguratX();
+        zigF = force.getZigguratF();
+        conservative = force.getConservative();
+        thermostat = force.getThermostat();
+    }
+};
+
 class CalcDPDPairForceKernel : public OpenMM::KernelImpl {
 public:
     static std::string Name() { return "CalcDPDPairForce"; }
