@@ -49,9 +49,10 @@ _PLUGINS = {"OpenCL": "libOpenMMDPDOpenCL.so", "CUDA": "libOpenMMDPDCUDA.so"}
 _REINSTALL = "then reinstall the package (pip install -e . from its checkout)"
 _WHAT_TO_INSTALL = {
     "OpenCL": "the OpenCL headers and loader (Debian: apt-get install ocl-icd-opencl-dev "
-    "opencl-c-headers; an OpenCL driver too, e.g. pocl-opencl-icd for the CPU)",
-    "CUDA": "the CUDA toolkit (nvcc) and OpenMM's CUDA platform (pip install openmm[cuda12] "
-    "or openmm-cuda-13)",
+    f"opencl-c-headers; an OpenCL driver too, e.g. pocl-opencl-icd for the CPU), {_REINSTALL}",
+    "CUDA": "the CUDA toolkit (nvcc on PATH) and OpenMM's CUDA platform, and build against "
+    "it: pip install 'openmm[cuda13]==8.6.1' scikit-build-core, then pip install "
+    "--no-build-isolation -e . (an isolated build sees no CUDA platform)",
 }
 
 
@@ -181,7 +182,7 @@ def availability(platform: str) -> str | None:
         notes = "; ".join(n for n in build_info()["notes"] if platform in n)
         return (
             f"the native DPD plugin was built without its {platform} kernel ({notes}); "
-            f"install {_WHAT_TO_INSTALL[platform]}, {_REINSTALL}"
+            f"install {_WHAT_TO_INSTALL[platform]}"
         )
     return None
 
