@@ -150,12 +150,14 @@ def _check(lib: ctypes.CDLL, status: int) -> None:
         raise RuntimeError(lib.dpd_last_error().decode())
 
 
-def _ints(values) -> ctypes.Array:
+def _ints(values):
+    """(pointer, array): the pointer is valid while the array is kept."""
     array = np.ascontiguousarray(values, dtype=np.int32)
     return array.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), array
 
 
 def _doubles(values):
+    """(pointer, array), as :func:`_ints`."""
     array = np.ascontiguousarray(values, dtype=np.float64)
     return array.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), array
 
@@ -211,12 +213,13 @@ def route_for(platform: str, route: str | None = None) -> str:
 
 
 def platform_properties(platform: str, precision: str | None) -> dict[str, str]:
-    """OpenCL/CUDA properties: the precision, mixed unless asked (single precision sums the
-    integrator's velocities too coarsely for DPD's small kicks)."""
+    """OpenCL/CUDA properties: the precision, mixed unless asked (OpenMM's own default there,
+    single, would keep the integrator's positions and velocities in single precision too)."""
     if platform not in NATIVE_PLATFORMS:
         if precision is not None:
             raise ValueError(
-                f"precision = {precision!r} applies to OpenCL and CUDA; {platform} is always double"
+                f"precision = {precision!r} applies to OpenCL and CUDA; {platform} has no "
+                "such setting"
             )
         return {}
     precision = precision or "mixed"
