@@ -13,6 +13,15 @@ continues the same stream, and a post-processor can regenerate the noise of any 
 The pair loop is half-shell (each pair once, its force added to both beads) over x-slabs of
 cells that are coloured so that no two slabs running at once write the same beads: every
 bead's sum has a fixed order, so the result does not depend on the thread count.
+
+A sheared box (Lees–Edwards as a deforming lattice a = (L_x, 0, 0), b = (tilt, L_y, 0),
+c = (0, 0, L_z)) is handled in lattice coordinates: cells are a grid of the fractional
+coordinates, so a neighbour cell across the y face is the same cell pattern shifted by the box
+vector b, and the image of a bead one box up in y moves with ``shear_velocity`` = γ̇ L_y more in
+x: the pair velocity across that face is v_i − v_j − n_y γ̇ L_y x̂.  A bead that has left the box
+(positions are taken as they are, unwrapped) is folded back by the lattice and its velocity by
+the same offset, so forces do not depend on when the run wraps its particles.  With
+tilt = shear_velocity = 0 every operation is the unsheared one, bit for bit.
 """
 
 from __future__ import annotations
@@ -127,30 +136,55 @@ def pair_gaussian(seed: int, step: int, i, j):
     return float(out[0]) if i_arr.ndim == 0 else out.reshape(i_arr.shape)
 
 
-def cell_grid(box_lengths: np.ndarray, r_cut_max: float) -> np.ndarray:
+def cell_grid(box_lengths: np.ndarray, r_cut_max: float, tilt: float = 0.0) -> np.ndarray:
     """Cells per dimension: at least r_cut wide; one cell where fewer than three would fit.
 
     With fewer than three cells a neighbour offset of -1 and +1 would name the same cell, so
     such a dimension is searched as one layer with minimum image (valid while L >= 2 r_cut).
+    With a ``tilt`` of b along x the cells are parallelograms; their width across x is that
+    of the lattice planes, L_x L_y / sqrt(L_y² + tilt²).
     """
-    grid = np.floor(np.asarray(box_lengths) / r_cut_max).astype(np.int64)
+    widths = np.array(box_lengths, dtype=np.float64)
+    widths[0] *= widths[1] / math.hypot(widths[1], tilt)
+    grid = np.floor(widths / r_cut_max).astype(np.int64)
     grid[grid < 3] = 1
     return grid
 
 
 @njit(cache=True)
-def _bin_into_cells(positions, box, grid):
+def _bin_into_cells(positions, box, grid, tilt, shear_velocity):
+    """Each bead folded into the box by the lattice (first along b, so that a fold across y
+    also shifts x by the tilt) and sorted into cells of its fractional coordinates; the
+    x-velocity offset of each fold, −n_y γ̇ L_y, in ``fold_vx``."""
     n = positions.shape[0]
     wrapped = np.empty((n, 3))
+    fold_vx = np.zeros(n)
     cell_of = np.empty(n, np.int64)
+    lx, ly = box[0], box[1]
     for i in range(n):
+        y = positions[i, 1]
+        images_y = math.floor(y / ly)
+        y -= ly * images_y
+        if y >= ly:  # floor can round a tiny negative up to exactly L
+            y -= ly
+            images_y += 1
+        x = positions[i, 0] - tilt * images_y
+        fold_vx[i] = -shear_velocity * images_y
+        # x of the lattice plane through y: fractional coordinate (x - tilt y / L_y) / L_x
+        lean = tilt * y / ly
+        x = x - lx * math.floor((x - lean) / lx)
+        if x - lean >= lx:
+            x -= lx
+        z = positions[i, 2] - box[2] * math.floor(positions[i, 2] / box[2])
+        if z >= box[2]:
+            z -= box[2]
+        wrapped[i, 0] = x
+        wrapped[i, 1] = y
+        wrapped[i, 2] = z
+        scaled = ((x - lean) * grid[0] / lx, y * grid[1] / ly, z * grid[2] / box[2])
         cell = 0
         for d in range(3):
-            x = positions[i, d] - box[d] * math.floor(positions[i, d] / box[d])
-            if x >= box[d]:  # floor can round a tiny negative up to exactly L
-                x -= box[d]
-            wrapped[i, d] = x
-            k = int(x * grid[d] / box[d])
+            k = int(scaled[d])
             # clamped both ways: memory stays safe whatever the caller's guard lets through
             cell = cell * grid[d] + max(0, min(k, grid[d] - 1))
         cell_of[i] = cell
@@ -165,7 +199,7 @@ def _bin_into_cells(positions, box, grid):
     for i in range(n):
         order[fill[cell_of[i]]] = i
         fill[cell_of[i]] += 1
-    return wrapped, cell_start, order
+    return wrapped, fold_vx, cell_start, order
 
 
 @njit(cache=True)
@@ -207,14 +241,15 @@ def _image(d, length, half, one_layer):
 
 
 @njit(inline="never", cache=True)
-def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start, offsets,
-                gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
-                rc2_max, fx, fy, fz, out_virial):  # fmt: skip
+def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_velocity,
+                grid, cell_start, offsets, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt,
+                compute_virial, conservative, rc2_max, fx, fy, fz, out_virial):  # fmt: skip
     """The half-shell pairs of one x-slab of cells: forces added to (fx, fy, fz), the
     slab's conservative and dissipative + random virial (Voigt order) into ``out_virial``.
-    A neighbour cell across a periodic face is searched with its image shift, so no pair
-    needs a minimum-image test (except along a dimension of one layer); the neighbours'
-    bounds and shifts are found once per cell, not per bead."""
+    A neighbour cell across a periodic face is searched with its image shift (across y: the
+    box vector b, whose image moves with ``shear_velocity`` in x), so no pair needs a
+    minimum-image test (except along a dimension of one layer); the neighbours' bounds and
+    shifts are found once per cell, not per bead."""
     lx, ly, lz = box[0], box[1], box[2]
     hx, hy, hz = 0.5 * lx, 0.5 * ly, 0.5 * lz
     gx, gy, gz = grid[0], grid[1], grid[2]
@@ -223,6 +258,7 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
     first = np.empty(n_off + 1, np.int64)
     last = np.empty(n_off + 1, np.int64)
     shift = np.zeros((n_off + 1, 3))
+    image_vx = np.zeros(n_off + 1)  # x-velocity of the neighbour cell's image
     virial = np.zeros(12)
     for cy in range(gy):
         for cz in range(gz):
@@ -234,9 +270,11 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
                 nc = (nx * gy + ny) * gz + nz
                 first[k + 1] = cell_start[nc]
                 last[k + 1] = cell_start[nc + 1]
-                shift[k + 1, 0] = sx
+                images_y = sy / ly  # -1, 0 or 1
+                shift[k + 1, 0] = sx + images_y * tilt
                 shift[k + 1, 1] = sy
                 shift[k + 1, 2] = sz
+                image_vx[k + 1] = images_y * shear_velocity
             for si in range(cell_start[c], cell_start[c + 1]):
                 xi, yi, zi = px[si], py[si], pz[si]
                 uxi, uyi, uzi = vx[si], vy[si], vz[si]
@@ -248,6 +286,7 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
                     xs = xi - shift[k, 0]
                     ys = yi - shift[k, 1]
                     zs = zi - shift[k, 2]
+                    uxs = uxi - image_vx[k]
                     for sj in range(first[k], last[k]):
                         dx = _image(xs - px[sj], lx, hx, one_x)
                         dy = _image(ys - py[sj], ly, hy, one_y)
@@ -263,7 +302,7 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
                         inv_r = 1.0 / r
                         ex, ey, ez = dx * inv_r, dy * inv_r, dz * inv_r
                         w = 1.0 - r / rc
-                        e_dot_v = ex * (uxi - vx[sj]) + ey * (uyi - vy[sj]) + ez * (uzi - vz[sj])
+                        e_dot_v = ex * (uxs - vx[sj]) + ey * (uyi - vy[sj]) + ez * (uzi - vz[sj])
                         oj = order[sj]
                         theta = _gaussian(step_key, min(oi, oj), max(oi, oj))
                         f_dr = (
@@ -293,9 +332,9 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_s
 
 @njit(parallel=True, cache=True)
 def _colour_slabs(
-    px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start, offsets,
-    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative, rc2_max,
-    fx, fy, fz, slab_virial,
+    px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_velocity, grid, cell_start,
+    offsets, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+    rc2_max, fx, fy, fz, slab_virial,
 ):  # fmt: skip
     """The slabs in parallel, coloured so that no two slabs run at once that write the same
     beads: slab k writes slabs k and k + 1, so even slabs, then odd, then (for odd counts)
@@ -309,15 +348,16 @@ def _colour_slabs(
             mine = 0 if gx == 1 else (2 if (n_colours == 3 and slab == gx - 1) else slab % 2)
             if mine != colour:
                 continue
-            _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start,
-                        offsets, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial,
-                        conservative, rc2_max, fx, fy, fz, slab_virial[slab])  # fmt: skip
+            _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt,
+                        shear_velocity, grid, cell_start, offsets, gamma, sigma, a, r_cut,
+                        step_key, inv_sqrt_dt, compute_virial, conservative, rc2_max, fx, fy,
+                        fz, slab_virial[slab])  # fmt: skip
 
 
 @njit(cache=True)
 def _dpd_pairs(
-    wrapped, velocities, types, bodies, box, grid, cell_start, order,
-    gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+    wrapped, velocities, fold_vx, types, bodies, box, tilt, shear_velocity, grid, cell_start,
+    order, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
 ):  # fmt: skip
     """All pairs: bead data copied into cell order (one array per component) so that memory
     follows space, the slabs' pairs, and the forces and virial back in the caller's order."""
@@ -335,7 +375,7 @@ def _dpd_pairs(
         px[s] = wrapped[i, 0]
         py[s] = wrapped[i, 1]
         pz[s] = wrapped[i, 2]
-        vx[s] = velocities[i, 0]
+        vx[s] = velocities[i, 0] + fold_vx[i]
         vy[s] = velocities[i, 1]
         vz[s] = velocities[i, 2]
         typ[s] = types[i]
@@ -345,9 +385,10 @@ def _dpd_pairs(
     fz = np.zeros(n)
     slab_virial = np.zeros((grid[0], 12))
     rc2_max = np.max(r_cut) ** 2
-    _colour_slabs(px, py, pz, vx, vy, vz, typ, bod, order, box, grid, cell_start,
-                  _forward_offsets(grid), gamma, sigma, a, r_cut, step_key, inv_sqrt_dt,
-                  compute_virial, conservative, rc2_max, fx, fy, fz, slab_virial)  # fmt: skip
+    _colour_slabs(px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_velocity, grid,
+                  cell_start, _forward_offsets(grid), gamma, sigma, a, r_cut, step_key,
+                  inv_sqrt_dt, compute_virial, conservative, rc2_max, fx, fy, fz,
+                  slab_virial)  # fmt: skip
     forces = np.empty((n, 3))
     for s in range(n):
         i = order[s]
@@ -382,9 +423,14 @@ def pair_forces(
     dt: float,
     compute_virial: bool = False,
     conservative: bool = False,
+    tilt: float = 0.0,
+    shear_velocity: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Dissipative + random forces on every bead (with ``conservative``, the conservative
     a w e too), and optionally the pair virials.
+
+    ``tilt`` is the x-component of the box vector b (a sheared box; |tilt| <= L_x/2) and
+    ``shear_velocity`` the x-velocity of the image one box up in y, γ̇ L_y (Lees–Edwards).
 
     Returns ``(forces, virial)``: forces (N, 3); virial ``None`` or (2, 3, 3) with
     ``virial[0]`` the conservative and ``virial[1]`` the dissipative + random part of
@@ -410,14 +456,30 @@ def pair_forces(
             f"positions or velocities are not finite (or beyond 1e6 box lengths) at step "
             f"{step}: the run has blown up; use a smaller dt"
         )
-    grid = cell_grid(box, float(np.max(r_cut)))
-    wrapped, cell_start, order = _bin_into_cells(positions, box, grid)
+    tilt, shear_velocity = float(tilt), float(shear_velocity)
+    grid = cell_grid(box, float(np.max(r_cut)), tilt)
+    if (tilt or shear_velocity) and grid[1] < 3:
+        raise ValueError(
+            f"a sheared box needs L_y >= 3 r_cut = {3 * float(np.max(r_cut)):g} (the pair "
+            f"search crosses the sliding face one cell layer at a time); L_y = {box[1]:g}"
+        )
+    if abs(tilt) > 0.5 * box[0] * (1 + 1e-12):
+        raise ValueError(
+            f"box tilt {tilt:g} exceeds L_x/2 = {0.5 * box[0]:g}: flip it by L_x (the same "
+            "lattice) before the pair kernel sees it"
+        )
+    wrapped, fold_vx, cell_start, order = _bin_into_cells(
+        positions, box, grid, tilt, shear_velocity
+    )
     forces, virial = _dpd_pairs(
         wrapped,
         velocities,
+        fold_vx,
         np.ascontiguousarray(type_index, dtype=np.int64),
         np.ascontiguousarray(body_index, dtype=np.int64),
         box,
+        tilt,
+        shear_velocity,
         grid,
         cell_start,
         order,

@@ -165,23 +165,35 @@ def pair_terms(
     seed: int,
     step: int,
     dt: float,
+    tilt: float = 0.0,
+    shear_velocity: float = 0.0,
 ) -> PairTerms:
-    """All pairs i < j inside their cutoff, by brute force over the N(N-1)/2 pairs."""
+    """All pairs i < j inside their cutoff, by brute force over the N(N-1)/2 pairs.
+
+    The lattice is a = (L_x, 0, 0), b = (tilt, L_y, 0), c = (0, 0, L_z); the image of j that
+    is n boxes up in y (x_j + n b) moves with n * shear_velocity more along x (Lees–Edwards)."""
     x = np.asarray(positions, np.float64)
     v = np.asarray(velocities, np.float64)
     t = np.asarray(type_index, np.int64)
     box = np.asarray(box_lengths, np.float64)
     i, j = np.triu_indices(x.shape[0], k=1)
     d = x[i] - x[j]
-    d -= box * np.round(d / box)  # minimum image of the raw difference, any images
+    dv = v[i] - v[j]
+    # nearest image of the raw difference in the reduced lattice: along b first, then a, c
+    up = np.round(d[:, 1] / box[1])
+    d[:, 0] -= up * tilt
+    d[:, 1] -= up * box[1]
+    dv[:, 0] -= up * shear_velocity
+    d[:, 0] -= box[0] * np.round(d[:, 0] / box[0])
+    d[:, 2] -= box[2] * np.round(d[:, 2] / box[2])
     r = np.sqrt(np.einsum("pk,pk->p", d, d))
     rc = r_cut[t[i], t[j]]
     inside = (r > 0.0) & (r < rc)
-    i, j, d, r, rc = i[inside], j[inside], d[inside], r[inside], rc[inside]
+    i, j, d, dv, r, rc = i[inside], j[inside], d[inside], dv[inside], r[inside], rc[inside]
     ti, tj = t[i], t[j]
     e = d / r[:, None]
     w = 1.0 - r / rc
-    e_dot_v = np.einsum("pk,pk->p", e, v[i] - v[j])
+    e_dot_v = np.einsum("pk,pk->p", e, dv)
     theta = pair_gaussian(seed, step, i, j)
     f_c = a[ti, tj] * w
     f_d = -gamma[ti, tj] * w**2 * e_dot_v
@@ -224,10 +236,13 @@ def pair_forces(
     seed: int,
     step: int,
     dt: float,
+    tilt: float = 0.0,
+    shear_velocity: float = 0.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Reference (forces, virial) with the kernel's signature; the virial is always returned."""
     terms = pair_terms(
-        positions, velocities, type_index, box_lengths, gamma, sigma, a, r_cut, seed, step, dt
-    )
+        positions, velocities, type_index, box_lengths, gamma, sigma, a, r_cut, seed, step, dt,
+        tilt, shear_velocity,
+    )  # fmt: skip
     terms = terms.select(~same_body(terms, np.asarray(body_index, np.int64)))
     return accumulate(terms, len(positions))

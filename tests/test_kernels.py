@@ -474,3 +474,108 @@ def test_virials_do_not_depend_on_the_fused_mode(case: tuple[System, int, int]) 
     _, split = pair_forces(*args, False)
     _, fused = pair_forces(*args, True)
     np.testing.assert_allclose(fused, split, rtol=1e-12, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- sheared boxes
+
+# (box, tilt as a fraction of L_x): tilts at, inside and beyond-by-a-flip of |b_x| <= L_x/2
+SHEARED = [
+    pytest.param((6.0, 7.0, 8.0), 0.3, id="cell-list-tilt+0.3"),
+    pytest.param((6.0, 7.0, 8.0), -0.5, id="cell-list-tilt-0.5"),
+    pytest.param((4.0, 3.6, 2.7), 0.5, id="small-tilt+0.5"),  # x: 3 cells at tilt 0, 2 at 0.5
+    pytest.param((9.3, 4.1, 5.0), 0.17, id="wide-tilt+0.17"),
+]
+
+
+def sheared_system(box, tilt_fraction: float, seed: int) -> tuple[System, float, float]:
+    """A random system in the sheared lattice: half its beads moved by random lattice
+    vectors n_x a + n_y b + n_z c, each with its velocity moved by n_y γ̇ L_y (the same
+    physical bead seen in another image), and a shear velocity γ̇ L_y with γ̇ = 0.7."""
+    s = make_system(box, 3, rng_seed=seed, n_boundary=0)
+    rng = np.random.default_rng(seed + 1)
+    lengths = np.asarray(box)
+    tilt = tilt_fraction * lengths[0]
+    shear_velocity = 0.7 * lengths[1]
+    positions = rng.random((len(s.positions), 3)) * lengths
+    velocities = s.velocities.copy()
+    moved = rng.random(len(positions)) < 0.5
+    images = rng.integers(-2, 3, (moved.sum(), 3))
+    lattice = np.array([[lengths[0], 0, 0], [tilt, lengths[1], 0], [0, 0, lengths[2]]])
+    positions[moved] += images @ lattice
+    velocities[moved, 0] += images[:, 1] * shear_velocity
+    return replace(s, positions=positions, velocities=velocities), tilt, shear_velocity
+
+
+@pytest.mark.parametrize(("box", "tilt_fraction"), SHEARED)
+def test_sheared_box_matches_reference(box, tilt_fraction) -> None:
+    """Lees–Edwards: forces and virials in a tilted lattice with the image velocity offset
+    equal the O(N^2) reference (1e-12 of the natural scales, as above), fused or not."""
+    s, tilt, shear_velocity = sheared_system(box, tilt_fraction, seed=7)
+    seed, step = 2024, 5
+    terms = naive.pair_terms(s.positions, s.velocities, s.types, s.box, s.gamma, s.sigma,
+                             s.a, s.r_cut, seed, step, DT, tilt, shear_velocity)  # fmt: skip
+    n = len(s.positions)
+    want, want_virial = naive.accumulate(terms, n)
+    got, virial = pair_forces(s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma,
+                              s.sigma, s.a, s.r_cut, seed, step, DT, True, False, tilt,
+                              shear_velocity)  # fmt: skip
+    assert_forces_close(got, want, force_scale(terms, n))
+    assert_virials_close(virial, want_virial)
+    fused, _ = pair_forces(s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma,
+                           s.sigma, s.a, s.r_cut, seed, step, DT, False, True, tilt,
+                           shear_velocity)  # fmt: skip
+    np.add.at(want, terms.i, terms.f_cons)
+    np.add.at(want, terms.j, -terms.f_cons)
+    assert_forces_close(fused, want, force_scale(terms, n) + np.abs(terms.f_cons).sum(1).max())
+
+
+def test_sheared_forces_do_not_depend_on_the_image_a_bead_is_seen_in() -> None:
+    """Folding every bead back into the box (positions by the lattice, x-velocities by
+    -n_y γ̇ L_y) leaves the forces as they were: the kernel folds them the same way."""
+    s, tilt, shear_velocity = sheared_system((6.0, 7.0, 8.0), 0.4, seed=11)
+    lengths = s.box
+    up = np.floor(s.positions[:, 1] / lengths[1])
+    folded = s.positions - up[:, None] * np.array([tilt, lengths[1], 0.0])
+    folded[:, 0] -= lengths[0] * np.floor(folded[:, 0] / lengths[0])
+    folded[:, 2] -= lengths[2] * np.floor(folded[:, 2] / lengths[2])
+    remapped = s.velocities.copy()
+    remapped[:, 0] -= up * shear_velocity
+    args = (s.types, s.bodies, s.box, s.gamma, s.sigma, s.a, s.r_cut, 3, 9, DT, False, False,
+            tilt, shear_velocity)  # fmt: skip
+    moved, _ = pair_forces(s.positions, s.velocities, *args)
+    home, _ = pair_forces(folded, remapped, *args)
+    terms = naive.pair_terms(folded, remapped, s.types, s.box, s.gamma, s.sigma, s.a, s.r_cut,
+                             3, 9, DT, tilt, shear_velocity)  # fmt: skip
+    assert_forces_close(moved, home, force_scale(terms, len(folded)))
+
+
+def test_shear_velocity_alone_changes_only_pairs_across_the_sliding_face() -> None:
+    """With γ̇ L_y switched on in a tilted box, only pairs whose nearest image crosses the
+    y face change their dissipative force, by γ w² (e_x ∙ γ̇ L_y) e per pair."""
+    s, tilt, shear_velocity = sheared_system((6.0, 7.0, 8.0), 0.25, seed=5)
+    base = (s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma,
+            np.zeros_like(s.sigma), s.a, s.r_cut, 1, 1, DT, False, False, tilt)  # fmt: skip
+    still, _ = pair_forces(*base, 0.0)
+    sliding, _ = pair_forces(*base, shear_velocity)
+    quiet = np.zeros_like(s.sigma)
+    crossing = naive.pair_terms(s.positions, s.velocities, s.types, s.box, s.gamma, quiet,
+                                s.a, s.r_cut, 1, 1, DT, tilt, 0.0)  # fmt: skip
+    raw_up = np.round((s.positions[crossing.i, 1] - s.positions[crossing.j, 1]) / s.box[1])
+    assert np.any(raw_up != 0), "test setup: no pair crosses the sliding face"
+    r = np.linalg.norm(crossing.r_ij, axis=1)
+    e = crossing.r_ij / r[:, None]
+    rc = s.r_cut[s.types[crossing.i], s.types[crossing.j]]
+    w = 1.0 - r / rc
+    gamma = s.gamma[s.types[crossing.i], s.types[crossing.j]]
+    change = (gamma * w**2 * e[:, 0] * raw_up * shear_velocity)[:, None] * e
+    want = np.zeros_like(still)
+    np.add.at(want, crossing.i, change)
+    np.add.at(want, crossing.j, -change)
+    assert_forces_close(sliding - still, want, force_scale(crossing, len(still)))
+
+
+def test_a_box_too_thin_to_shear_is_refused() -> None:
+    s, tilt, shear_velocity = sheared_system((6.0, 2.5, 8.0), 0.2, seed=3)
+    with pytest.raises(ValueError, match=r"sheared box needs L_y >= 3 r_cut"):
+        pair_forces(s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma, s.sigma,
+                    s.a, s.r_cut, 1, 1, DT, False, False, tilt, shear_velocity)  # fmt: skip
