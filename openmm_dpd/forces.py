@@ -23,6 +23,7 @@ import openmm
 from . import _kernels
 from .params import DPDParameters
 from .rigid import FRAME_TYPE, RigidBodies
+from .shear import SHEAR_RATE_PARAMETER
 
 __all__ = ["PairForce", "bond_force", "conservative_force", "pair_force_of"]
 
@@ -173,9 +174,10 @@ class _PairComputation:
     It is not picklable with its Context (an XmlSerializer round trip keeps the tables only).
     """
 
-    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative):
+    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative, shears):
         self.beads = beads  # particles that take part (None: all); frames do not
         self.rigid = rigid
+        self.shears = bool(shears)  # Lees–Edwards: the context holds the rate
         self.thermostat = bool(np.any(gamma > 0))
         self.conservative = bool(conservative)  # the fused path: a w e in the same pass
         self.gamma = gamma
@@ -247,8 +249,13 @@ class _PairComputation:
             velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
         box = state.getPeriodicBoxVectors(asNumpy=True)._value
         box_lengths = np.diag(box).copy()
-        if np.count_nonzero(box - np.diag(box_lengths)):
-            raise ValueError("the DPD pair kernel needs a rectangular periodic box")
+        tilt = float(box[1, 0])
+        if np.count_nonzero(box - np.diag(box_lengths)) > (tilt != 0.0):
+            raise ValueError(
+                "the DPD pair kernel takes a box that is rectangular or leans along x only "
+                "(b = (tilt, L_y, 0), as shear makes it); c must be (0, 0, L_z)"
+            )
+        shear_velocity = values[SHEAR_RATE_PARAMETER] * box_lengths[1] if self.shears else 0.0
         if self.rigid is not None:  # sites have no velocity: give them V + omega x d
             velocities = velocities.copy()
             velocities[self.rigid.site_particles] = self.rigid.site_velocities(
@@ -278,6 +285,8 @@ class _PairComputation:
             dt,
             self.compute_virial,
             self.conservative,
+            tilt,
+            shear_velocity,
         )
         if self.beads is not None:
             everything = np.zeros_like(positions)
@@ -321,6 +330,10 @@ class PairForce:
     rigid : RigidBodies, optional
         The System's rigid bodies: their frame particles (type ``FRAME_TYPE``) take no part,
         their sites get the rigid velocity V + ω × d, and pairs inside one body are skipped.
+    shear_rate : float, optional
+        Lees–Edwards shear at rate γ̇ (flow x, gradient y; :mod:`openmm_dpd.shear`): the
+        box may lean along x and the image one box up moves with γ̇ L_y.  The rate is the
+        context parameter ``dpd_shear_rate``.
 
     ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
     have each evaluation also store the conservative and dissipative + random pair virials in
@@ -336,6 +349,7 @@ class PairForce:
         seed: int,
         rigid: RigidBodies | None = None,
         conservative: bool = False,
+        shear_rate: float | None = None,
     ) -> None:
         bead_types = list(bead_types)
         if (
@@ -362,17 +376,18 @@ class PairForce:
             beads,
             rigid,
             conservative,
+            shear_rate is not None,
         )
-        self.force = openmm.PythonForce(
-            self._computation,
-            {
-                STEP_PARAMETER: 0.0,
-                SEED_PARAMETER: float(seed),
-                KT_PARAMETER: float(params.kT),
-                DT_PARAMETER: 0.0,
-                ITERATION_PARAMETER: 0.0,
-            },
-        )
+        parameters = {
+            STEP_PARAMETER: 0.0,
+            SEED_PARAMETER: float(seed),
+            KT_PARAMETER: float(params.kT),
+            DT_PARAMETER: 0.0,
+            ITERATION_PARAMETER: 0.0,
+        }
+        if shear_rate is not None:
+            parameters[SHEAR_RATE_PARAMETER] = float(shear_rate)
+        self.force = openmm.PythonForce(self._computation, parameters)
         self.force.setUsesPeriodicBoundaryConditions(True)
         self.force.setName("DPD dissipative+random")
         self.force.setForceGroup(PAIR_FORCE_GROUP)
@@ -395,6 +410,19 @@ class PairForce:
     def conservative(self) -> bool:
         """Whether this force also computes the conservative force (the fused path)."""
         return self._computation.conservative
+
+    @property
+    def shear_rate(self) -> float | None:
+        """The Lees–Edwards shear rate γ̇ the force was built with (None: no shear); a
+        Context holds the current one as its parameter ``dpd_shear_rate``."""
+        if not self._computation.shears:
+            return None
+        return float(dict(self.force.getGlobalParameters())[SHEAR_RATE_PARAMETER])
+
+    @property
+    def rigid(self) -> RigidBodies | None:
+        """The rigid bodies whose sites this force places (None: none)."""
+        return self._computation.rigid
 
     @property
     def last_virial(self) -> np.ndarray | None:

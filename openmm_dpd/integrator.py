@@ -32,7 +32,14 @@ from .forces import (
     context_of_integrator,
     pair_force_of,
 )
-from .units import to_reduced
+from .shear import (
+    MAX_STRAIN_PER_STEP,
+    OFFSET_VARIABLE,
+    SHEAR_RATE_PARAMETER,
+    WRAP_INTERVAL,
+    LeesEdwards,
+)
+from .units import particle_masses, to_reduced
 
 __all__ = ["SCHEMES", "DPDVerletIntegrator"]
 
@@ -115,8 +122,11 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
                 "move the other forces to groups 0-30"
             )
+        self._shear = self._lees_edwards(system, dt)
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
+        if self._shear is not None:
+            self.addGlobalVariable(OFFSET_VARIABLE, 0.0)
         # 1 until a(t) holds the forces of the current positions (see step)
         self.addGlobalVariable("moved", 1.0)
         self.addPerDofVariable("a", 0.0)
@@ -145,6 +155,22 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._build_script()
         if self._pair is not None:
             self._pair._driven_by(self)
+
+    def _lees_edwards(self, system: openmm.System, dt: float) -> LeesEdwards | None:
+        """The shear of a System whose pair force shears (None otherwise), checked against
+        the time step: γ̇ Δt, the strain per step, may not exceed MAX_STRAIN_PER_STEP."""
+        rate = None if self._pair is None else self._pair.shear_rate
+        if rate is None:
+            return None
+        if abs(rate) * dt > MAX_STRAIN_PER_STEP:
+            raise ValueError(
+                f"shear rate {rate:g} with dt = {dt:g} strains the fluid by {abs(rate) * dt:.3g} "
+                f"per step, more than {MAX_STRAIN_PER_STEP:g}: the time step does not resolve "
+                f"the flow; use dt <= {MAX_STRAIN_PER_STEP / abs(rate):.3g}"
+            )
+        box = system.getDefaultPeriodicBoxVectors()
+        lengths = [box[k][k].value_in_unit(openmm.unit.nanometer) for k in range(3)]
+        return LeesEdwards.of(lengths, particle_masses(system), self._pair.rigid)
 
     def _non_pair_forces(self) -> str:
         """Σ_g f_g/m over the non-pair force groups, as one expression where it can be.
@@ -304,10 +330,45 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             xlast = np.asarray(self.getPerDofVariableByName("xlast"))
             moved = not np.array_equal(positions, xlast)
             self.setGlobalVariableByName("moved", 1.0 if moved else 0.0)
-        super().step(steps)
+        if self._shear is None:
+            super().step(steps)
+        else:
+            self._sheared_steps(context, int(steps))
         positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
         self.setPerDofVariableByName("xlast", positions)
         self._last_positions = positions
+
+    def _sheared_steps(self, context: openmm.Context, steps: int) -> None:
+        """Lees–Edwards steps: before each, the box leans by the offset δ(t + Δt) (its force
+        evaluation is at t + Δt); every WRAP_INTERVAL steps the particles that left the box
+        are wrapped back with their velocities remapped (the forces do not depend on it: the
+        kernel folds particles itself).  δ lives in the integrator global ``shear_offset``,
+        so a checkpoint carries it with the box; at a first step a(t) is evaluated in the
+        box of t + Δt, an image displacement of γ̇ L_y Δt that lasts one step."""
+        shear, dt = self._shear, self.getStepSize().value_in_unit(openmm.unit.picosecond)
+        ly = float(shear.lengths[1])
+        for _ in range(steps):
+            rate = context.getParameter(SHEAR_RATE_PARAMETER)
+            offset = self.getGlobalVariableByName(OFFSET_VARIABLE) + rate * ly * dt
+            self.setGlobalVariableByName(OFFSET_VARIABLE, offset)
+            context.setPeriodicBoxVectors(*shear.box_vectors(offset))
+            super().step(1)
+            if round(context.getParameter(STEP_PARAMETER)) % WRAP_INTERVAL == 0:
+                state = context.getState(getPositions=True, getVelocities=True)
+                positions, velocities = shear.wrap(
+                    state.getPositions(asNumpy=True)._value,
+                    state.getVelocities(asNumpy=True)._value,
+                    state.getPeriodicBoxVectors(asNumpy=True)._value,
+                    rate,
+                    offset,
+                )
+                context.setPositions(positions)
+                context.setVelocities(velocities)
+
+    @property
+    def shear(self) -> LeesEdwards | None:
+        """The Lees–Edwards shear this integrator drives (None: the System does not shear)."""
+        return self._shear
 
     def pretty_format(self) -> str:
         """The integrator script, one computation per line."""

@@ -27,7 +27,8 @@ from .rigid import (
     minimum_image,
     place_bodies,
 )
-from .units import kelvin, to_reduced
+from .shear import check_shear
+from .units import kelvin, particle_masses, to_reduced
 
 BODY_RESIDUE = "BDY"
 POLYMER_RESIDUE = "PLY"
@@ -67,6 +68,7 @@ class DPDModel:
     bodies: RigidBodies | None = None
     bonds: list[tuple[int, int]] = field(default_factory=list)
     bond_spec: dict = field(default_factory=dict)
+    shear_rate: float = 0.0
 
     @property
     def n_particles(self) -> int:
@@ -75,11 +77,6 @@ class DPDModel:
     @property
     def volume(self) -> float:
         return float(np.prod(self.box_lengths))
-
-
-def particle_masses(system: openmm.System) -> np.ndarray:
-    """Masses of all particles [mass]; virtual sites have 0."""
-    return np.array([system.getParticleMass(i)._value for i in range(system.getNumParticles())])
 
 
 def _box(box_lengths, r_cut_max: float) -> np.ndarray:
@@ -154,6 +151,7 @@ def build_system(
     bodies: Sequence[PlacedBody] = (),
     polymers: Sequence[Sequence[int]] = (),
     fused: bool = False,
+    shear_rate: float = 0.0,
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
@@ -164,7 +162,9 @@ def build_system(
     ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
     must be a contiguous run of indices.  ``fused`` computes the conservative force in the DPD
     kernel's own pass instead of a ``CustomNonbondedForce`` (faster; no exclusions, and the
-    System then reports no conservative energy).
+    System then reports no conservative energy).  ``shear_rate`` γ̇ ≠ 0 shears the box
+    (Lees–Edwards, flow along x, gradient along y: :mod:`openmm_dpd.shear`); 0 builds the
+    unsheared System, with no shear code in it.
     """
     bead_types = list(bead_types)
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
@@ -176,6 +176,10 @@ def build_system(
     used = set(all_types)
     params.type_index(all_types)  # unknown type names raise here, naming the type
     box = _box(box_lengths, params.max_cutoff(used))
+    shear_rate = to_reduced(shear_rate, "rate")
+    if shear_rate:
+        heaviest = max(params.mass(t) for t in used)
+        check_shear(shear_rate, box, params.max_cutoff(used), params.kT, heaviest)
     n_free = len(bead_types)
     bonds = [(int(i), int(j)) for i, j in bonds]
     for i, j in bonds:
@@ -223,9 +227,11 @@ def build_system(
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
-    # bodies always need it: besides the thermostat it places their sites mid-step
-    if np.any(params.tables(used)["gamma"] > 0) or rigid is not None or fused:
-        pair = PairForce(params, bead_types, seed, rigid=rigid, conservative=fused)
+    # bodies always need it: besides the thermostat it places their sites mid-step; shear
+    # needs it for the rate it holds and the box it leans
+    if np.any(params.tables(used)["gamma"] > 0) or rigid is not None or fused or shear_rate:
+        pair = PairForce(params, bead_types, seed, rigid=rigid, conservative=fused,
+                         shear_rate=shear_rate or None)  # fmt: skip
         system.addForce(pair.force)
     return DPDModel(
         system=system,
@@ -240,6 +246,7 @@ def build_system(
         bodies=rigid,
         bonds=bonds,
         bond_spec=dict(kind=bond_kind, k=bond_k, r0=bond_r0, r_max=bond_r_max),
+        shear_rate=shear_rate,
     )
 
 
@@ -279,13 +286,14 @@ def suspension(
     kT: float = 1.0,
     seed: int = 1,
     fused: bool = False,
+    shear_rate: float = 0.0,
 ) -> DPDModel:
     """Rigid bodies of one ``template`` in the standard fluid (solvent type ``W``).
 
     Bodies are placed at random without overlap, the solvent fills the box at ``density`` and
     the solvent beads inside a body are removed.  The body beads interact with the solvent
     and with each other like solvent beads (a, γ); declare other types by building by hand.
-    ``fused`` as in :func:`build_system`.
+    ``fused`` and ``shear_rate`` as in :func:`build_system`.
     """
     params = _uniform_parameters(["W", *sorted(set(template.bead_types) - {"W"})], a, gamma, kT)
     lengths = _box(box, 1.0)
@@ -298,9 +306,8 @@ def suspension(
     rng = np.random.default_rng(seed)
     solvent = rng.random((round(density * float(np.prod(lengths))), 3)) * lengths
     solvent = solvent[outside_bodies(solvent, placed, lengths)]
-    return build_system(
-        params, ["W"] * len(solvent), lengths, seed, positions=solvent, bodies=placed, fused=fused
-    )
+    return build_system(params, ["W"] * len(solvent), lengths, seed, positions=solvent,
+                        bodies=placed, fused=fused, shear_rate=shear_rate)  # fmt: skip
 
 
 def standard_fluid(
@@ -310,10 +317,13 @@ def standard_fluid(
     gamma: float = 4.5,
     kT: float = 1.0,
     seed: int = 1,
+    fused: bool = False,
+    shear_rate: float = 0.0,
 ) -> DPDModel:
     """Groot & Warren's standard fluid (ρ = 3, a = 25, γ = 4.5) of one bead type ``W``.
 
-    Beads start at uniformly random positions (the soft repulsion allows overlaps).
+    Beads start at uniformly random positions (the soft repulsion allows overlaps);
+    ``fused`` and ``shear_rate`` as in :func:`build_system`.
     """
     density = float(density)
     if not density > 0:
@@ -326,7 +336,8 @@ def standard_fluid(
         "use a smaller box or density",
     )
     rng = np.random.default_rng(seed)
-    return build_system(params, ["W"] * n, lengths, seed, positions=rng.random((n, 3)) * lengths)
+    return build_system(params, ["W"] * n, lengths, seed, positions=rng.random((n, 3)) * lengths,
+                        fused=fused, shear_rate=shear_rate)  # fmt: skip
 
 
 def _platform_properties(
@@ -410,9 +421,13 @@ def create_simulation(
     # OpenMM's velocity seed is a C int; 0 would mean "pick one at random"
     context.setVelocitiesToTemperature(kelvin(model.params.kT), int(seed) % (2**31 - 2) + 1)
     masses = particle_masses(model.system)
-    velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
-    momentum = masses @ velocities
-    context.setVelocities(velocities - momentum / masses.sum())
+    state = context.getState(getPositions=True, getVelocities=True)
+    velocities = state.getVelocities(asNumpy=True)._value
+    velocities = velocities - masses @ velocities / masses.sum()
+    if integrator.shear is not None:  # start in the steady flow, peculiar momentum zero
+        positions = state.getPositions(asNumpy=True)._value
+        velocities = integrator.shear.with_flow(positions, velocities, model.shear_rate)
+    context.setVelocities(velocities)
     return simulation
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import openmm
 
 from .model import DPDModel, particle_masses
+from .shear import SHEAR_RATE_PARAMETER, peculiar
 from .stress import (
     VOIGT,
     configurational_virial,
@@ -96,6 +97,10 @@ class ObservableReporter:
     position half acts on the configuration at the start of the step, so the reporter also
     looks at the step before each sampled one; the first step after the reporter is added is
     not sampled.  ``steps`` lists the sampled steps.
+
+    In a sheared model (Lees–Edwards, :mod:`openmm_dpd.shear`) kT, the kinetic stress and
+    the bodies' kT use peculiar velocities, c = v − u(y) x̂ (the bodies' rotation then counts
+    from the flow's angular velocity −γ̇/2 ẑ), and the virials use the state's leaning box.
     """
 
     def __init__(
@@ -141,9 +146,11 @@ class ObservableReporter:
             # the step before a sampled one, for the position half of its constraint part
             steps = steps - 1 if steps > 1 else steps
         include = ["velocities"]
-        if self._virial or self.bodies:
+        if self._virial or self.bodies or self.model.shear_rate:
             include.append("positions")
-        return {"steps": steps, "periodic": None, "include": include}
+        # positions as the integrator holds them: a periodic wrap of the State alone would
+        # part a sheared bead from its velocity (Lees–Edwards remaps v where it wraps x)
+        return {"steps": steps, "periodic": False, "include": include}
 
     def report(self, simulation, state: openmm.State) -> None:
         step = simulation.currentStep
@@ -159,12 +166,17 @@ class ObservableReporter:
                 return
         elif step % self.reportInterval:
             return
+        box = None
+        if self.model.shear_rate:
+            box = state.getPeriodicBoxVectors(asNumpy=True)._value
+            rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER)
+            positions = state.getPositions(asNumpy=True)._value
+            velocities = peculiar(positions, velocities, rate, float(box[1][1]))
         self.steps.append(step)
         self.samples["kT"].append(kinetic_temperature(velocities, self._masses, self._dof))
         if self.bodies:
-            box = self.model.box_lengths
             kinetics = self.model.bodies.kinematics(
-                state.getPositions(asNumpy=True)._value, velocities, box
+                state.getPositions(asNumpy=True)._value, velocities, self.model.box_lengths
             )
             self.samples["body_kT_translational"].append(float(kinetics.translational_kT().mean()))
             self.samples["body_kT_rotational"].append(float(kinetics.rotational_kT().mean()))
@@ -172,7 +184,7 @@ class ObservableReporter:
             return
         positions = state.getPositions(asNumpy=True)._value
         pair_step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None
-        virial = configurational_virial(self.model, positions, pair_step)
+        virial = configurational_virial(self.model, positions, pair_step, box)
         if constraint_virial is not None:
             virial = virial + constraint_virial
         volume = float(np.prod(np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)))
@@ -196,7 +208,10 @@ class ObservableReporter:
         step = simulation.currentStep
         positions = state.getPositions(asNumpy=True)._value
         accelerations = np.array(integrator.getPerDofVariableByName("a"))
-        hand_over = hand_over_virial(self.model, positions, self._masses[:, None] * accelerations)
+        box = state.getPeriodicBoxVectors(asNumpy=True)._value if self.model.shear_rate else None
+        hand_over = hand_over_virial(
+            self.model, positions, self._masses[:, None] * accelerations, box
+        )
         start, self._start = self._start, (step, positions, hand_over)
         if step % self.reportInterval or start is None or start[0] != step - 1:
             return None

@@ -328,7 +328,15 @@ def replay(model, record, platform: str = "Reference") -> Replay:
     steps = np.asarray(record.steps)
     if len(steps) < 3 or np.any(np.diff(steps) != 1):
         raise ValueError("a replay needs at least 3 consecutive stored steps (record every step)")
+    sheared = bool(model.shear_rate)
+    if sheared and record.boxes is None:
+        raise ValueError(
+            "the model shears, but the record holds no boxes: record the run with this "
+            "version's StateRecorder (it keeps each step's leaning box)"
+        )
     dt, lam = record.dt, record.lambda_
+    from .shear import peculiar
+
     simulation = create_simulation(model, dt=dt, lambda_=lam, platform=platform)
     if model.pair is not None:
         model.pair.compute_virial = True
@@ -347,7 +355,11 @@ def replay(model, record, platform: str = "Reference") -> Replay:
     hand_over = [None]
     out = {"steps": [], "stress": [], "stress_end": [], "gap": []}
     error = 0.0
+    box = [None] * len(steps)
     for n in range(1, len(steps)):
+        if sheared:  # the forces of step n were evaluated in the box of step n
+            box[n] = record.boxes[n]
+            simulation.context.setPeriodicBoxVectors(*box[n])
         route.start(x[n - 1], v[n - 1], a[n - 1], int(steps[n - 1]))
         route.step()
         gap = float(np.abs(route.positions - x[n])[sites].max()) / size
@@ -356,7 +368,7 @@ def replay(model, record, platform: str = "Reference") -> Replay:
         scale = float(np.abs(stored[n]).max())
         error = max(error, float(np.abs(a_n - stored[n]).max()) / scale)
         a.append(a_n)
-        hand_over.append(hand_over_virial(model, x[n], masses[:, None] * a_n))
+        hand_over.append(hand_over_virial(model, x[n], masses[:, None] * a_n, box[n]))
         if n < 2:
             continue
         position_half, velocity_half = infer_constraint_forces(
@@ -365,7 +377,10 @@ def replay(model, record, platform: str = "Reference") -> Replay:
         w_start, w_end = step_constraint_virials(
             model, x[n - 1], x[n], hand_over[n - 1], hand_over[n], position_half, velocity_half
         )
-        outer = kinetic_tensor(masses, v[n]) + configurational_virial(model, x[n], int(steps[n]))
+        c = peculiar(x[n], v[n], model.shear_rate, model.box_lengths[1]) if sheared else v[n]
+        outer = kinetic_tensor(masses, c) + configurational_virial(
+            model, x[n], int(steps[n]), box[n]
+        )
         out["steps"].append(int(steps[n]))
         out["stress"].append(-(outer + 0.5 * (w_start + w_end)) / volume)
         out["stress_end"].append(-(outer + w_end) / volume)
@@ -424,6 +439,12 @@ class QuaternionSimulation:
     def __init__(self, model, dt: float, lambda_: float, platform: str = "CPU") -> None:
         from .model import create_simulation
 
+        if model.shear_rate:
+            raise ValueError(
+                "the quaternion route cannot shear: its Python stepper has no Lees–Edwards "
+                "box; run the bodies by RATTLE (method = 'rattle') and replay a stored "
+                "sheared run with openmm_dpd.quaternion.replay"
+            )
         simulation = create_simulation(model, dt=dt, lambda_=lambda_, platform=platform)
         self._simulation = simulation  # owns the Context
         self.context = simulation.context

@@ -15,6 +15,7 @@ __all__ = [
     "StateRecord",
     "StateRecorder",
     "TrajectoryWriter",
+    "VelocityProfile",
     "load_state_record",
     "write_topology",
 ]
@@ -31,9 +32,11 @@ class StateRecord:
     accelerations: np.ndarray
     dt: float
     lambda_: float
+    boxes: np.ndarray | None = None  # (K, 3, 3) box vectors of each step (a sheared box)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write an ``.npz`` file that :func:`load_state_record` reads back."""
+        extra = {} if self.boxes is None else {"boxes": self.boxes}
         np.savez(
             path,
             steps=self.steps,
@@ -42,6 +45,7 @@ class StateRecord:
             accelerations=self.accelerations,
             dt=self.dt,
             lambda_=self.lambda_,
+            **extra,
         )
 
 
@@ -55,6 +59,7 @@ def load_state_record(path: str | os.PathLike) -> StateRecord:
             accelerations=data["accelerations"],
             dt=float(data["dt"]),
             lambda_=float(data["lambda_"]),
+            boxes=data["boxes"] if "boxes" in data else None,
         )
 
 
@@ -64,7 +69,9 @@ class StateRecorder:
     turn into force errors of 2 m δx/Δt² when constraint forces are inferred from it).
 
     It costs three N × 3 copies per step; meant for replaying a stretch of a run
-    (:func:`openmm_dpd.quaternion.replay`), not for long production runs.
+    (:func:`openmm_dpd.quaternion.replay`), not for long production runs.  In a sheared run
+    it also keeps each step's box and undoes the run's wraps (positions by the lattice
+    vectors, x-velocities by the remap), so that the record is one continuous trajectory.
     """
 
     def __init__(self) -> None:
@@ -72,6 +79,7 @@ class StateRecorder:
         self._positions: list[np.ndarray] = []
         self._velocities: list[np.ndarray] = []
         self._accelerations: list[np.ndarray] = []
+        self._boxes: list[np.ndarray] = []
         self._integrator = None
 
     def describeNextReport(self, simulation) -> dict:
@@ -80,8 +88,21 @@ class StateRecorder:
     def report(self, simulation, state: openmm.State) -> None:
         self._integrator = simulation.integrator
         self._steps.append(simulation.currentStep)
-        self._positions.append(state.getPositions(asNumpy=True)._value.copy())
-        self._velocities.append(state.getVelocities(asNumpy=True)._value.copy())
+        positions = state.getPositions(asNumpy=True)._value.copy()
+        velocities = state.getVelocities(asNumpy=True)._value.copy()
+        shear = getattr(simulation.integrator, "shear", None)
+        if shear is not None:
+            from .shear import OFFSET_VARIABLE, SHEAR_RATE_PARAMETER
+
+            positions, velocities = shear.unwrapped(
+                positions,
+                velocities,
+                simulation.context.getParameter(SHEAR_RATE_PARAMETER),
+                simulation.integrator.getGlobalVariableByName(OFFSET_VARIABLE),
+            )
+        self._positions.append(positions)
+        self._velocities.append(velocities)
+        self._boxes.append(state.getPeriodicBoxVectors(asNumpy=True)._value.copy())
         self._accelerations.append(np.array(simulation.integrator.getPerDofVariableByName("a")))
 
     def record(self) -> StateRecord:
@@ -95,6 +116,7 @@ class StateRecorder:
             accelerations=np.array(self._accelerations),
             dt=float(self._integrator.getStepSize()._value),
             lambda_=float(self._integrator.getGlobalVariableByName("lambda_")),
+            boxes=np.array(self._boxes),
         )
 
 
@@ -140,16 +162,17 @@ class TrajectoryWriter:
         self.frames = 0
         if previous is not None:
             for k in range(previous.n_frames):
-                self._write(previous.xyz[k], float(previous.time[k]), previous.unitcell_lengths[k])
+                self._write(previous.xyz[k], float(previous.time[k]),
+                            previous.unitcell_lengths[k], previous.unitcell_angles[k])  # fmt: skip
 
     def describeNextReport(self, simulation) -> dict:
         steps = self.interval - simulation.currentStep % self.interval
         return {"steps": steps, "periodic": False, "include": ["positions"]}
 
-    def _write(self, xyz_nm: np.ndarray, time: float, lengths_nm: np.ndarray) -> None:
+    def _write(self, xyz_nm: np.ndarray, time: float, lengths_nm, angles_deg) -> None:
         xyz = np.asarray(xyz_nm, np.float32)[None] * self._scale
         lengths = np.asarray(lengths_nm, np.float32)[None] * self._scale
-        angles = np.full((1, 3), 90.0, np.float32)
+        angles = np.asarray(angles_deg, np.float32)[None]
         if self._hdf5:
             self._file.write(
                 coordinates=xyz, time=np.array([time]), cell_lengths=lengths, cell_angles=angles
@@ -161,8 +184,12 @@ class TrajectoryWriter:
         self.frames += 1
 
     def report(self, simulation, state) -> None:
-        box = np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)
-        self._write(state.getPositions(asNumpy=True)._value, state.getTime()._value, box)
+        from mdtraj.utils import box_vectors_to_lengths_and_angles
+
+        a, b, c = state.getPeriodicBoxVectors(asNumpy=True)._value
+        *lengths, alpha, beta, gamma = box_vectors_to_lengths_and_angles(a, b, c)
+        positions = state.getPositions(asNumpy=True)._value
+        self._write(positions, state.getTime()._value, lengths, (alpha, beta, gamma))
 
     def close(self) -> None:
         self._file.close()
@@ -232,9 +259,9 @@ class RDFCollector:
             body_of[model.bodies.site_particles] = model.bodies.site_body
         self._body_of = body_of[self._beads]
         self._topology = mdtraj.Topology.from_openmm(model.topology).subset(self._beads)
-        self._box = np.diag(model.box_lengths)
         self._seed = model.seed
         self._frames: list[np.ndarray] = []
+        self._boxes: list[np.ndarray] = []  # each frame's box: a sheared box leans
         self._curves: tuple[int, dict] | None = None
 
     @property
@@ -248,6 +275,7 @@ class RDFCollector:
     def report(self, simulation, state) -> None:
         positions = state.getPositions(asNumpy=True)._value
         self._frames.append(positions[self._beads].astype(np.float32))
+        self._boxes.append(state.getPeriodicBoxVectors(asNumpy=True)._value.astype(np.float32))
 
     def _selection(self, rng, type_name: str | None) -> np.ndarray:
         names = np.array(self._types)
@@ -269,9 +297,8 @@ class RDFCollector:
 
         rng = np.random.default_rng(self._seed)
         xyz = np.array(self._frames)
-        box = np.repeat(self._box[None].astype(np.float32), len(xyz), axis=0)
         trajectory = mdtraj.Trajectory(xyz, self._topology)
-        trajectory.unitcell_vectors = box
+        trajectory.unitcell_vectors = np.array(self._boxes)
         kinds = sorted(set(self._types))
         wanted: dict[str, tuple[str | None, str | None]] = {"all": (None, None)}
         if 1 < len(kinds) <= 3:
@@ -290,7 +317,7 @@ class RDFCollector:
             body = self._body_of
             pairs = pairs[(body[pairs[:, 0]] != body[pairs[:, 1]]) | (body[pairs[:, 0]] < 0)]
             # compute_rdf holds every distance at once: take the frames in chunks of about
-            # 2e7 distances and weight each chunk's g(r) by its frames (same box throughout)
+            # 2e7 distances and weight each chunk's g(r) by its frames (same volume throughout)
             chunk = max(1, int(2e7 // max(1, len(pairs))))
             total = None
             for start in range(0, len(trajectory), chunk):
@@ -330,3 +357,87 @@ def _first_peak(r: np.ndarray, g: np.ndarray, within: float = 1.5) -> dict | Non
         return None
     k = int(np.argmax(np.where(near, g, -np.inf)))
     return {"r": float(r[k]), "g": float(g[k])}
+
+
+class VelocityProfile:
+    """An OpenMM reporter that bins the free beads' x-velocities by y every ``interval``
+    steps in a sheared run: the flow profile u_x(y), to set against γ̇ (y − L_y/2).
+
+    A bead that has left the box through y is folded back with its velocity remapped
+    (the Lees–Edwards image it stands for); each sample's slope du_x/dy is the mass-weighted
+    least-squares slope of its beads' velocities against y, so ``slope()`` is an estimate
+    with the correlation time of those samples.  Frames and rigid-body sites are left out:
+    the profile is the fluid's.
+    """
+
+    def __init__(self, model, interval: int, bins: int) -> None:
+        from .rigid import FRAME_TYPE
+        from .units import particle_masses
+
+        masses = particle_masses(model.system)
+        self._beads = np.array([i for i, t in enumerate(model.bead_types)
+                                if t != FRAME_TYPE and masses[i] > 0])  # fmt: skip
+        self._masses = masses[self._beads]
+        self.interval = int(interval)
+        self.bins = int(bins)
+        self.length_y = float(model.box_lengths[1])
+        self.steps: list[int] = []
+        self.slopes: list[float] = []
+        self._momentum: list[np.ndarray] = []
+        self._mass = np.zeros(self.bins)
+
+    def describeNextReport(self, simulation) -> dict:
+        steps = self.interval - simulation.currentStep % self.interval
+        return {"steps": steps, "periodic": False, "include": ["positions", "velocities"]}
+
+    def report(self, simulation, state) -> None:
+        from .shear import SHEAR_RATE_PARAMETER
+
+        rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER)
+        ly = self.length_y
+        y = state.getPositions(asNumpy=True)._value[self._beads, 1]
+        vx = state.getVelocities(asNumpy=True)._value[self._beads, 0]
+        up = np.floor(y / ly)
+        y, vx = y - up * ly, vx - up * rate * ly
+        m = self._masses
+        y_mean = m @ y / m.sum()
+        self.slopes.append(float((m * (y - y_mean)) @ vx / ((m * (y - y_mean)) @ (y - y_mean))))
+        slab = np.minimum((y / ly * self.bins).astype(np.int64), self.bins - 1)
+        self._momentum.append(np.bincount(slab, m * vx, self.bins))
+        self._mass += np.bincount(slab, m, self.bins)
+        self.steps.append(simulation.currentStep)
+
+    def profile(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Slab centres y, mean u_x per slab, and its standard error (correlation time
+        counted, from the per-sample slab velocities)."""
+        from .observables import estimate
+
+        samples = len(self._momentum)
+        mass_per_sample = self._mass / samples
+        velocity = np.array(self._momentum) / mass_per_sample
+        centres = (np.arange(self.bins) + 0.5) * self.length_y / self.bins
+        estimates = [estimate(velocity[:, k]) for k in range(self.bins)]
+        return (
+            centres,
+            np.array([e.mean for e in estimates]),
+            np.array([e.stderr for e in estimates]),
+        )
+
+    def write(self, path: str | os.PathLike, rate: float) -> dict:
+        """The profile as CSV (y, u_x, stderr, the imposed γ̇ (y − L_y/2)); what the summary
+        says of it."""
+        from .observables import estimate
+
+        y, u, stderr = self.profile()
+        imposed = rate * (y - 0.5 * self.length_y)
+        np.savetxt(path, np.column_stack([y, u, stderr, imposed]), delimiter=",",
+                   header="y,u_x,u_x_stderr,imposed", comments="", fmt="%.8g")  # fmt: skip
+        slope = estimate(self.slopes)
+        return {
+            "file": str(path),
+            "samples": len(self.slopes),
+            "slope": slope.mean,
+            "slope_stderr": slope.stderr,
+            "imposed_rate": rate,
+            "units": "y in nm, u_x in nm/ps, slope in 1/ps (reduced units)",
+        }

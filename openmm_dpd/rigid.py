@@ -253,8 +253,16 @@ class PlacedBody:
 
 
 def minimum_image(d: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """Pair vectors ``d`` folded into the nearest periodic image of an orthorhombic box."""
-    return d - box * np.round(d / box)
+    """Pair vectors ``d`` folded into the nearest periodic image: of an orthorhombic box
+    (``box`` its three lengths) or of a box in OpenMM's reduced form (``box`` the (3, 3) rows
+    a, b, c; a sheared box leans b along x), reduced along c, then b, then a."""
+    box = np.asarray(box, dtype=float)
+    if box.ndim == 1:
+        return d - box * np.round(d / box)
+    d = np.array(d, dtype=float)
+    for k in (2, 1, 0):
+        d -= np.round(d[..., k] / box[k, k])[..., None] * box[k]
+    return d
 
 
 def check_bodies_fit(bodies: Sequence[PlacedBody], box: np.ndarray) -> None:

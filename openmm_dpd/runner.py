@@ -27,9 +27,10 @@ from .observables import (
     estimate,
     kinetic_temperature,
 )
-from .reporters import CSVWriter, RDFCollector, TrajectoryWriter, write_topology
+from .reporters import CSVWriter, RDFCollector, TrajectoryWriter, VelocityProfile, write_topology
 from .rigid import FRAME_TYPE
 from .scene import BuiltScene, Scene, build
+from .shear import SHEAR_RATE_PARAMETER, peculiar
 
 __all__ = ["UNITS", "RunResult", "run_scene"]
 
@@ -134,6 +135,7 @@ class _Watchdog:
 
     def __init__(self, model, max_kT: float) -> None:
         self.max_kT = max_kT
+        self._sheared = bool(model.shear_rate)  # kT of peculiar velocities
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)
@@ -148,6 +150,10 @@ class _Watchdog:
                 f"the run blew up by step {step}: velocities are not finite; use a smaller "
                 f"dt (now {dt})"
             )
+        if self._sheared:
+            rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER)
+            box_y = state.getPeriodicBoxVectors(asNumpy=True)._value[1, 1]
+            v = peculiar(state.getPositions(asNumpy=True)._value, v, rate, box_y)
         kT = kinetic_temperature(v, self._masses, self._dof)
         if temperature and not kT <= self.max_kT:
             raise RunStoppedError(
@@ -345,6 +351,10 @@ def run_scene(
     if scene.wants("rdf"):
         rdf = RDFCollector(model, out.rdf_interval, out.rdf_r_max, out.rdf_bins)
         simulation.reporters.append(rdf)
+    profile = None
+    if scene.wants("profile"):
+        profile = VelocityProfile(model, out.interval, out.profile_bins)
+        simulation.reporters.append(profile)
     first = simulation.currentStep
     interrupted, error = False, None
     clock = time.perf_counter()
@@ -390,6 +400,12 @@ def run_scene(
     if rdf is not None and rdf.frames:
         path = place("rdf", out.rdf_file)
         result["rdf"] = rdf.write(path)
+    if scene.shear is not None:
+        result["shear"] = _shear_summary(scene, recorder, result["steps"])
+        if profile is not None and len(profile.slopes) >= 2:
+            result["shear"]["profile"] = profile.write(
+                place("profile", out.profile_file), scene.shear_rate
+            )
     if out.plot and done:
         from .plots import plot_run
 
@@ -405,6 +421,19 @@ def run_scene(
     if error is not None:
         raise error
     return RunResult(summary=result, files=files)
+
+
+def _shear_summary(scene: Scene, recorder: ObservableReporter, steps: int) -> dict:
+    """The rate, the strain of the production run and, where the stress was recorded, the
+    viscosity η = ⟨σ_xy⟩/γ̇ (tension-positive σ: the pressure tensor's −⟨P_xy⟩/γ̇)."""
+    rate = scene.shear_rate
+    out = {"rate": rate, "strain": abs(rate) * steps * scene.integrator.dt}
+    samples = recorder.samples.get("stress_xy", [])
+    if rate and len(samples) >= 2:
+        e = estimate(samples)
+        out.update(eta=e.mean / rate, eta_stderr=e.stderr / abs(rate),
+                   units="eta in Da/(nm ps) (reduced viscosity)")  # fmt: skip
+    return out
 
 
 def _load_checkpoint(simulation, directory: Path) -> dict:

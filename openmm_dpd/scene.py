@@ -32,6 +32,7 @@ from .integrator import SCHEMES
 from .model import DPDModel, build_system, outside_bodies
 from .params import DPDParameters
 from .rigid import BodyTemplate, place_bodies, rod, sphere, spheroid
+from .shear import MAX_STRAIN_PER_STEP, check_shear
 
 __all__ = [
     "OBSERVABLES",
@@ -44,6 +45,7 @@ __all__ = [
     "PolymerSpec",
     "Scene",
     "SceneError",
+    "ShearSpec",
     "TypeSpec",
     "bead_plan",
     "build",
@@ -53,7 +55,7 @@ __all__ = [
     "standard_fluid_scene",
 ]
 
-OBSERVABLES = ("kT", "pressure", "stress", "bodies", "rdf")
+OBSERVABLES = ("kT", "pressure", "stress", "bodies", "rdf", "profile")
 SHAPES = ("sphere", "shell", "spheroid", "rod")
 METHODS = ("rattle", "quaternion")
 TRAJECTORY_FORMATS = (".h5", ".dcd")
@@ -166,12 +168,22 @@ class IntegratorSpec:
 
 
 @dataclass
+class ShearSpec:
+    """Lees–Edwards shear at ``rate`` γ̇ (1/time): flow along x, gradient along y, the box
+    leaning as it goes (:mod:`openmm_dpd.shear`)."""
+
+    rate: float = 0.0
+
+
+@dataclass
 class OutputSpec:
     """What the run writes (file names relative to ``directory``; empty: not written).
 
     ``observables`` are sampled every ``interval`` steps into ``csv`` and averaged with
     standard errors into ``summary``; "rdf" collects g(r) every ``rdf_interval`` steps into
     ``rdf_file``; ``trajectory`` (.h5 or .dcd, through mdtraj) every ``trajectory_interval``;
+    "profile" (sheared scenes) bins the flow velocity u_x(y) of the free beads into
+    ``profile_bins`` slabs every ``interval`` steps and writes it to ``profile_file``;
     ``plot`` is a PNG of the run; every ``checkpoint_interval`` production steps (0: never)
     a checkpoint the run can ``--resume`` from (``checkpoint.chk`` and ``checkpoint.json``).
     """
@@ -187,6 +199,8 @@ class OutputSpec:
     rdf_interval: int = 100
     rdf_r_max: float = 3.0
     rdf_bins: int = 150
+    profile_file: str = "profile.csv"
+    profile_bins: int = 20
     plot: str = ""
     checkpoint_interval: int = 0
 
@@ -209,6 +223,7 @@ class Scene:
     bodies: list[BodySpec] = field(default_factory=list)
     integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
     output: OutputSpec = field(default_factory=OutputSpec)
+    shear: ShearSpec | None = None
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -247,6 +262,11 @@ class Scene:
 
     def wants(self, observable: str) -> bool:
         return observable in self.output.observables
+
+    @property
+    def shear_rate(self) -> float:
+        """γ̇ of the scene's shear (0: none)."""
+        return self.shear.rate if self.shear is not None else 0.0
 
 
 def _validate(scene: Scene) -> None:
@@ -360,11 +380,54 @@ def _validate(scene: Scene) -> None:
         )
     if output.plot and Path(output.plot).suffix != ".png":
         raise SceneError(f"output.plot = {output.plot!r}: the plot is a .png file")
+    if output.profile_bins < 2:
+        raise SceneError(f"output.profile_bins = {output.profile_bins}: must be >= 2")
+    if "profile" in output.observables and not scene.shear_rate:
+        raise SceneError(
+            "output.observables: 'profile' is the velocity profile of a sheared run; add a "
+            "[shear] table with a rate"
+        )
+    if scene.shear is not None:
+        _validate_shear(scene)
+
+
+def _validate_shear(scene: Scene) -> None:
+    """The rate and the box against :func:`openmm_dpd.shear.check_shear`, the strain per
+    step, and the features that cannot shear."""
+    rate = scene.shear.rate
+    if not math.isfinite(rate):
+        raise SceneError(f"shear.rate = {rate}: must be a finite number (1/time)")
+    if scene.method() == "quaternion":
+        raise SceneError(
+            "shear: the quaternion method cannot shear (its Python stepper has no "
+            "Lees–Edwards box); use method = 'rattle' for the bodies, whose stored runs the "
+            "quaternion replay still post-processes"
+        )
+    if not rate:
+        return
+    used = list(scene.types)
+    r_cut = max(scene._pair(a, b).r_cut for a in used for b in used)
+    heaviest = max(scene.types[t].mass for t in used)
+    try:
+        check_shear(rate, scene.box_lengths, r_cut, scene.kT, heaviest)
+    except ValueError as error:
+        raise SceneError(f"shear.rate = {rate:g}: {error}") from None
+    dt = scene.integrator.dt
+    if abs(rate) * dt > MAX_STRAIN_PER_STEP:
+        raise SceneError(
+            f"shear.rate = {rate:g} with integrator.dt = {dt:g} strains the fluid by "
+            f"{abs(rate) * dt:.3g} per step, more than {MAX_STRAIN_PER_STEP:g}: use dt <= "
+            f"{MAX_STRAIN_PER_STEP / abs(rate):.3g} or a smaller rate"
+        )
 
 
 # -- reading and writing TOML ---------------------------------------------------------------
 
-_SECTIONS: dict[str, type] = {"integrator": IntegratorSpec, "output": OutputSpec}
+_SECTIONS: dict[str, type] = {
+    "integrator": IntegratorSpec,
+    "output": OutputSpec,
+    "shear": ShearSpec,
+}
 _RENAMED = {"lambda": "lambda_"}  # TOML key -> field name
 
 
@@ -550,6 +613,8 @@ def scene_to_toml(scene: Scene) -> str:
         data["bodies"] = [_plain(b) for b in scene.bodies]
     data["integrator"] = _plain(scene.integrator)
     data["output"] = _plain(scene.output)
+    if scene.shear is not None:
+        data["shear"] = _plain(scene.shear)
     return tomli_w.dumps(data)
 
 
@@ -725,6 +790,7 @@ def build(scene: Scene) -> BuiltScene:
         bodies=placed,
         polymers=polymers,
         fused=scene.integrator.fused_pairs,
+        shear_rate=scene.shear_rate,
     )
     present = set(model.bead_types)
     warnings = list(plan.warnings) + [

@@ -39,13 +39,20 @@ def kinetic_tensor(masses: np.ndarray, velocities: np.ndarray) -> np.ndarray:
     return np.einsum("i,ia,ib->ab", masses, velocities, velocities)
 
 
-def bond_virial(model: DPDModel, positions: np.ndarray) -> np.ndarray:
-    """Σ_bonds r_ij ⊗ F_ij for the model's harmonic or FENE bonds."""
+def _box(model: DPDModel, box: np.ndarray | None) -> np.ndarray:
+    """The box the state was in: its (3, 3) vectors if given (a sheared box), else the
+    model's lengths."""
+    return model.box_lengths if box is None else np.asarray(box, dtype=float)
+
+
+def bond_virial(model: DPDModel, positions: np.ndarray, box: np.ndarray | None = None):
+    """Σ_bonds r_ij ⊗ F_ij for the model's harmonic or FENE bonds (``box``: the state's box
+    vectors, if it is not the model's rectangular box)."""
     if not model.bonds:
         return np.zeros((3, 3))
     i, j = np.asarray(model.bonds).T
     d = positions[i] - positions[j]
-    d = minimum_image(d, model.box_lengths)
+    d = minimum_image(d, _box(model, box))
     r = np.linalg.norm(d, axis=1)
     spec = model.bond_spec
     if spec["kind"] == "harmonic":
@@ -56,10 +63,12 @@ def bond_virial(model: DPDModel, positions: np.ndarray) -> np.ndarray:
     return np.einsum("p,pa,pb->ab", scale, d, d)
 
 
-def _conservative_pass(model: DPDModel, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _conservative_pass(
+    model: DPDModel, positions: np.ndarray, box: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Conservative forces on every particle (frames: 0) and the conservative pair virial, by
     a kernel pass with the thermostat off; pairs inside one body are left out, as in the
-    System's own conservative force."""
+    System's own conservative force.  ``box``: the state's box vectors (a sheared box)."""
     params = model.params
     is_bead = np.array([t != FRAME_TYPE for t in model.bead_types])
     beads = [t for t in model.bead_types if t != FRAME_TYPE]
@@ -84,6 +93,7 @@ def _conservative_pass(model: DPDModel, positions: np.ndarray) -> tuple[np.ndarr
         1.0,
         True,
         True,
+        0.0 if box is None else float(box[1][0]),
     )
     everything = np.zeros_like(positions)
     everything[is_bead] = forces
@@ -113,13 +123,17 @@ def constraint_lever_virial(
 
 
 def hand_over_virial(
-    model: DPDModel, positions: np.ndarray, frame_forces: np.ndarray
+    model: DPDModel,
+    positions: np.ndarray,
+    frame_forces: np.ndarray,
+    box: np.ndarray | None = None,
 ) -> np.ndarray:
     """Σ_k d_k ⊗ F^tr_k − Σ_i d_i ⊗ F^nc_i: the bead forces handed over to the frames.
 
     F^tr = m a are the forces OpenMM spread onto the frame particles, F^nc the beads' own
     non-constraint forces (conservative by a kernel pass, dissipative + random from the pair
-    force's last evaluation, so the state must be the one it was evaluated at).
+    force's last evaluation, so the state must be the one it was evaluated at; ``box`` its
+    box vectors where the box is sheared).
     """
     virial = np.zeros((3, 3))
     if model.bodies is None or not len(model.bodies):
@@ -128,7 +142,7 @@ def hand_over_virial(
     if pair is not None and pair.conservative and pair.last_forces is not None:
         bead_forces = pair.last_forces  # the fused pass holds the conservative part too
     else:
-        bead_forces, _ = _conservative_pass(model, positions)
+        bead_forces, _ = _conservative_pass(model, positions, box)
         if pair is not None and pair.last_forces is not None:
             bead_forces = bead_forces + pair.last_forces
     for frame, d, sites, d_sites in _body_levers(model, positions):
@@ -179,15 +193,18 @@ def step_constraint_virials(
     return start, end
 
 
-def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | None) -> np.ndarray:
+def configurational_virial(
+    model: DPDModel, positions: np.ndarray, step: int | None, box: np.ndarray | None = None
+) -> np.ndarray:
     """Pair (C + D + R) plus bond virial of the current state (no constraint part).
 
     With a thermostat, the pair part is the one its kernel stored during the step's own force
     evaluation (``step`` must be that step); without one, a conservative-only kernel pass.
+    ``box``: the state's box vectors where the box is sheared.
     """
     pair = model.pair
     if pair is None or not (pair.thermostat or pair.conservative):
-        pairs = _conservative_pass(model, positions)[1]
+        pairs = _conservative_pass(model, positions, box)[1]
     else:
         if pair.last_virial is None or pair.last_step != step:
             raise RuntimeError(
@@ -195,7 +212,7 @@ def configurational_virial(model: DPDModel, positions: np.ndarray, step: int | N
                 "set pair.compute_virial = True before the step and read right after it"
             )
         pairs = pair.last_virial.sum(axis=0)
-    return pairs + bond_virial(model, positions)
+    return pairs + bond_virial(model, positions, box)
 
 
 def stress_tensor(

@@ -9,9 +9,11 @@ float, read as a reduced DPD number, or an ``openmm.unit.Quantity``, converted.
 
 from __future__ import annotations
 
+import numpy as np
+import openmm
 from openmm import unit
 
-__all__ = ["DIMENSIONS", "kelvin", "to_quantity", "to_reduced"]
+__all__ = ["DIMENSIONS", "kelvin", "particle_masses", "to_quantity", "to_reduced"]
 
 _R_KJ_PER_MOL_K = unit.MOLAR_GAS_CONSTANT_R.value_in_unit(unit.kilojoule_per_mole / unit.kelvin)
 
@@ -24,6 +26,7 @@ DIMENSIONS: dict[str, unit.Unit] = {
     "friction": unit.dalton / unit.picosecond,
     "velocity": unit.nanometer / unit.picosecond,
     "pressure": unit.kilojoule_per_mole / unit.nanometer**3,
+    "rate": unit.picosecond**-1,
     "dimensionless": unit.dimensionless,
 }
 
@@ -62,3 +65,8 @@ def to_quantity(value: float, dimension: str) -> unit.Quantity:
     if dimension == "kT":
         return kelvin(value)
     return value * DIMENSIONS[dimension]
+
+
+def particle_masses(system: openmm.System) -> np.ndarray:
+    """Masses of all particles of ``system`` [mass]; virtual sites have 0."""
+    return np.array([system.getParticleMass(i)._value for i in range(system.getNumParticles())])
