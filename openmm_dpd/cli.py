@@ -1,11 +1,14 @@
 """The ``openmm-dpd`` command line: ``run`` runs a scene file (or the built-in standard fluid)
 and writes its outputs, ``fluid`` runs Groot & Warren's standard fluid and reports ⟨kT⟩ and the
-pressure with standard errors, ``crosscheck`` compares the RATTLE and quaternion routes."""
+pressure with standard errors, ``crosscheck`` compares the RATTLE and quaternion routes,
+``accuracy`` and ``stability`` map what Δt costs and allows, ``viscosity`` measures the shear
+viscosity of fluids and suspensions."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -384,6 +387,133 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_viscosity(commands) -> None:
+    p = commands.add_parser(
+        "viscosity",
+        help="the shear viscosity: Lees–Edwards shear at several rates, and from equilibrium",
+        description="For each rate, run the scene sheared (Lees–Edwards, flow along x, "
+        "gradient along y) and measure eta = <sigma_xy>/rate (tension-positive sigma; "
+        "-<P_xy>/rate of the pressure tensor) with its standard error, the velocity profile "
+        "against rate * y and the peculiar kT; with --equilibrium also an Einstein–Helfand "
+        "estimate from an unsheared run (the time-integrated stress of every step, random "
+        "impulse included).  With --fractions: suspensions of spheres at those volume "
+        "fractions at one rate, eta_r against Einstein, Batchelor and Krieger–Dougherty with "
+        "the spheres' hydrodynamic radius measured by drag.  Without SCENE: the built-in "
+        "standard fluid (box 10, dt = 0.04, lambda = 0.65, fused pair path).  Writes PNGs of "
+        "the flow curve and the profiles (and eta_r(phi)) into the output directory.",
+    )
+    p.add_argument("scene", nargs="?", help="scene file (.toml); the built-in fluid if none")
+    p.add_argument("--rates", default="0.05,0.1,0.2", help="shear rates (0.05,0.1,0.2)")
+    p.add_argument("--equilibrium", action="store_true", help="also the equilibrium estimate")
+    p.add_argument(
+        "--steps",
+        type=_integer_at_least(100),
+        default=2500,
+        help="production steps at the highest rate; a rate r runs (r_max/r)^2 "
+        "times as many, so every eta has about the same relative error (2500)",
+    )
+    p.add_argument(
+        "--equilibrate",
+        type=_integer_at_least(0),
+        default=1000,
+        help="steps before sampling, per run (1000)",
+    )
+    p.add_argument(
+        "--equilibrium-steps",
+        type=_integer_at_least(1000),
+        default=20000,
+        help="production steps of the equilibrium run (20000)",
+    )
+    p.add_argument("--fractions", help="sphere volume fractions, e.g. 0.05,0.1,0.2,0.3")
+    p.add_argument("--radius", type=float, default=2.0, help="sphere bead radius (2)")
+    p.add_argument("--box", type=float, default=12.0, help="box of the suspensions (12)")
+    p.add_argument("--rate", type=float, default=0.1, help="rate of the suspensions (0.1)")
+    p.add_argument("--output-dir", metavar="DIR", default="viscosity", help="(./viscosity)")
+    p.add_argument("--json", metavar="FILE", help="also write everything as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_viscosity)
+
+
+def _run_viscosity(args: argparse.Namespace) -> int:
+    from .scene import load_scene
+    from .studies.viscosity import suspension_study, viscosity_study
+
+    _check_writable(args.json)
+    scene = load_scene(args.scene) if args.scene else None
+    if args.fractions:
+        fractions = _floats(args.fractions, "--fractions")
+        if not all(0 < f < 0.5 for f in fractions):
+            raise ValueError(f"--fractions {args.fractions!r}: each must lie in (0, 0.5)")
+        result = suspension_study(
+            scene,
+            fractions,
+            args.radius,
+            args.box,
+            args.rate,
+            steps=args.steps,
+            equilibration=args.equilibrate,
+            output_dir=args.output_dir,
+            progress=not args.no_progress,
+        )
+        _print_suspensions(result)
+    else:
+        rates = _floats(args.rates, "--rates")
+        result = viscosity_study(
+            scene,
+            rates,
+            args.equilibrium,
+            args.steps,
+            args.equilibrate,
+            args.equilibrium_steps,
+            args.output_dir,
+            progress=not args.no_progress,
+        )
+        _print_viscosity(result)
+    for key, path in result["files"].items():
+        print(f"  {key}: {path}")
+    if args.json:
+        _write_json(args.json, result)
+    return 0
+
+
+def _print_viscosity(result: dict) -> None:
+    print(f"{result['scene']}: dt = {result['dt']}, lambda = {result['lambda']}")
+    print(f"{'rate':>8}{'eta':>10}{'stderr':>9}{'kT':>9}{'slope/rate':>12}{'ms/step':>9}")
+    for r in result["rows"]:
+        slope = r["profile_slope"] / r["rate"] if r["profile_slope"] is not None else math.nan
+        print(
+            f"{r['rate']:>8g}{r['eta']:>10.4f}{r['eta_stderr']:>9.4f}{r['kT']:>9.4f}"
+            f"{slope:>12.4f}{r['ms_per_step']:>9.2f}"
+        )
+    if "equilibrium" in result:
+        e = result["equilibrium"]
+        print(
+            f"{'equil.':>8}{e['eta']:>10.4f}{e['eta_stderr']:>9.4f}{e['kT']:>9.4f}"
+            f"{'':>12}{e['ms_per_step']:>9.2f}   ({e['method']})"
+        )
+
+
+def _print_suspensions(result: dict) -> None:
+    h = result["hydrodynamic"]
+    print(
+        f"spheres of bead radius {result['radius']:g} in a box of {result['box']:g}, "
+        f"rate {result['rate']:g}; hydrodynamic radius {h['hydrodynamic_radius']:.3f} +- "
+        f"{h['hydrodynamic_radius_stderr']:.3f} (drag, Re = {h['reynolds']:.2f})"
+    )
+    print(
+        f"{'n':>4}{'phi_bead':>10}{'phi_h':>8}{'eta_r':>9}{'stderr':>8}{'Einstein':>10}"
+        f"{'Batchelor':>11}{'K-D':>8}{'constraint':>12}{'body kT':>9}"
+    )
+    for r in result["rows"]:
+        body = r.get("body_kT_translational", math.nan)
+        print(
+            f"{r['spheres']:>4}{r['phi_bead']:>10.3f}{r['phi_hydrodynamic']:>8.3f}"
+            f"{r['eta_r']:>9.3f}{r['eta_r_stderr']:>8.3f}{r['einstein']:>10.3f}"
+            f"{r['batchelor']:>11.3f}{r['krieger_dougherty']:>8.3f}"
+            f"{r['stress_xy_share']['constraints']:>12.3f}{body:>9.3f}"
+        )
+
+
 def _check_writable(path: str | None) -> None:
     """Fail before a run, not after it, when its JSON cannot be written."""
     if path:
@@ -407,6 +537,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _add_stability(commands)
     _add_fluid(commands)
     _add_crosscheck(commands)
+    _add_viscosity(commands)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

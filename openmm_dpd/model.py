@@ -230,8 +230,9 @@ def build_system(
     # bodies always need it: besides the thermostat it places their sites mid-step; shear
     # needs it for the rate it holds and the box it leans
     if np.any(params.tables(used)["gamma"] > 0) or rigid is not None or fused or shear_rate:
-        pair = PairForce(params, bead_types, seed, rigid=rigid, conservative=fused,
-                         shear_rate=shear_rate or None)  # fmt: skip
+        pair = PairForce(
+            params, bead_types, seed, rigid=rigid, conservative=fused, shear_rate=shear_rate or None
+        )
         system.addForce(pair.force)
     return DPDModel(
         system=system,
@@ -306,8 +307,16 @@ def suspension(
     rng = np.random.default_rng(seed)
     solvent = rng.random((round(density * float(np.prod(lengths))), 3)) * lengths
     solvent = solvent[outside_bodies(solvent, placed, lengths)]
-    return build_system(params, ["W"] * len(solvent), lengths, seed, positions=solvent,
-                        bodies=placed, fused=fused, shear_rate=shear_rate)  # fmt: skip
+    return build_system(
+        params,
+        ["W"] * len(solvent),
+        lengths,
+        seed,
+        positions=solvent,
+        bodies=placed,
+        fused=fused,
+        shear_rate=shear_rate,
+    )
 
 
 def standard_fluid(
@@ -336,8 +345,15 @@ def standard_fluid(
         "use a smaller box or density",
     )
     rng = np.random.default_rng(seed)
-    return build_system(params, ["W"] * n, lengths, seed, positions=rng.random((n, 3)) * lengths,
-                        fused=fused, shear_rate=shear_rate)  # fmt: skip
+    return build_system(
+        params,
+        ["W"] * n,
+        lengths,
+        seed,
+        positions=rng.random((n, 3)) * lengths,
+        fused=fused,
+        shear_rate=shear_rate,
+    )
 
 
 def _platform_properties(

@@ -21,11 +21,15 @@ from .model import DPDModel, particle_masses
 from .shear import SHEAR_RATE_PARAMETER, peculiar
 from .stress import (
     VOIGT,
-    configurational_virial,
     hand_over_virial,
+    kinetic_tensor,
     step_constraint_virials,
     stress_tensor,
+    virial_parts,
 )
+
+# the parts of σ_xy that ``stress_parts`` records: they add up to stress_xy
+STRESS_PARTS = ("kinetic", "conservative", "dissipative_random", "bonds", "constraints")
 
 __all__ = [
     "Estimate",
@@ -96,7 +100,9 @@ class ObservableReporter:
     the integrator records (``create_simulation(..., record_constraint_forces=True)``).  The
     position half acts on the configuration at the start of the step, so the reporter also
     looks at the step before each sampled one; the first step after the reporter is added is
-    not sampled.  ``steps`` lists the sampled steps.
+    not sampled.  ``steps`` lists the sampled steps.  ``stress_parts`` also records σ_xy by
+    part (``stress_xy_kinetic``, ``_conservative``, ``_dissipative_random``, ``_bonds``,
+    ``_constraints``; they add up to ``stress_xy``).
 
     In a sheared model (Lees–Edwards, :mod:`openmm_dpd.shear`) kT, the kinetic stress and
     the bodies' kT use peculiar velocities, c = v − u(y) x̂ (the bodies' rotation then counts
@@ -110,6 +116,7 @@ class ObservableReporter:
         pressure: bool = False,
         stress: bool = False,
         bodies: bool = False,
+        stress_parts: bool = False,
     ):
         if int(reportInterval) < 1:
             raise ValueError(f"reportInterval = {reportInterval} must be >= 1")
@@ -118,12 +125,13 @@ class ObservableReporter:
         self.pressure = pressure
         self.stress = stress
         self.bodies = bodies
+        self.stress_parts = stress_parts
         if bodies and (model.bodies is None or not len(model.bodies)):
             raise ValueError("body kinetics were asked for, but the model has no rigid bodies")
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)
-        self._virial = pressure or stress
+        self._virial = pressure or stress or stress_parts
         self._constraint_part = self._virial and system.getNumConstraints() > 0
         self._start: tuple[int, np.ndarray, np.ndarray] | None = None
         self.steps: list[int] = []
@@ -138,6 +146,9 @@ class ObservableReporter:
         if bodies:
             self.samples["body_kT_translational"] = []
             self.samples["body_kT_rotational"] = []
+        if stress_parts:
+            for part in STRESS_PARTS:
+                self.samples[f"stress_xy_{part}"] = []
 
     def describeNextReport(self, simulation) -> dict:
         interval = self.reportInterval
@@ -184,11 +195,18 @@ class ObservableReporter:
             return
         positions = state.getPositions(asNumpy=True)._value
         pair_step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None
-        virial = configurational_virial(self.model, positions, pair_step, box)
+        parts = virial_parts(self.model, positions, pair_step, box)
+        virial = (parts["conservative"] + parts["dissipative_random"]) + parts["bonds"]
         if constraint_virial is not None:
             virial = virial + constraint_virial
         volume = float(np.prod(np.diag(state.getPeriodicBoxVectors(asNumpy=True)._value)))
         sigma = stress_tensor(self._masses, velocities, virial, volume)
+        if self.stress_parts:
+            parts["kinetic"] = kinetic_tensor(self._masses, velocities)
+            none = np.zeros((3, 3))
+            parts["constraints"] = none if constraint_virial is None else constraint_virial
+            for part in STRESS_PARTS:
+                self.samples[f"stress_xy_{part}"].append(float(-parts[part][0, 1] / volume))
         if self.pressure:
             self.samples["pressure"].append(float(-np.trace(sigma) / 3.0))
         if self.stress:

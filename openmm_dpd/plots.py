@@ -1,5 +1,7 @@
-"""Pictures of a run (matplotlib, written as PNG): the observables over time, g(r), and a
-snapshot of a slab of the final configuration coloured by bead type."""
+"""Pictures (matplotlib, written as PNG): of a run (the observables over time, g(r), a snapshot
+of a slab of the final configuration coloured by bead type), of an accuracy sweep, and of a
+viscosity study (flow curve, velocity profiles, relative viscosity of suspensions).  Every
+function takes data; none imports a study."""
 
 from __future__ import annotations
 
@@ -9,7 +11,23 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["pareto_front", "plot_accuracy", "plot_run"]
+__all__ = [
+    "pareto_front",
+    "plot_accuracy",
+    "plot_flow_curve",
+    "plot_profiles",
+    "plot_relative_viscosity",
+    "plot_run",
+]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _snapshot(axis, model, positions: np.ndarray) -> None:
@@ -152,3 +170,98 @@ def pareto_front(rows: Sequence[dict], error: str = "kT_error") -> list[dict]:
             front.append(row)
             best = abs(row[error])
     return front
+
+
+def plot_flow_curve(
+    path: str | os.PathLike, title: str, rows: Sequence[dict], equilibrium: dict | None = None
+) -> None:
+    """η(γ̇) ± 2 stderr from shear, and the equilibrium estimate as a band."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(5.0, 3.8))
+    rates = [r["rate"] for r in rows]
+    axis.errorbar(
+        rates,
+        [r["eta"] for r in rows],
+        yerr=[2 * r["eta_stderr"] for r in rows],
+        marker="o",
+        ms=4,
+        lw=1,
+        capsize=3,
+        color="C0",
+        label="Lees–Edwards shear, ±2 stderr",
+    )
+    if equilibrium is not None:
+        eta, err = equilibrium["eta"], equilibrium["eta_stderr"]
+        axis.axhspan(
+            eta - 2 * err,
+            eta + 2 * err,
+            color="C1",
+            alpha=0.25,
+            label=f"{equilibrium['method']} (equilibrium), ±2 stderr",
+        )
+        axis.axhline(eta, color="C1", lw=1)
+    axis.set_xscale("log")
+    axis.set_xlabel("shear rate γ̇")
+    axis.set_ylabel("η = ⟨σ_xy⟩ / γ̇")
+    axis.set_title(title, fontsize=9)
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_profiles(path: str | os.PathLike, title: str, profiles: dict, length_y: float) -> None:
+    """Measured u_x(y) of each rate (± 2 stderr) against the imposed γ̇ (y − L_y/2)."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(5.0, 3.8))
+    for k, (rate, profile) in enumerate(sorted(profiles.items())):
+        y = np.asarray(profile["y"])
+        axis.errorbar(
+            y,
+            profile["u"],
+            yerr=2 * np.asarray(profile["u_stderr"]),
+            fmt="o",
+            ms=3,
+            color=f"C{k}",
+            capsize=2,
+            label=f"γ̇ = {rate:g}",
+        )
+        line = np.array([0.0, length_y])
+        axis.plot(line, rate * (line - 0.5 * length_y), color=f"C{k}", lw=0.8)
+    axis.set_xlabel("y")
+    axis.set_ylabel("u_x(y); lines: γ̇ (y − L_y/2)")
+    axis.set_title(title, fontsize=9)
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_relative_viscosity(path: str | os.PathLike, series: dict, curves: dict) -> None:
+    """η_r ± 2 stderr against the hydrodynamic φ, with the classical curves (name → f(φ))."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(5.0, 3.8))
+    rows = series["rows"]
+    phi = np.array([r["phi_hydrodynamic"] for r in rows])
+    axis.errorbar(
+        phi,
+        [r["eta_r"] for r in rows],
+        yerr=[2 * r["eta_r_stderr"] for r in rows],
+        fmt="o",
+        ms=4,
+        capsize=3,
+        color="k",
+        label="DPD, ±2 stderr",
+    )
+    grid = np.linspace(0.0, max(phi.max() * 1.1, 0.05), 100)
+    for k, (name, curve) in enumerate(curves.items()):
+        axis.plot(grid, curve(grid), color=f"C{k}", lw=1, label=name)
+    axis.set_xlabel("φ (hydrodynamic radius)")
+    axis.set_ylabel("η_r = η / η_fluid")
+    axis.set_title(
+        f"spheres of bead radius {series['radius']:g}, γ̇ = {series['rate']:g}", fontsize=9
+    )
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

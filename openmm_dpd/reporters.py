@@ -162,8 +162,12 @@ class TrajectoryWriter:
         self.frames = 0
         if previous is not None:
             for k in range(previous.n_frames):
-                self._write(previous.xyz[k], float(previous.time[k]),
-                            previous.unitcell_lengths[k], previous.unitcell_angles[k])  # fmt: skip
+                self._write(
+                    previous.xyz[k],
+                    float(previous.time[k]),
+                    previous.unitcell_lengths[k],
+                    previous.unitcell_angles[k],
+                )
 
     def describeNextReport(self, simulation) -> dict:
         steps = self.interval - simulation.currentStep % self.interval
@@ -375,8 +379,9 @@ class VelocityProfile:
         from .units import particle_masses
 
         masses = particle_masses(model.system)
-        self._beads = np.array([i for i, t in enumerate(model.bead_types)
-                                if t != FRAME_TYPE and masses[i] > 0])  # fmt: skip
+        self._beads = np.array(
+            [i for i, t in enumerate(model.bead_types) if t != FRAME_TYPE and masses[i] > 0]
+        )
         self._masses = masses[self._beads]
         self.interval = int(interval)
         self.bins = int(bins)
@@ -430,8 +435,14 @@ class VelocityProfile:
 
         y, u, stderr = self.profile()
         imposed = rate * (y - 0.5 * self.length_y)
-        np.savetxt(path, np.column_stack([y, u, stderr, imposed]), delimiter=",",
-                   header="y,u_x,u_x_stderr,imposed", comments="", fmt="%.8g")  # fmt: skip
+        np.savetxt(
+            path,
+            np.column_stack([y, u, stderr, imposed]),
+            delimiter=",",
+            header="y,u_x,u_x_stderr,imposed",
+            comments="",
+            fmt="%.8g",
+        )
         slope = estimate(self.slopes)
         return {
             "file": str(path),

@@ -52,10 +52,13 @@ def _units(name: str) -> str:
 
 @dataclass
 class RunResult:
-    """What a run produced: the summary (as written to JSON) and the files it wrote."""
+    """What a run produced: the summary (as written to JSON), the files it wrote, and the
+    observables' samples (name → values at ``steps``)."""
 
     summary: dict
     files: dict[str, str] = field(default_factory=dict)
+    samples: dict[str, list[float]] = field(default_factory=dict)
+    steps: list[int] = field(default_factory=list)
 
     @property
     def interrupted(self) -> bool:
@@ -327,6 +330,7 @@ def run_scene(
         pressure=scene.wants("pressure"),
         stress=scene.wants("stress"),
         bodies=scene.wants("bodies"),
+        stress_parts=scene.wants("stress_parts"),
     )
     simulation.reporters.append(recorder)
     if meta and out.csv:
@@ -420,7 +424,7 @@ def run_scene(
         summary_path.write_text(json.dumps(_finite(result), indent=2))
     if error is not None:
         raise error
-    return RunResult(summary=result, files=files)
+    return RunResult(summary=result, files=files, samples=recorder.samples, steps=recorder.steps)
 
 
 def _shear_summary(scene: Scene, recorder: ObservableReporter, steps: int) -> dict:
@@ -431,8 +435,11 @@ def _shear_summary(scene: Scene, recorder: ObservableReporter, steps: int) -> di
     samples = recorder.samples.get("stress_xy", [])
     if rate and len(samples) >= 2:
         e = estimate(samples)
-        out.update(eta=e.mean / rate, eta_stderr=e.stderr / abs(rate),
-                   units="eta in Da/(nm ps) (reduced viscosity)")  # fmt: skip
+        out.update(
+            eta=e.mean / rate,
+            eta_stderr=e.stderr / abs(rate),
+            units="eta in Da/(nm ps) (reduced viscosity)",
+        )
     return out
 
 

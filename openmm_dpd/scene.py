@@ -55,7 +55,7 @@ __all__ = [
     "standard_fluid_scene",
 ]
 
-OBSERVABLES = ("kT", "pressure", "stress", "bodies", "rdf", "profile")
+OBSERVABLES = ("kT", "pressure", "stress", "stress_parts", "bodies", "rdf", "profile")
 SHAPES = ("sphere", "shell", "spheroid", "rod")
 METHODS = ("rattle", "quaternion")
 TRAJECTORY_FORMATS = (".h5", ".dcd")
@@ -631,7 +631,7 @@ class BuiltScene:
 
     @property
     def needs_virial(self) -> bool:
-        return self.scene.wants("pressure") or self.scene.wants("stress")
+        return any(self.scene.wants(name) for name in ("pressure", "stress", "stress_parts"))
 
     @property
     def needs_constraint_forces(self) -> bool:

@@ -29,6 +29,7 @@ __all__ = [
     "kinetic_tensor",
     "step_constraint_virials",
     "stress_tensor",
+    "virial_parts",
 ]
 
 VOIGT = ("xx", "yy", "zz", "xy", "xz", "yz")
@@ -193,26 +194,40 @@ def step_constraint_virials(
     return start, end
 
 
-def configurational_virial(
+def virial_parts(
     model: DPDModel, positions: np.ndarray, step: int | None, box: np.ndarray | None = None
-) -> np.ndarray:
-    """Pair (C + D + R) plus bond virial of the current state (no constraint part).
+) -> dict[str, np.ndarray]:
+    """The configurational virial of the current state by part (no constraint part):
+    ``conservative`` and ``dissipative_random`` pairs, and ``bonds``.
 
-    With a thermostat, the pair part is the one its kernel stored during the step's own force
-    evaluation (``step`` must be that step); without one, a conservative-only kernel pass.
-    ``box``: the state's box vectors where the box is sheared.
+    With a thermostat, the pair parts are the ones its kernel stored during the step's own
+    force evaluation (``step`` must be that step); without one, a conservative-only kernel
+    pass.  ``box``: the state's box vectors where the box is sheared.
     """
     pair = model.pair
     if pair is None or not (pair.thermostat or pair.conservative):
-        pairs = _conservative_pass(model, positions, box)[1]
+        conservative, dissipative = _conservative_pass(model, positions, box)[1], np.zeros((3, 3))
     else:
         if pair.last_virial is None or pair.last_step != step:
             raise RuntimeError(
                 f"the pair virial belongs to step {pair.last_step}, the state to step {step}; "
                 "set pair.compute_virial = True before the step and read right after it"
             )
-        pairs = pair.last_virial.sum(axis=0)
-    return pairs + bond_virial(model, positions, box)
+        conservative, dissipative = pair.last_virial
+    return {
+        "conservative": conservative,
+        "dissipative_random": dissipative,
+        "bonds": bond_virial(model, positions, box),
+    }
+
+
+def configurational_virial(
+    model: DPDModel, positions: np.ndarray, step: int | None, box: np.ndarray | None = None
+) -> np.ndarray:
+    """Pair (C + D + R) plus bond virial of the current state (no constraint part); see
+    :func:`virial_parts`."""
+    parts = virial_parts(model, positions, step, box)
+    return (parts["conservative"] + parts["dissipative_random"]) + parts["bonds"]
 
 
 def stress_tensor(

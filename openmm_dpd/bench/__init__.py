@@ -336,7 +336,15 @@ def _effect_scenes(box: float):
     """(label, scene) pairs: the standard fluid with one effect added at a time."""
     import dataclasses
 
-    from ..scene import BodySpec, OutputSpec, PairSpec, PolymerSpec, TypeSpec, standard_fluid_scene
+    from ..scene import (
+        BodySpec,
+        OutputSpec,
+        PairSpec,
+        PolymerSpec,
+        ShearSpec,
+        TypeSpec,
+        standard_fluid_scene,
+    )
 
     base = standard_fluid_scene()
     base = dataclasses.replace(
@@ -370,6 +378,10 @@ def _effect_scenes(box: float):
             base, output=output(observables=["kT", "pressure"], interval=1))),
         ("+ trajectory every 10 steps (.h5)", dataclasses.replace(
             base, output=output(trajectory="bench.h5", trajectory_interval=10))),
+        ("+ shear (Lees-Edwards, rate 0.2)", dataclasses.replace(
+            base, shear=ShearSpec(rate=0.2))),
+        ("+ shear and its stress every 10 steps", dataclasses.replace(
+            base, shear=ShearSpec(rate=0.2), output=output(observables=["kT", "stress"]))),
         ("+ bonds (20 % of beads in chains of 10)", polymers),
         ("+ rigid bodies (spheres R = 1.5, ~10 %)", bodies),
         ("+ bodies' stress every 10 steps", dataclasses.replace(

@@ -1,0 +1,478 @@
+"""Rheology: the shear viscosity of a fluid or a suspension, by Lees–Edwards shear and from
+equilibrium, and the relative viscosity of suspensions against the classical curves.
+
+* **From shear** (:func:`shear_viscosity`): for each rate γ̇ the scene runs sheared through
+  ``openmm-dpd run``'s own runner, and η(γ̇) = ⟨σ_xy⟩/γ̇ ± its standard error (pymbar's
+  statistical inefficiency).  This package's σ is tension-positive (reference §4), so this is
+  the −⟨P_xy⟩/γ̇ of the pressure tensor P = −σ that LAMMPS reports.  Each row also gives the
+  measured flow profile's slope against γ̇ and the peculiar kT.
+* **From equilibrium** (:func:`einstein_helfand`): η = V/(2kT) d/dt ⟨(∫₀ᵗ σ_αβ dt')²⟩ from an
+  unsheared run, on the time-integrated stress of every step — its random impulse included,
+  which a Green–Kubo integral of sampled instantaneous stresses would misjudge (the random
+  stress is white noise ∝ Δt^(−1/2), the dissipative one has a δ-correlated part).  The slope
+  is taken between two lags past the stress relaxation, averaged over the three off-diagonal
+  components; its standard error is the spread of independent blocks of the run.
+* **Suspensions** (:func:`suspension_series`): η_r = η_suspension/η_fluid for spheres at
+  several volume fractions at one rate, with the constraint part's share of σ_xy, against
+  Einstein (1 + 2.5φ), Batchelor (1 + 2.5φ + 6.2φ²) and Krieger–Dougherty
+  ((1 − φ/φ_m)^(−2.5 φ_m), φ_m = 0.63), with φ from the hydrodynamic radius that
+  :func:`hydrodynamic_radius` measures (drag on one sphere, Hasimoto's periodic correction).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import openmm
+from tqdm import tqdm
+
+from ..model import create_simulation
+from ..observables import STRESS_PARTS, estimate
+from ..runner import RunResult, run_scene
+from ..scene import (
+    BodySpec,
+    OutputSpec,
+    PairSpec,
+    Scene,
+    ShearSpec,
+    TypeSpec,
+    build,
+    standard_fluid_scene,
+)
+from ..units import particle_masses
+
+__all__ = [
+    "DEFAULT_RATES",
+    "batchelor",
+    "default_fluid_scene",
+    "einstein",
+    "einstein_helfand",
+    "equilibrium_viscosity",
+    "hydrodynamic_radius",
+    "krieger_dougherty",
+    "shear_viscosity",
+    "suspension_series",
+    "suspension_study",
+    "viscosity_study",
+    "with_hydrodynamic_radius",
+]
+
+DEFAULT_RATES = (0.05, 0.1, 0.2)
+# lags (time units) between which the Einstein–Helfand slope is taken: past the stress
+# relaxation of the DPD fluid (measured: η(τ) flat to 1 % from τ ≈ 1), short against a block
+EH_LAGS = (1.0, 4.0)
+PHI_MAX = 0.63  # random close packing, Krieger–Dougherty's φ_m
+INTRINSIC = 2.5  # Einstein's [η] for spheres
+
+
+def einstein(phi):
+    """η_r = 1 + 2.5 φ (dilute spheres)."""
+    return 1.0 + INTRINSIC * np.asarray(phi, dtype=float)
+
+
+def batchelor(phi):
+    """η_r = 1 + 2.5 φ + 6.2 φ² (Brownian spheres, to φ ≈ 0.1–0.15)."""
+    phi = np.asarray(phi, dtype=float)
+    return 1.0 + INTRINSIC * phi + 6.2 * phi**2
+
+
+def krieger_dougherty(phi, phi_max: float = PHI_MAX):
+    """η_r = (1 − φ/φ_m)^(−[η] φ_m)."""
+    return (1.0 - np.asarray(phi, dtype=float) / phi_max) ** (-INTRINSIC * phi_max)
+
+
+def default_fluid_scene(box: float = 10.0) -> Scene:
+    """The built-in scene: Groot & Warren's standard fluid (box 10, Δt = 0.04, λ = 0.65) on
+    the fused pair path."""
+    scene = standard_fluid_scene()
+    integrator = dataclasses.replace(scene.integrator, fused_pairs=True)
+    return dataclasses.replace(scene, box=[box], integrator=integrator)
+
+
+def _measuring(
+    scene: Scene, rate: float, steps: int, equilibration: int, interval: int, directory: Path
+) -> Scene:
+    """``scene`` sheared at ``rate`` (none at 0), recording what a viscosity needs."""
+    observables = ["kT", "stress", "stress_parts"] + (["profile"] if rate else [])
+    if any(body.count for body in scene.bodies):
+        observables.append("bodies")
+    output = OutputSpec(
+        directory=str(directory),
+        observables=observables,
+        interval=interval,
+        profile_bins=scene.output.profile_bins,
+    )
+    integrator = dataclasses.replace(scene.integrator, steps=steps, equilibration=equilibration)
+    return dataclasses.replace(
+        scene, shear=ShearSpec(rate=rate) if rate else None, integrator=integrator, output=output
+    )
+
+
+def _steps_for(rate: float, rates: Sequence[float], steps: int) -> int:
+    """Production steps of one rate: ``steps`` at the highest, (r_max/r)² as many below it,
+    so that σ_xy/γ̇ has about the same relative error at every rate."""
+    return round(steps * (max(abs(r) for r in rates) / abs(rate)) ** 2)
+
+
+def _row(rate: float, result: RunResult) -> dict:
+    summary, samples = result.summary, result.samples
+    shear = summary["shear"]
+    profile = shear.get("profile", {})
+    row = {
+        "rate": rate,
+        "eta": shear["eta"],
+        "eta_stderr": shear["eta_stderr"],
+        "kT": summary["observables"]["kT"]["mean"],
+        "kT_stderr": summary["observables"]["kT"]["stderr"],
+        "profile_slope": profile.get("slope"),
+        "profile_slope_stderr": profile.get("slope_stderr"),
+        "ms_per_step": summary["ms_per_step"],
+        "steps": summary["steps"],
+        "strain": shear["strain"],
+    }
+    total = estimate(samples["stress_xy"]).mean
+    row["stress_xy_share"] = {
+        part: float(np.mean(samples[f"stress_xy_{part}"]) / total) for part in STRESS_PARTS
+    }
+    if "body_kT_translational" in samples:
+        for name in ("body_kT_translational", "body_kT_rotational"):
+            e = estimate(samples[name])
+            row[name], row[f"{name}_stderr"] = e.mean, e.stderr
+    return row
+
+
+def shear_viscosity(
+    scene: Scene,
+    rates: Sequence[float] = DEFAULT_RATES,
+    steps: int = 2500,
+    equilibration: int = 1000,
+    interval: int = 5,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> tuple[list[dict], dict[float, dict]]:
+    """η(γ̇) ± stderr at each rate, with the flow profile, peculiar kT and σ_xy by part.
+
+    Returns the rows and, per rate, the profile (``y``, ``u``, ``u_stderr``) for plotting.
+    ``steps`` are the production steps at the highest rate (see :func:`_steps_for`).
+    """
+    for rate in rates:
+        if not math.isfinite(rate):
+            raise ValueError(f"shear rate = {rate}: must be a finite number (1/time)")
+        if not rate:
+            raise ValueError("--rates: a rate of 0 has no viscosity from shear; use --equilibrium")
+    rows, profiles = [], {}
+    for rate in rates:
+        directory = Path(output_dir) / f"rate_{rate:g}"
+        sheared = _measuring(
+            scene, rate, _steps_for(rate, rates, steps), equilibration, interval, directory
+        )
+        result = run_scene(sheared, progress=progress)
+        rows.append(_row(rate, result))
+        profile = np.loadtxt(result.files["profile"], delimiter=",", skiprows=1)
+        profiles[rate] = {"y": profile[:, 0], "u": profile[:, 1], "u_stderr": profile[:, 2]}
+    return rows, profiles
+
+
+def einstein_helfand(
+    stresses: np.ndarray,
+    dt: float,
+    volume: float,
+    kT: float,
+    lags: tuple[float, float] = EH_LAGS,
+    blocks: int = 8,
+) -> dict:
+    """η from stresses sampled every step, (components, steps): each component's integral
+    G(t) = Δt Σ σ, the slope of ⟨(G(t + τ) − G(t))²⟩ between the ``lags`` times V/(2kT),
+    averaged over the components; the standard error from ``blocks`` independent stretches
+    of the run.  No mean is taken off: an off-diagonal stress averages to zero at equilibrium
+    by symmetry, and a block's own mean, taken off, would bias the slope low by about
+    (τ₁ + τ₂)/T_block."""
+    stresses = np.atleast_2d(np.asarray(stresses, dtype=float))
+    first, second = (round(lag / dt) for lag in lags)
+    length = stresses.shape[1] // blocks
+    if length < 5 * second:
+        raise ValueError(
+            f"an Einstein–Helfand estimate needs blocks of at least 5 x {lags[1]:g} time "
+            f"units: {stresses.shape[1]} steps of dt = {dt:g} make {blocks} blocks of "
+            f"{length * dt:.3g}; run longer"
+        )
+
+    def slope(block: np.ndarray) -> float:
+        g = np.cumsum(block, axis=1) * dt
+        msd = [np.mean((g[:, lag:] - g[:, :-lag]) ** 2, axis=1) for lag in (first, second)]
+        return float(np.mean((msd[1] - msd[0]) / ((second - first) * dt)) * volume / (2 * kT))
+
+    etas = np.array([slope(stresses[:, k * length : (k + 1) * length]) for k in range(blocks)])
+    return {
+        "eta": float(etas.mean()),
+        "eta_stderr": float(etas.std(ddof=1) / math.sqrt(blocks)),
+        "method": "Einstein-Helfand",
+        "lags": list(lags),
+        "blocks": blocks,
+        "components": stresses.shape[0],
+    }
+
+
+def equilibrium_viscosity(
+    scene: Scene,
+    steps: int = 20000,
+    equilibration: int = 1000,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> dict:
+    """η of the unsheared scene by :func:`einstein_helfand` on the stress of every step."""
+    unsheared = _measuring(scene, 0.0, steps, equilibration, 1, Path(output_dir) / "equilibrium")
+    unsheared = dataclasses.replace(
+        unsheared,
+        output=dataclasses.replace(unsheared.output, observables=["kT", "stress"], csv=""),
+    )
+    result = run_scene(unsheared, progress=progress)
+    stresses = np.array([result.samples[f"stress_{c}"] for c in ("xy", "xz", "yz")])
+    volume = float(np.prod(scene.box_lengths))
+    out = einstein_helfand(stresses, scene.integrator.dt, volume, scene.kT)
+    out.update(
+        kT=result.summary["observables"]["kT"]["mean"],
+        steps=result.summary["steps"],
+        ms_per_step=result.summary["ms_per_step"],
+    )
+    return out
+
+
+def _suspension_scene(
+    fluid: Scene, radius: float, count: int, box: float, seed: int, body_type: str = "C"
+) -> Scene:
+    """``count`` spheres of bead radius ``radius`` in the fluid of ``fluid`` (one bead type),
+    their beads interacting like the solvent's."""
+    (solvent,) = fluid.types
+    pair = fluid._pair(solvent, solvent)
+    return dataclasses.replace(
+        fluid,
+        name=f"{count} spheres of R = {radius:g} in a box of {box:g}",
+        box=[box],
+        seed=seed,
+        types={solvent: fluid.types[solvent], body_type: TypeSpec(mass=fluid.types[solvent].mass)},
+        pairs={"default": PairSpec(a=pair.a, gamma=pair.gamma, r_cut=pair.r_cut)},
+        bodies=[BodySpec(shape="sphere", type=body_type, radius=radius, count=count)]
+        if count
+        else [],
+    )
+
+
+def hydrodynamic_radius(
+    fluid: Scene,
+    radius: float,
+    box: float,
+    eta: float,
+    force: float = 2.0,
+    steps: int = 20000,
+    equilibration: int = 1000,
+    platform: str = "CPU",
+    progress: bool = True,
+) -> dict:
+    """The hydrodynamic radius of one bead sphere from its drag.
+
+    A constant force F along x on the sphere (spread over its frame) and −F spread over the
+    solvent (total force zero, momentum conserved) drive it through the fluid; its mean
+    velocity U relative to the solvent's gives the drag coefficient ζ = F/U, and Hasimoto's
+    result for a periodic array, F = 6πηR_h U / (1 − 2.837 R_h/L + 4.19 (R_h/L)³), is solved
+    for R_h with the fluid's measured η.  The error of U is fundamental (fluctuation–
+    dissipation: sqrt(2kT/(ζT))), so R_h is known to a few per cent in T ≈ 800.
+    """
+    scene = _suspension_scene(fluid, radius, 1, box, fluid.seed)
+    model = build(scene).model
+    frame = np.asarray(model.bodies.frames[0].particles)
+    masses = particle_masses(model.system)
+    solvent = np.array([i for i, t in enumerate(model.bead_types) if t in fluid.types])
+    push = openmm.CustomExternalForce("-f*x")
+    push.addPerParticleParameter("f")
+    for i in frame:
+        push.addParticle(int(i), [force / len(frame)])
+    for i in solvent:
+        push.addParticle(int(i), [-force / len(solvent)])
+    model.system.addForce(push)
+    spec = scene.integrator
+    simulation = create_simulation(model, dt=spec.dt, lambda_=spec.lambda_, platform=platform)
+    simulation.step(equilibration)
+    relative = []
+    with tqdm(total=steps, desc=f"drag R = {radius:g}", disable=not progress) as bar:
+        for _ in range(steps // 10):
+            simulation.step(10)
+            v = simulation.context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+            body = masses[frame] @ v[frame, 0] / masses[frame].sum()
+            fluid_x = masses[solvent] @ v[solvent, 0] / masses[solvent].sum()
+            relative.append(body - fluid_x)
+            bar.update(10)
+    u = estimate(relative)
+    zeta = force / u.mean
+    length = float(box)
+
+    def drag(r: float) -> float:  # Hasimoto: rises with r over (0, 0.3 L]
+        return 6 * math.pi * eta * r / (1 - 2.837 * r / length + 4.19 * (r / length) ** 3)
+
+    low, high = 1e-3, 0.3 * length
+    for _ in range(100):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if drag(middle) < zeta else (low, middle)
+    r_h = 0.5 * (low + high)
+    # dR/R = (dζ/ζ) / (d ln drag / d ln r), and dζ/ζ = dU/U
+    elasticity = math.log(drag(1.001 * r_h) / drag(r_h)) / math.log(1.001)
+    density = float(masses.sum()) / length**3
+    return {
+        "bead_radius": radius,
+        "hydrodynamic_radius": r_h,
+        "hydrodynamic_radius_stderr": r_h * u.stderr / u.mean / elasticity,
+        "drag_coefficient": zeta,
+        "velocity": u.mean,
+        "velocity_stderr": u.stderr,
+        "force": force,
+        "reynolds": density * 2 * r_h * u.mean / eta,
+        "box": length,
+        "eta_fluid": eta,
+    }
+
+
+def suspension_series(
+    fluid: Scene,
+    fractions: Sequence[float],
+    radius: float = 2.0,
+    box: float = 12.0,
+    rate: float = 0.1,
+    steps: int = 20000,
+    equilibration: int = 2000,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+    hydrodynamic: dict | None = None,
+) -> dict:
+    """η_r at each nominal volume fraction (bead radius ``radius``) at one ``rate``.
+
+    The fluid without spheres runs first in the same box at the same rate; each fraction
+    places round(φ V / (4/3 π R³)) spheres.  φ is reported both from the bead radius and
+    from the hydrodynamic radius (``hydrodynamic``: a :func:`hydrodynamic_radius` result);
+    each row holds η_r ± stderr (errors of both η combined), the three curves at the
+    hydrodynamic φ, the constraint part's share of σ_xy and the bodies' peculiar kT.
+    """
+    volume = box**3
+    sphere_volume = 4.0 / 3.0 * math.pi * radius**3
+    counts = sorted({max(1, round(f * volume / sphere_volume)) for f in fractions} | {0})
+    rows = []
+    for count in counts:
+        scene = _suspension_scene(fluid, radius, count, box, fluid.seed)
+        directory = Path(output_dir) / f"spheres_{count}"
+        sheared = _measuring(scene, rate, steps, equilibration, 10, directory)
+        row = _row(rate, run_scene(sheared, progress=progress))
+        row["spheres"] = count
+        row["phi_bead"] = count * sphere_volume / volume
+        rows.append(row)
+    fluid_row = rows[0]
+    for row in rows:
+        ratio = row["eta"] / fluid_row["eta"]
+        row["eta_r"] = ratio
+        row["eta_r_stderr"] = ratio * math.hypot(
+            row["eta_stderr"] / row["eta"], fluid_row["eta_stderr"] / fluid_row["eta"]
+        )
+    series = {"rate": rate, "radius": radius, "box": box, "rows": rows}
+    return with_hydrodynamic_radius(series, hydrodynamic)
+
+
+def with_hydrodynamic_radius(series: dict, hydrodynamic: dict | None) -> dict:
+    """The series' φ from the hydrodynamic radius (the bead radius where none is given) and
+    the three curves at that φ."""
+    r_h = hydrodynamic["hydrodynamic_radius"] if hydrodynamic else series["radius"]
+    for row in series["rows"]:
+        row["phi_hydrodynamic"] = row["spheres"] * 4.0 / 3.0 * math.pi * r_h**3 / series["box"] ** 3
+        phi = row["phi_hydrodynamic"]
+        row.update(
+            einstein=float(einstein(phi)),
+            batchelor=float(batchelor(phi)),
+            krieger_dougherty=float(krieger_dougherty(phi)),
+        )
+    series["hydrodynamic"] = hydrodynamic
+    return series
+
+
+def viscosity_study(
+    scene: Scene | None = None,
+    rates: Sequence[float] = DEFAULT_RATES,
+    equilibrium: bool = False,
+    steps: int = 2500,
+    equilibration: int = 1000,
+    equilibrium_steps: int = 20000,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> dict:
+    """What ``openmm-dpd viscosity`` does: η at each rate (and from equilibrium), the flow
+    curve and the profiles as PNGs in ``output_dir``; the result as a JSON-ready dict."""
+    from ..plots import plot_flow_curve, plot_profiles
+
+    scene = default_fluid_scene() if scene is None else scene
+    directory = Path(output_dir)
+    directory.mkdir(parents=True, exist_ok=True)
+    rows, profiles = shear_viscosity(
+        scene, rates, steps, equilibration, output_dir=directory, progress=progress
+    )
+    result = {
+        "scene": scene.name,
+        "dt": scene.integrator.dt,
+        "lambda": scene.integrator.lambda_,
+        "box": [float(x) for x in scene.box_lengths],
+        "rows": rows,
+    }
+    if equilibrium:
+        result["equilibrium"] = equilibrium_viscosity(
+            scene, equilibrium_steps, equilibration, directory, progress
+        )
+    files = {"flow_curve": directory / "flow_curve.png", "profiles": directory / "profiles.png"}
+    label = f"{scene.name}: dt = {scene.integrator.dt:g}, lambda = {scene.integrator.lambda_:g}"
+    plot_flow_curve(files["flow_curve"], label, rows, result.get("equilibrium"))
+    plot_profiles(files["profiles"], label, profiles, float(scene.box_lengths[1]))
+    result["files"] = {k: str(v) for k, v in files.items()}
+    return result
+
+
+def suspension_study(
+    fluid: Scene | None,
+    fractions: Sequence[float],
+    radius: float = 2.0,
+    box: float = 12.0,
+    rate: float = 0.1,
+    steps: int = 20000,
+    equilibration: int = 2000,
+    drag_steps: int = 20000,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> dict:
+    """What ``openmm-dpd viscosity --fractions`` does: the fluid's η at ``rate`` in the
+    spheres' box, the hydrodynamic radius by drag at that η, the series of fractions
+    (:func:`suspension_series`) and the η_r(φ) PNG with the three curves."""
+    from ..plots import plot_relative_viscosity
+
+    fluid = default_fluid_scene() if fluid is None else fluid
+    directory = Path(output_dir)
+    directory.mkdir(parents=True, exist_ok=True)
+    series = suspension_series(
+        fluid, fractions, radius, box, rate, steps, equilibration, directory, progress
+    )
+    fluid_eta = series["rows"][0]["eta"]  # the sphere-free run, same box and rate
+    hydrodynamic = hydrodynamic_radius(
+        fluid,
+        radius,
+        box,
+        fluid_eta,
+        steps=drag_steps,
+        equilibration=equilibration,
+        progress=progress,
+    )
+    series = with_hydrodynamic_radius(series, hydrodynamic)
+    path = directory / "relative_viscosity.png"
+    curves = {
+        "Einstein 1 + 2.5φ": einstein,
+        "Batchelor 1 + 2.5φ + 6.2φ²": batchelor,
+        "Krieger–Dougherty, φ_m = 0.63": krieger_dougherty,
+    }
+    plot_relative_viscosity(path, series, curves)
+    series["files"] = {"relative_viscosity": str(path)}
+    return series
