@@ -180,6 +180,18 @@ def _run_scene(args: argparse.Namespace) -> int:
     for name, entry in summary["observables"].items():
         if entry["stderr"] is not None:
             print(f"  {name:<24} {entry['mean']:.6g} +- {entry['stderr']:.2g}  {entry['units']}")
+    shear = summary.get("shear")
+    if shear and "eta" in shear:
+        print(
+            f"  {'eta = <stress_xy>/rate':<24} {shear['eta']:.6g} +- {shear['eta_stderr']:.2g}  "
+            f"(rate {shear['rate']:g}, strain {shear['strain']:.3g})"
+        )
+        if "profile" in shear:
+            p = shear["profile"]
+            print(
+                f"  {'profile slope':<24} {p['slope']:.6g} +- {p['slope_stderr']:.2g}  "
+                f"(imposed {p['imposed_rate']:g})"
+            )
     if summary["ms_per_step"] is not None:
         print(
             f"{summary['ms_per_step']:.2f} ms/step, "
@@ -398,9 +410,10 @@ def _add_viscosity(commands) -> None:
         "estimate from an unsheared run (the time-integrated stress of every step, random "
         "impulse included).  With --fractions: suspensions of spheres at those volume "
         "fractions at one rate, eta_r against Einstein, Batchelor and Krieger–Dougherty with "
-        "the spheres' hydrodynamic radius measured by drag.  Without SCENE: the built-in "
-        "standard fluid (box 10, dt = 0.04, lambda = 0.65, fused pair path).  Writes PNGs of "
-        "the flow curve and the profiles (and eta_r(phi)) into the output directory.",
+        "the spheres' hydrodynamic radius measured by rotational drag.  Without SCENE: the "
+        "built-in standard fluid (box 10, dt = 0.04, lambda = 0.65, fused pair path).  "
+        "Writes PNGs of the flow curve and the profiles (and eta_r(phi)) into the output "
+        "directory.",
     )
     p.add_argument("scene", nargs="?", help="scene file (.toml); the built-in fluid if none")
     p.add_argument("--rates", default="0.05,0.1,0.2", help="shear rates (0.05,0.1,0.2)")
@@ -424,10 +437,18 @@ def _add_viscosity(commands) -> None:
         default=20000,
         help="production steps of the equilibrium run (20000)",
     )
+    p.add_argument("--dt", type=float, help="override the scene's time step")
+    p.add_argument("--lambda", dest="lambda_", type=float, help="override the scene's lambda")
     p.add_argument("--fractions", help="sphere volume fractions, e.g. 0.05,0.1,0.2,0.3")
     p.add_argument("--radius", type=float, default=2.0, help="sphere bead radius (2)")
     p.add_argument("--box", type=float, default=12.0, help="box of the suspensions (12)")
     p.add_argument("--rate", type=float, default=0.1, help="rate of the suspensions (0.1)")
+    p.add_argument(
+        "--drag-steps",
+        type=_integer_at_least(1000),
+        default=20000,
+        help="steps of the rotational-drag run for the hydrodynamic radius (20000)",
+    )
     p.add_argument("--output-dir", metavar="DIR", default="viscosity", help="(./viscosity)")
     p.add_argument("--json", metavar="FILE", help="also write everything as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -435,11 +456,20 @@ def _add_viscosity(commands) -> None:
 
 
 def _run_viscosity(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from .scene import load_scene
-    from .studies.viscosity import suspension_study, viscosity_study
+    from .studies.viscosity import default_fluid_scene, suspension_study, viscosity_study
 
     _check_writable(args.json)
-    scene = load_scene(args.scene) if args.scene else None
+    scene = load_scene(args.scene) if args.scene else default_fluid_scene()
+    if args.dt is not None or args.lambda_ is not None:
+        integrator = dataclasses.replace(
+            scene.integrator,
+            dt=scene.integrator.dt if args.dt is None else args.dt,
+            lambda_=scene.integrator.lambda_ if args.lambda_ is None else args.lambda_,
+        )
+        scene = dataclasses.replace(scene, integrator=integrator)
     if args.fractions:
         fractions = _floats(args.fractions, "--fractions")
         if not all(0 < f < 0.5 for f in fractions):
@@ -452,6 +482,7 @@ def _run_viscosity(args: argparse.Namespace) -> int:
             args.rate,
             steps=args.steps,
             equilibration=args.equilibrate,
+            drag_steps=args.drag_steps,
             output_dir=args.output_dir,
             progress=not args.no_progress,
         )
@@ -498,7 +529,7 @@ def _print_suspensions(result: dict) -> None:
     print(
         f"spheres of bead radius {result['radius']:g} in a box of {result['box']:g}, "
         f"rate {result['rate']:g}; hydrodynamic radius {h['hydrodynamic_radius']:.3f} +- "
-        f"{h['hydrodynamic_radius_stderr']:.3f} (drag, Re = {h['reynolds']:.2f})"
+        f"{h['hydrodynamic_radius_stderr']:.3f} (rotational drag, Re = {h['reynolds']:.2f})"
     )
     print(
         f"{'n':>4}{'phi_bead':>10}{'phi_h':>8}{'eta_r':>9}{'stderr':>8}{'Einstein':>10}"

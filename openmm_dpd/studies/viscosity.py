@@ -16,7 +16,7 @@ equilibrium, and the relative viscosity of suspensions against the classical cur
   several volume fractions at one rate, with the constraint part's share of σ_xy, against
   Einstein (1 + 2.5φ), Batchelor (1 + 2.5φ + 6.2φ²) and Krieger–Dougherty
   ((1 − φ/φ_m)^(−2.5 φ_m), φ_m = 0.63), with φ from the hydrodynamic radius that
-  :func:`hydrodynamic_radius` measures (drag on one sphere, Hasimoto's periodic correction).
+  :func:`hydrodynamic_radius` measures (the rotational drag of one sphere).
 """
 
 from __future__ import annotations
@@ -65,6 +65,7 @@ DEFAULT_RATES = (0.05, 0.1, 0.2)
 # lags (time units) between which the Einstein–Helfand slope is taken: past the stress
 # relaxation of the DPD fluid (measured: η(τ) flat to 1 % from τ ≈ 1), short against a block
 EH_LAGS = (1.0, 4.0)
+EH_BLOCKS = 16
 PHI_MAX = 0.63  # random close packing, Krieger–Dougherty's φ_m
 INTRINSIC = 2.5  # Einstein's [η] for spheres
 
@@ -183,7 +184,7 @@ def einstein_helfand(
     volume: float,
     kT: float,
     lags: tuple[float, float] = EH_LAGS,
-    blocks: int = 8,
+    blocks: int = EH_BLOCKS,
 ) -> dict:
     """η from stresses sampled every step, (components, steps): each component's integral
     G(t) = Δt Σ σ, the slope of ⟨(G(t + τ) − G(t))²⟩ between the ``lags`` times V/(2kT),
@@ -262,75 +263,85 @@ def _suspension_scene(
     )
 
 
+class _Torque:
+    """A PythonForce callable: a torque ``torque`` ẑ on one rigid body, as the forces
+    F_k = m_k α × d_k on its frame (α = I⁻¹ τ), which add up to no force and exactly τ."""
+
+    def __init__(self, frame: np.ndarray, masses: np.ndarray, torque: float) -> None:
+        self.frame, self.masses, self.torque = frame, masses, np.array([0.0, 0.0, torque])
+
+    def __call__(self, state: openmm.State):
+        x = state.getPositions(asNumpy=True)._value
+        m = self.masses[:, None]
+        d = x[self.frame] - (m * x[self.frame]).sum(axis=0) / m.sum()
+        second = np.einsum("k,ki,kj->ij", self.masses, d, d)
+        inertia = np.trace(second) * np.eye(3) - second
+        alpha = np.linalg.solve(inertia, self.torque)
+        forces = np.zeros_like(x)
+        forces[self.frame] = m * np.cross(alpha, d)
+        return 0.0, forces
+
+
 def hydrodynamic_radius(
     fluid: Scene,
     radius: float,
     box: float,
     eta: float,
-    force: float = 2.0,
+    torque: float | None = None,
     steps: int = 20000,
     equilibration: int = 1000,
     platform: str = "CPU",
     progress: bool = True,
 ) -> dict:
-    """The hydrodynamic radius of one bead sphere from its drag.
+    """The hydrodynamic radius of one bead sphere from its rotational drag.
 
-    A constant force F along x on the sphere (spread over its frame) and −F spread over the
-    solvent (total force zero, momentum conserved) drive it through the fluid; its mean
-    velocity U relative to the solvent's gives the drag coefficient ζ = F/U, and Hasimoto's
-    result for a periodic array, F = 6πηR_h U / (1 − 2.837 R_h/L + 4.19 (R_h/L)³), is solved
-    for R_h with the fluid's measured η.  The error of U is fundamental (fluctuation–
-    dissipation: sqrt(2kT/(ζT))), so R_h is known to a few per cent in T ≈ 800.
+    A constant torque τ ẑ turns the sphere in the fluid at rest; its mean angular velocity
+    Ω about z gives the rotational drag ζ_r = τ/Ω = 8πη R_h³ with the fluid's measured η.
+    The rotational drag is chosen over the translational one because its error is smaller
+    for the same run: ⟨Ω⟩ has the fluctuation–dissipation error sqrt(2kT/(ζ_r T)), and R_h
+    goes as its cube root; the periodic images' correction is of order (R/L)³ (under 1 %
+    for R/L < 0.2) and is left out.  ``torque`` defaults to the one that turns a sphere of
+    the bead radius with surface speed 0.1 (a rotational Reynolds number ρ Ω R²/η ≈ 0.5).
     """
     scene = _suspension_scene(fluid, radius, 1, box, fluid.seed)
     model = build(scene).model
     frame = np.asarray(model.bodies.frames[0].particles)
     masses = particle_masses(model.system)
-    solvent = np.array([i for i, t in enumerate(model.bead_types) if t in fluid.types])
-    push = openmm.CustomExternalForce("-f*x")
-    push.addPerParticleParameter("f")
-    for i in frame:
-        push.addParticle(int(i), [force / len(frame)])
-    for i in solvent:
-        push.addParticle(int(i), [-force / len(solvent)])
-    model.system.addForce(push)
+    if torque is None:
+        torque = 8 * math.pi * eta * radius**3 * (0.1 / radius)
+    turning = openmm.PythonForce(_Torque(frame, masses[frame], torque), {})
+    turning.setName("torque on one sphere")
+    model.system.addForce(turning)
     spec = scene.integrator
     simulation = create_simulation(model, dt=spec.dt, lambda_=spec.lambda_, platform=platform)
     simulation.step(equilibration)
-    relative = []
-    with tqdm(total=steps, desc=f"drag R = {radius:g}", disable=not progress) as bar:
+    spin = []
+    with tqdm(total=steps, desc=f"rotational drag R = {radius:g}", disable=not progress) as bar:
         for _ in range(steps // 10):
             simulation.step(10)
-            v = simulation.context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
-            body = masses[frame] @ v[frame, 0] / masses[frame].sum()
-            fluid_x = masses[solvent] @ v[solvent, 0] / masses[solvent].sum()
-            relative.append(body - fluid_x)
+            state = simulation.context.getState(getPositions=True, getVelocities=True)
+            kinetics = model.bodies.kinematics(
+                state.getPositions(asNumpy=True)._value,
+                state.getVelocities(asNumpy=True)._value,
+                model.box_lengths,
+            )
+            spin.append(float(kinetics.omega_lab[0, 2]))
             bar.update(10)
-    u = estimate(relative)
-    zeta = force / u.mean
-    length = float(box)
-
-    def drag(r: float) -> float:  # Hasimoto: rises with r over (0, 0.3 L]
-        return 6 * math.pi * eta * r / (1 - 2.837 * r / length + 4.19 * (r / length) ** 3)
-
-    low, high = 1e-3, 0.3 * length
-    for _ in range(100):
-        middle = 0.5 * (low + high)
-        low, high = (middle, high) if drag(middle) < zeta else (low, middle)
-    r_h = 0.5 * (low + high)
-    # dR/R = (dζ/ζ) / (d ln drag / d ln r), and dζ/ζ = dU/U
-    elasticity = math.log(drag(1.001 * r_h) / drag(r_h)) / math.log(1.001)
-    density = float(masses.sum()) / length**3
+    omega = estimate(spin)
+    zeta = torque / omega.mean
+    r_h = (zeta / (8 * math.pi * eta)) ** (1 / 3)
+    density = float(masses.sum()) / float(box) ** 3
     return {
+        "method": "rotational drag, zeta_r = torque / Omega = 8 pi eta R_h^3",
         "bead_radius": radius,
         "hydrodynamic_radius": r_h,
-        "hydrodynamic_radius_stderr": r_h * u.stderr / u.mean / elasticity,
+        "hydrodynamic_radius_stderr": r_h * omega.stderr / omega.mean / 3,
         "drag_coefficient": zeta,
-        "velocity": u.mean,
-        "velocity_stderr": u.stderr,
-        "force": force,
-        "reynolds": density * 2 * r_h * u.mean / eta,
-        "box": length,
+        "angular_velocity": omega.mean,
+        "angular_velocity_stderr": omega.stderr,
+        "torque": torque,
+        "reynolds": density * omega.mean * r_h**2 / eta,
+        "box": float(box),
         "eta_fluid": eta,
     }
 
