@@ -512,18 +512,61 @@ def test_sheared_box_matches_reference(box, tilt_fraction) -> None:
     equal the O(N^2) reference (1e-12 of the natural scales, as above), fused or not."""
     s, tilt, shear_velocity = sheared_system(box, tilt_fraction, seed=7)
     seed, step = 2024, 5
-    terms = naive.pair_terms(s.positions, s.velocities, s.types, s.box, s.gamma, s.sigma,
-                             s.a, s.r_cut, seed, step, DT, tilt, shear_velocity)  # fmt: skip
+    terms = naive.pair_terms(
+        s.positions,
+        s.velocities,
+        s.types,
+        s.box,
+        s.gamma,
+        s.sigma,
+        s.a,
+        s.r_cut,
+        seed,
+        step,
+        DT,
+        tilt,
+        shear_velocity,
+    )
     n = len(s.positions)
     want, want_virial = naive.accumulate(terms, n)
-    got, virial = pair_forces(s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma,
-                              s.sigma, s.a, s.r_cut, seed, step, DT, True, False, tilt,
-                              shear_velocity)  # fmt: skip
+    got, virial = pair_forces(
+        s.positions,
+        s.velocities,
+        s.types,
+        s.bodies,
+        s.box,
+        s.gamma,
+        s.sigma,
+        s.a,
+        s.r_cut,
+        seed,
+        step,
+        DT,
+        True,
+        False,
+        tilt,
+        shear_velocity,
+    )
     assert_forces_close(got, want, force_scale(terms, n))
     assert_virials_close(virial, want_virial)
-    fused, _ = pair_forces(s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma,
-                           s.sigma, s.a, s.r_cut, seed, step, DT, False, True, tilt,
-                           shear_velocity)  # fmt: skip
+    fused, _ = pair_forces(
+        s.positions,
+        s.velocities,
+        s.types,
+        s.bodies,
+        s.box,
+        s.gamma,
+        s.sigma,
+        s.a,
+        s.r_cut,
+        seed,
+        step,
+        DT,
+        False,
+        True,
+        tilt,
+        shear_velocity,
+    )
     np.add.at(want, terms.i, terms.f_cons)
     np.add.at(want, terms.j, -terms.f_cons)
     assert_forces_close(fused, want, force_scale(terms, n) + np.abs(terms.f_cons).sum(1).max())
@@ -540,12 +583,39 @@ def test_sheared_forces_do_not_depend_on_the_image_a_bead_is_seen_in() -> None:
     folded[:, 2] -= lengths[2] * np.floor(folded[:, 2] / lengths[2])
     remapped = s.velocities.copy()
     remapped[:, 0] -= up * shear_velocity
-    args = (s.types, s.bodies, s.box, s.gamma, s.sigma, s.a, s.r_cut, 3, 9, DT, False, False,
-            tilt, shear_velocity)  # fmt: skip
+    args = (
+        s.types,
+        s.bodies,
+        s.box,
+        s.gamma,
+        s.sigma,
+        s.a,
+        s.r_cut,
+        3,
+        9,
+        DT,
+        False,
+        False,
+        tilt,
+        shear_velocity,
+    )
     moved, _ = pair_forces(s.positions, s.velocities, *args)
     home, _ = pair_forces(folded, remapped, *args)
-    terms = naive.pair_terms(folded, remapped, s.types, s.box, s.gamma, s.sigma, s.a, s.r_cut,
-                             3, 9, DT, tilt, shear_velocity)  # fmt: skip
+    terms = naive.pair_terms(
+        folded,
+        remapped,
+        s.types,
+        s.box,
+        s.gamma,
+        s.sigma,
+        s.a,
+        s.r_cut,
+        3,
+        9,
+        DT,
+        tilt,
+        shear_velocity,
+    )
     assert_forces_close(moved, home, force_scale(terms, len(folded)))
 
 
@@ -553,13 +623,29 @@ def test_shear_velocity_alone_changes_only_pairs_across_the_sliding_face() -> No
     """With γ̇ L_y switched on in a tilted box, only pairs whose nearest image crosses the
     y face change their dissipative force, by γ w² (e_x ∙ γ̇ L_y) e per pair."""
     s, tilt, shear_velocity = sheared_system((6.0, 7.0, 8.0), 0.25, seed=5)
-    base = (s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma,
-            np.zeros_like(s.sigma), s.a, s.r_cut, 1, 1, DT, False, False, tilt)  # fmt: skip
+    base = (
+        s.positions,
+        s.velocities,
+        s.types,
+        s.bodies,
+        s.box,
+        s.gamma,
+        np.zeros_like(s.sigma),
+        s.a,
+        s.r_cut,
+        1,
+        1,
+        DT,
+        False,
+        False,
+        tilt,
+    )
     still, _ = pair_forces(*base, 0.0)
     sliding, _ = pair_forces(*base, shear_velocity)
     quiet = np.zeros_like(s.sigma)
-    crossing = naive.pair_terms(s.positions, s.velocities, s.types, s.box, s.gamma, quiet,
-                                s.a, s.r_cut, 1, 1, DT, tilt, 0.0)  # fmt: skip
+    crossing = naive.pair_terms(
+        s.positions, s.velocities, s.types, s.box, s.gamma, quiet, s.a, s.r_cut, 1, 1, DT, tilt, 0.0
+    )
     raw_up = np.round((s.positions[crossing.i, 1] - s.positions[crossing.j, 1]) / s.box[1])
     assert np.any(raw_up != 0), "test setup: no pair crosses the sliding face"
     r = np.linalg.norm(crossing.r_ij, axis=1)
@@ -577,5 +663,21 @@ def test_shear_velocity_alone_changes_only_pairs_across_the_sliding_face() -> No
 def test_a_box_too_thin_to_shear_is_refused() -> None:
     s, tilt, shear_velocity = sheared_system((6.0, 2.5, 8.0), 0.2, seed=3)
     with pytest.raises(ValueError, match=r"sheared box needs L_y >= 3 r_cut"):
-        pair_forces(s.positions, s.velocities, s.types, s.bodies, s.box, s.gamma, s.sigma,
-                    s.a, s.r_cut, 1, 1, DT, False, False, tilt, shear_velocity)  # fmt: skip
+        pair_forces(
+            s.positions,
+            s.velocities,
+            s.types,
+            s.bodies,
+            s.box,
+            s.gamma,
+            s.sigma,
+            s.a,
+            s.r_cut,
+            1,
+            1,
+            DT,
+            False,
+            False,
+            tilt,
+            shear_velocity,
+        )

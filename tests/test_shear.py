@@ -118,8 +118,9 @@ def test_particles_are_wrapped_back_into_the_box(sheared_fluid):
 def sheared_suspension():
     """Two spheres (R = 1) in a box of 6.5 sheared at γ̇ = 0.5 on the Reference platform."""
     model = dpd.suspension(dpd.sphere(1.0, "W"), 2, box=6.5, seed=9, shear_rate=0.5)
-    simulation = dpd.create_simulation(model, dt=0.01, platform="Reference",
-                                       record_constraint_forces=True)  # fmt: skip
+    simulation = dpd.create_simulation(
+        model, dt=0.01, platform="Reference", record_constraint_forces=True
+    )
     return model, simulation
 
 
@@ -284,3 +285,30 @@ def test_features_that_cannot_shear_say_so():
         QuaternionSimulation(model, 0.01, 0.65, "Reference")
     with pytest.raises(ValueError, match="too large"):
         dpd.standard_fluid(box=8.0, shear_rate=2.0)
+
+
+def test_a_sheared_scene_round_trips_through_toml_and_runs_from_the_command_line(tmp_path):
+    from openmm_dpd.cli import main
+    from openmm_dpd.scene import IntegratorSpec, OutputSpec, build, load_scene, scene_to_toml
+
+    scene = _scene(
+        box=[6.0],
+        shear=ShearSpec(rate=0.2),
+        integrator=IntegratorSpec(dt=0.02, steps=40, equilibration=10),
+        output=OutputSpec(
+            directory=str(tmp_path / "out"), observables=["kT", "stress", "profile"], interval=5
+        ),
+    )
+    path = tmp_path / "sheared.toml"
+    path.write_text(scene_to_toml(scene))
+    again = load_scene(path)
+    assert again == scene
+    xml = openmm.XmlSerializer.serialize
+    assert xml(build(again).model.system) == xml(build(scene).model.system)
+    summary = tmp_path / "summary.json"
+    assert main(["run", str(path), "--summary", str(summary), "--no-progress"]) == 0
+    import json
+
+    shear_summary = json.loads(summary.read_text())["shear"]
+    assert shear_summary["rate"] == 0.2 and shear_summary["strain"] == pytest.approx(0.16)
+    assert {"eta", "eta_stderr", "profile"} <= set(shear_summary)

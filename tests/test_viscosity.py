@@ -89,9 +89,23 @@ def test_the_command_writes_rows_pictures_and_json(tmp_path, small_fluid):
     scene = tmp_path / "fluid.toml"
     scene.write_text(scene_to_toml(small_fluid))
     out = tmp_path / "out"
-    code = main(["viscosity", str(scene), "--rates", "0.4", "--steps", "300", "--equilibrate",
-                 "100", "--output-dir", str(out), "--json", str(tmp_path / "v.json"),
-                 "--no-progress"])  # fmt: skip
+    code = main(
+        [
+            "viscosity",
+            str(scene),
+            "--rates",
+            "0.4",
+            "--steps",
+            "300",
+            "--equilibrate",
+            "100",
+            "--output-dir",
+            str(out),
+            "--json",
+            str(tmp_path / "v.json"),
+            "--no-progress",
+        ]
+    )
     assert code == 0
     result = json.loads((tmp_path / "v.json").read_text())
     (row,) = result["rows"]
@@ -111,8 +125,9 @@ def test_the_command_writes_rows_pictures_and_json(tmp_path, small_fluid):
     ],
 )
 def test_bad_input_is_refused(capsys, tmp_path, argv, message):
-    code = main(["viscosity", *argv, "--steps", "100", "--output-dir", str(tmp_path),
-                 "--no-progress"])  # fmt: skip
+    code = main(
+        ["viscosity", *argv, "--steps", "100", "--output-dir", str(tmp_path), "--no-progress"]
+    )
     err = capsys.readouterr().err
     assert code == 2 and message in err, err
 
@@ -121,9 +136,18 @@ def test_the_suspension_series_runs_end_to_end(tmp_path, small_fluid):
     """Short: one sphere of R = 1.5 in a box of 8 at γ̇ = 0.2, the drag on it, η_r and the
     curves; the numbers' size is the docs' business (docs/rheology.md)."""
     fluid = dataclasses.replace(small_fluid, box=[8.0])
-    result = viscosity.suspension_study(fluid, [0.01], radius=1.5, box=8.0, rate=0.2,
-                                        steps=300, equilibration=100, drag_steps=300,
-                                        output_dir=tmp_path, progress=False)  # fmt: skip
+    result = viscosity.suspension_study(
+        fluid,
+        [0.01],
+        radius=1.5,
+        box=8.0,
+        rate=0.2,
+        steps=300,
+        equilibration=100,
+        drag_steps=300,
+        output_dir=tmp_path,
+        progress=False,
+    )
     fluid_row, spheres = result["rows"]
     assert fluid_row["spheres"] == 0 and fluid_row["eta_r"] == 1.0
     assert spheres["spheres"] == 1
