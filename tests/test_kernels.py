@@ -506,67 +506,63 @@ def sheared_system(box, tilt_fraction: float, seed: int) -> tuple[System, float,
     return replace(s, positions=positions, velocities=velocities), tilt, shear_velocity
 
 
+def sheared_kernel(
+    s: System,
+    x,
+    v,
+    seed: int,
+    step: int,
+    tilt: float,
+    shear_velocity: float,
+    *,
+    virial: bool = False,
+    fused: bool = False,
+    sigma=None,
+):
+    """The kernel on a System's tables at positions x and velocities v in a sheared box."""
+    sigma = s.sigma if sigma is None else sigma
+    return pair_forces(
+        x,
+        v,
+        s.types,
+        s.bodies,
+        s.box,
+        s.gamma,
+        sigma,
+        s.a,
+        s.r_cut,
+        seed,
+        step,
+        DT,
+        virial,
+        fused,
+        tilt,
+        shear_velocity,
+    )
+
+
+def sheared_reference(
+    s: System, x, v, seed: int, step: int, tilt: float, shear_velocity: float, sigma=None
+) -> naive.PairTerms:
+    """The O(N^2) reference's pairs of the same."""
+    sigma = s.sigma if sigma is None else sigma
+    return naive.pair_terms(
+        x, v, s.types, s.box, s.gamma, sigma, s.a, s.r_cut, seed, step, DT, tilt, shear_velocity
+    )
+
+
 @pytest.mark.parametrize(("box", "tilt_fraction"), SHEARED)
 def test_sheared_box_matches_reference(box, tilt_fraction) -> None:
     """Lees–Edwards: forces and virials in a tilted lattice with the image velocity offset
     equal the O(N^2) reference (1e-12 of the natural scales, as above), fused or not."""
-    s, tilt, shear_velocity = sheared_system(box, tilt_fraction, seed=7)
-    seed, step = 2024, 5
-    terms = naive.pair_terms(
-        s.positions,
-        s.velocities,
-        s.types,
-        s.box,
-        s.gamma,
-        s.sigma,
-        s.a,
-        s.r_cut,
-        seed,
-        step,
-        DT,
-        tilt,
-        shear_velocity,
-    )
-    n = len(s.positions)
+    s, tilt, shear = sheared_system(box, tilt_fraction, seed=7)
+    x, v, n = s.positions, s.velocities, len(s.positions)
+    terms = sheared_reference(s, x, v, 2024, 5, tilt, shear)
     want, want_virial = naive.accumulate(terms, n)
-    got, virial = pair_forces(
-        s.positions,
-        s.velocities,
-        s.types,
-        s.bodies,
-        s.box,
-        s.gamma,
-        s.sigma,
-        s.a,
-        s.r_cut,
-        seed,
-        step,
-        DT,
-        True,
-        False,
-        tilt,
-        shear_velocity,
-    )
+    got, virial = sheared_kernel(s, x, v, 2024, 5, tilt, shear, virial=True)
     assert_forces_close(got, want, force_scale(terms, n))
     assert_virials_close(virial, want_virial)
-    fused, _ = pair_forces(
-        s.positions,
-        s.velocities,
-        s.types,
-        s.bodies,
-        s.box,
-        s.gamma,
-        s.sigma,
-        s.a,
-        s.r_cut,
-        seed,
-        step,
-        DT,
-        False,
-        True,
-        tilt,
-        shear_velocity,
-    )
+    fused, _ = sheared_kernel(s, x, v, 2024, 5, tilt, shear, fused=True)
     np.add.at(want, terms.i, terms.f_cons)
     np.add.at(want, terms.j, -terms.f_cons)
     assert_forces_close(fused, want, force_scale(terms, n) + np.abs(terms.f_cons).sum(1).max())
@@ -575,85 +571,36 @@ def test_sheared_box_matches_reference(box, tilt_fraction) -> None:
 def test_sheared_forces_do_not_depend_on_the_image_a_bead_is_seen_in() -> None:
     """Folding every bead back into the box (positions by the lattice, x-velocities by
     -n_y γ̇ L_y) leaves the forces as they were: the kernel folds them the same way."""
-    s, tilt, shear_velocity = sheared_system((6.0, 7.0, 8.0), 0.4, seed=11)
+    s, tilt, shear = sheared_system((6.0, 7.0, 8.0), 0.4, seed=11)
     lengths = s.box
     up = np.floor(s.positions[:, 1] / lengths[1])
     folded = s.positions - up[:, None] * np.array([tilt, lengths[1], 0.0])
     folded[:, 0] -= lengths[0] * np.floor(folded[:, 0] / lengths[0])
     folded[:, 2] -= lengths[2] * np.floor(folded[:, 2] / lengths[2])
     remapped = s.velocities.copy()
-    remapped[:, 0] -= up * shear_velocity
-    args = (
-        s.types,
-        s.bodies,
-        s.box,
-        s.gamma,
-        s.sigma,
-        s.a,
-        s.r_cut,
-        3,
-        9,
-        DT,
-        False,
-        False,
-        tilt,
-        shear_velocity,
-    )
-    moved, _ = pair_forces(s.positions, s.velocities, *args)
-    home, _ = pair_forces(folded, remapped, *args)
-    terms = naive.pair_terms(
-        folded,
-        remapped,
-        s.types,
-        s.box,
-        s.gamma,
-        s.sigma,
-        s.a,
-        s.r_cut,
-        3,
-        9,
-        DT,
-        tilt,
-        shear_velocity,
-    )
+    remapped[:, 0] -= up * shear
+    moved, _ = sheared_kernel(s, s.positions, s.velocities, 3, 9, tilt, shear)
+    home, _ = sheared_kernel(s, folded, remapped, 3, 9, tilt, shear)
+    terms = sheared_reference(s, folded, remapped, 3, 9, tilt, shear)
     assert_forces_close(moved, home, force_scale(terms, len(folded)))
 
 
 def test_shear_velocity_alone_changes_only_pairs_across_the_sliding_face() -> None:
     """With γ̇ L_y switched on in a tilted box, only pairs whose nearest image crosses the
     y face change their dissipative force, by γ w² (e_x ∙ γ̇ L_y) e per pair."""
-    s, tilt, shear_velocity = sheared_system((6.0, 7.0, 8.0), 0.25, seed=5)
-    base = (
-        s.positions,
-        s.velocities,
-        s.types,
-        s.bodies,
-        s.box,
-        s.gamma,
-        np.zeros_like(s.sigma),
-        s.a,
-        s.r_cut,
-        1,
-        1,
-        DT,
-        False,
-        False,
-        tilt,
-    )
-    still, _ = pair_forces(*base, 0.0)
-    sliding, _ = pair_forces(*base, shear_velocity)
-    quiet = np.zeros_like(s.sigma)
-    crossing = naive.pair_terms(
-        s.positions, s.velocities, s.types, s.box, s.gamma, quiet, s.a, s.r_cut, 1, 1, DT, tilt, 0.0
-    )
-    raw_up = np.round((s.positions[crossing.i, 1] - s.positions[crossing.j, 1]) / s.box[1])
+    s, tilt, shear = sheared_system((6.0, 7.0, 8.0), 0.25, seed=5)
+    x, v, quiet = s.positions, s.velocities, np.zeros_like(s.sigma)
+    still, _ = sheared_kernel(s, x, v, 1, 1, tilt, 0.0, sigma=quiet)
+    sliding, _ = sheared_kernel(s, x, v, 1, 1, tilt, shear, sigma=quiet)
+    crossing = sheared_reference(s, x, v, 1, 1, tilt, 0.0, sigma=quiet)
+    raw_up = np.round((x[crossing.i, 1] - x[crossing.j, 1]) / s.box[1])
     assert np.any(raw_up != 0), "test setup: no pair crosses the sliding face"
     r = np.linalg.norm(crossing.r_ij, axis=1)
     e = crossing.r_ij / r[:, None]
     rc = s.r_cut[s.types[crossing.i], s.types[crossing.j]]
     w = 1.0 - r / rc
     gamma = s.gamma[s.types[crossing.i], s.types[crossing.j]]
-    change = (gamma * w**2 * e[:, 0] * raw_up * shear_velocity)[:, None] * e
+    change = (gamma * w**2 * e[:, 0] * raw_up * shear)[:, None] * e
     want = np.zeros_like(still)
     np.add.at(want, crossing.i, change)
     np.add.at(want, crossing.j, -change)
@@ -661,23 +608,6 @@ def test_shear_velocity_alone_changes_only_pairs_across_the_sliding_face() -> No
 
 
 def test_a_box_too_thin_to_shear_is_refused() -> None:
-    s, tilt, shear_velocity = sheared_system((6.0, 2.5, 8.0), 0.2, seed=3)
+    s, tilt, shear = sheared_system((6.0, 2.5, 8.0), 0.2, seed=3)
     with pytest.raises(ValueError, match=r"sheared box needs L_y >= 3 r_cut"):
-        pair_forces(
-            s.positions,
-            s.velocities,
-            s.types,
-            s.bodies,
-            s.box,
-            s.gamma,
-            s.sigma,
-            s.a,
-            s.r_cut,
-            1,
-            1,
-            DT,
-            False,
-            False,
-            tilt,
-            shear_velocity,
-        )
+        sheared_kernel(s, s.positions, s.velocities, 1, 1, tilt, shear)
