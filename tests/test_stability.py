@@ -85,11 +85,11 @@ def test_a_blow_up_is_an_error_with_the_step_not_a_crash(tmp_path):
 # -- checkpoints and resume ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("with_bodies", [False, True])
-def test_resume_continues_the_uninterrupted_run_exactly(tmp_path, with_bodies):
+@pytest.mark.parametrize("case", ["fluid", "bodies", "sheared bodies"])
+def test_resume_continues_the_uninterrupted_run_exactly(tmp_path, case):
     scene = _fluid(steps=60, checkpoint_interval=20, trajectory="t.h5", trajectory_interval=10)
-    if with_bodies:  # the frames' state and the noise counter come back too
-        from openmm_dpd.scene import BodySpec
+    if case != "fluid":  # the frames' state and the noise counter come back too
+        from openmm_dpd.scene import BodySpec, ShearSpec
 
         scene = dataclasses.replace(
             scene,
@@ -98,6 +98,9 @@ def test_resume_continues_the_uninterrupted_run_exactly(tmp_path, with_bodies):
             pairs={"default": PairSpec()},
             bodies=[BodySpec(shape="sphere", type="C", radius=1.0, count=2)],
             output=dataclasses.replace(scene.output, observables=["kT", "bodies"]),
+            # sheared: the leaning box and the offset come back, and a wrap (every 10
+            # steps) falls on the checkpoint
+            shear=ShearSpec(rate=0.5) if case == "sheared bodies" else None,
         )
     whole, parts = tmp_path / "whole", tmp_path / "parts"
     run_scene(scene, output_dir=whole, progress=False)
