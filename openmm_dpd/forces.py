@@ -25,6 +25,7 @@ import openmm
 from . import _kernels, _native
 from .params import DPDParameters
 from .rigid import FRAME_TYPE, RigidBodies
+from .shear import SHEAR_RATE_PARAMETER
 
 __all__ = ["PairForce", "bond_force", "conservative_force", "pair_force_of"]
 
@@ -176,9 +177,10 @@ class _PairComputation:
     It is not picklable with its Context (an XmlSerializer round trip keeps the tables only).
     """
 
-    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative):
+    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative, shears):
         self.beads = beads  # particles that take part (None: all); frames do not
         self.rigid = rigid
+        self.shears = bool(shears)  # Lees–Edwards: the context holds the rate
         self.thermostat = bool(np.any(gamma > 0))
         self.conservative = bool(conservative)  # the fused path: a w e in the same pass
         self.gamma = gamma
@@ -260,8 +262,13 @@ class _PairComputation:
             velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
         box = state.getPeriodicBoxVectors(asNumpy=True)._value
         box_lengths = np.diag(box).copy()
-        if np.count_nonzero(box - np.diag(box_lengths)):
-            raise ValueError("the DPD pair kernel needs a rectangular periodic box")
+        tilt = float(box[1, 0])
+        if np.count_nonzero(box - np.diag(box_lengths)) > (tilt != 0.0):
+            raise ValueError(
+                "the DPD pair kernel takes a box that is rectangular or leans along x only "
+                "(b = (tilt, L_y, 0), as shear makes it); c must be (0, 0, L_z)"
+            )
+        shear_velocity = values[SHEAR_RATE_PARAMETER] * box_lengths[1] if self.shears else 0.0
         if self.rigid is not None:  # sites have no velocity: give them V + omega x d
             velocities = velocities.copy()
             velocities[self.rigid.site_particles] = self.rigid.site_velocities(
@@ -291,6 +298,8 @@ class _PairComputation:
             dt,
             self.compute_virial,
             self.conservative,
+            tilt,
+            shear_velocity,
         )
         if self.beads is not None:
             everything = np.zeros_like(positions)
@@ -336,6 +345,10 @@ class PairForce:
     rigid : RigidBodies, optional
         The System's rigid bodies: their frame particles (type ``FRAME_TYPE``) take no part,
         their sites get the rigid velocity V + ω × d, and pairs inside one body are skipped.
+    shear_rate : float, optional
+        Lees–Edwards shear at rate γ̇ (flow x, gradient y; :mod:`openmm_dpd.shear`): the
+        box may lean along x and the image one box up moves with γ̇ L_y.  The rate is the
+        context parameter ``dpd_shear_rate``.
 
     ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
     have each evaluation also store the conservative and dissipative + random pair virials in
@@ -351,6 +364,7 @@ class PairForce:
         seed: int,
         rigid: RigidBodies | None = None,
         conservative: bool = False,
+        shear_rate: float | None = None,
     ) -> None:
         bead_types = list(bead_types)
         if (
@@ -377,6 +391,7 @@ class PairForce:
             beads,
             rigid,
             conservative,
+            shear_rate is not None,
         )
         # what the native force needs: per particle, its table row, body and noise index
         key = np.full(len(bead_types), -1, dtype=np.int64)
@@ -390,19 +405,20 @@ class PairForce:
         self._frames = [frame.particles for frame in rigid.frames] if rigid is not None else []
         self._seed = int(seed)
         self._kT = float(params.kT)
+        self._shear_rate = shear_rate
         self.force = self._python_force()
 
     def _python_force(self) -> openmm.PythonForce:
-        force = openmm.PythonForce(
-            self._computation,
-            {
-                STEP_PARAMETER: 0.0,
-                SEED_PARAMETER: float(self._seed),
-                KT_PARAMETER: self._kT,
-                DT_PARAMETER: 0.0,
-                ITERATION_PARAMETER: 0.0,
-            },
-        )
+        parameters = {
+            STEP_PARAMETER: 0.0,
+            SEED_PARAMETER: float(self._seed),
+            KT_PARAMETER: self._kT,
+            DT_PARAMETER: 0.0,
+            ITERATION_PARAMETER: 0.0,
+        }
+        if self._shear_rate is not None:
+            parameters[SHEAR_RATE_PARAMETER] = float(self._shear_rate)
+        force = openmm.PythonForce(self._computation, parameters)
         force.setUsesPeriodicBoundaryConditions(True)
         self._label(force)
         return force
@@ -423,6 +439,12 @@ class PairForce:
         this is refused once a Context has run the force."""
         if route == self.route:
             return
+        if route == "native" and self._shear_rate is not None:
+            raise ValueError(
+                "a sheared (Lees–Edwards) model runs on the numba route only, on the "
+                "Reference and CPU platforms: the native plugin's pair force has no leaning "
+                "box or image velocity yet; use platform='CPU'"
+            )
         if self._computation._context_ref is not None and self._computation._context_ref():
             raise RuntimeError(
                 f"the DPD pair force of this System already runs on the {self.route} route in "
@@ -467,6 +489,19 @@ class PairForce:
     def conservative(self) -> bool:
         """Whether this force also computes the conservative force (the fused path)."""
         return self._computation.conservative
+
+    @property
+    def shear_rate(self) -> float | None:
+        """The Lees–Edwards shear rate γ̇ the force was built with (None: no shear); a
+        Context holds the current one as its parameter ``dpd_shear_rate``."""
+        if not self._computation.shears:
+            return None
+        return float(dict(self.force.getGlobalParameters())[SHEAR_RATE_PARAMETER])
+
+    @property
+    def rigid(self) -> RigidBodies | None:
+        """The rigid bodies whose sites this force places (None: none)."""
+        return self._computation.rigid
 
     @property
     def last_virial(self) -> np.ndarray | None:
