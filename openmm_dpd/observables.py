@@ -27,12 +27,23 @@ from .stress import (
 )
 
 __all__ = [
+    "UNITS",
     "Estimate",
     "ObservableReporter",
     "degrees_of_freedom",
     "estimate",
     "kinetic_temperature",
+    "observable_summary",
+    "summary_entry",
 ]
+
+# reduced DPD units carry OpenMM's numbers (r_c = 1 nm, m = 1 Da, kT = 1 kJ/mol)
+UNITS = {
+    "kT": "kJ/mol (reduced energy)",
+    "pressure": "kJ/mol/nm^3 (reduced pressure)",
+    "stress": "kJ/mol/nm^3 (reduced stress)",
+    "body_kT": "kJ/mol (reduced energy)",
+}
 
 
 def degrees_of_freedom(system: openmm.System) -> int:
@@ -79,6 +90,32 @@ def estimate(samples) -> Estimate:
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
         g = float(timeseries.statistical_inefficiency(x, fft=False))
     return Estimate(float(x.mean()), math.sqrt(g * x.var(ddof=1) / n), g, n)
+
+
+def _units(name: str) -> str:
+    for prefix, unit in UNITS.items():
+        if name.startswith(prefix):
+            return unit
+    raise KeyError(name)
+
+
+def summary_entry(values, units: str) -> dict:
+    """One observable as the summary holds it: ``units``, ``n_samples`` and, from two
+    samples on, ``mean``, ``stderr`` and ``inefficiency`` (:func:`estimate`)."""
+    values = list(values)
+    entry = {"units": units, "n_samples": len(values)}
+    if len(values) >= 2:
+        e = estimate(values)
+        entry.update(mean=e.mean, stderr=e.stderr, inefficiency=e.inefficiency)
+    else:
+        entry.update(mean=float(values[0]) if values else None, stderr=None)
+    return entry
+
+
+def observable_summary(samples: dict[str, list[float]]) -> dict:
+    """The summary's ``observables`` entry, one :func:`summary_entry` per observable: one
+    layout for every engine's samples (``openmm-dpd run``, ``summarize-lammps``)."""
+    return {name: summary_entry(values, _units(name)) for name, values in samples.items()}
 
 
 class ObservableReporter:

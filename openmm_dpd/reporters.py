@@ -3,6 +3,7 @@ quaternion replay reads, the mdtraj trajectory, the CSV of observables and the J
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -15,7 +16,11 @@ __all__ = [
     "StateRecord",
     "StateRecorder",
     "TrajectoryWriter",
+    "finite_json",
     "load_state_record",
+    "rdf_selections",
+    "read_csv_samples",
+    "write_rdf",
     "write_topology",
 ]
 
@@ -178,6 +183,36 @@ def write_topology(path: str | os.PathLike, model, simulation) -> None:
         app.PDBFile.writeFile(model.topology, positions, handle)
 
 
+def finite_json(value):
+    """``value`` ready for JSON, which has no NaN: non-finite numbers become null, NumPy
+    scalars Python numbers."""
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [finite_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return finite_json(value.item())
+    return value
+
+
+def read_csv_samples(
+    path: str | os.PathLike, rows: int | None = None
+) -> tuple[list[int], dict[str, list[float]]]:
+    """The sampled steps and every observable column of a CSV that :class:`CSVWriter` (or an
+    exported LAMMPS deck) wrote; the first ``rows`` rows only when given."""
+    import csv
+    import itertools
+
+    with open(path, newline="") as handle:
+        reader = csv.DictReader(handle)
+        columns = [c for c in reader.fieldnames or [] if c not in ("step", "time")]
+        kept = list(itertools.islice(reader, rows))
+    steps = [int(row["step"]) for row in kept]
+    return steps, {c: [float(row[c]) for row in kept] for c in columns}
+
+
 class CSVWriter:
     """The observables of an :class:`~openmm_dpd.observables.ObservableReporter` as CSV rows
     (step, time, one column per observable), appended as the run goes."""
@@ -208,12 +243,27 @@ class CSVWriter:
         self._handle.close()
 
 
+def rdf_selections(bead_types) -> dict[str, tuple[str | None, str | None]]:
+    """The g(r) curves of a run with these beads' types: "all" (None, None), and with two or
+    three types every pair "A-B" (A <= B)."""
+    import itertools
+
+    kinds = sorted(set(bead_types))
+    wanted: dict[str, tuple[str | None, str | None]] = {"all": (None, None)}
+    if 1 < len(kinds) <= 3:
+        for first, second in itertools.combinations_with_replacement(kinds, 2):
+            wanted[f"{first}-{second}"] = (first, second)
+    return wanted
+
+
 class RDFCollector:
     """An OpenMM reporter that keeps the beads' positions every ``interval`` steps and turns
-    them into g(r) with mdtraj's ``compute_rdf``: all beads together, and each pair of bead
-    types when there are at most three.  Pairs inside one rigid body are left out (they are
-    its lattice, not the liquid's structure).  At most 2000 beads of each selection take part
-    (a seeded random subset), which keeps the pair count, not the statistics, bounded."""
+    them into g(r) with mdtraj's ``compute_rdf``, frame by frame: all beads together, and each
+    pair of bead types when there are at most three.  Pairs inside one rigid body are left
+    out (they are its lattice, not the liquid's structure).  At most 2000 beads of each
+    selection take part (a seeded random subset), which keeps the pair count, not the
+    statistics, bounded.  The frames' spread gives the error of g(r)'s mean within the
+    largest pair cutoff (:func:`write_rdf`)."""
 
     MAX_ATOMS = 2000
 
@@ -227,6 +277,7 @@ class RDFCollector:
         self.bins = int(bins)
         self._beads = np.array([i for i, t in enumerate(model.bead_types) if t != FRAME_TYPE])
         self._types = [model.bead_types[i] for i in self._beads]
+        self.r_cut = model.params.max_cutoff(set(self._types))
         body_of = np.full(model.n_particles, -1)
         if model.bodies is not None:
             body_of[model.bodies.site_particles] = model.bodies.site_body
@@ -235,7 +286,7 @@ class RDFCollector:
         self._box = np.diag(model.box_lengths)
         self._seed = model.seed
         self._frames: list[np.ndarray] = []
-        self._curves: tuple[int, dict] | None = None
+        self._curves: tuple[int, tuple[np.ndarray, dict]] | None = None
 
     @property
     def frames(self) -> int:
@@ -256,15 +307,18 @@ class RDFCollector:
             chosen = np.sort(rng.choice(chosen, self.MAX_ATOMS, replace=False))
         return chosen
 
-    def compute(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """{"all": (r, g), "A-B": (r, g), ...} of the frames kept so far."""
+    def frame_curves(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """r and, for "all" and each "A-B", the g(r) of every frame kept so far (F, bins)."""
         if self._curves is None or self._curves[0] != self.frames:
             self._curves = (self.frames, self._compute())
         return self._curves[1]
 
-    def _compute(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        import itertools
+    def compute(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """{"all": (r, g), "A-B": (r, g), ...}: g(r) averaged over the frames kept so far."""
+        r, curves = self.frame_curves()
+        return {key: (r, g.mean(axis=0)) for key, g in curves.items()}
 
+    def _compute(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         import mdtraj
 
         rng = np.random.default_rng(self._seed)
@@ -272,13 +326,8 @@ class RDFCollector:
         box = np.repeat(self._box[None].astype(np.float32), len(xyz), axis=0)
         trajectory = mdtraj.Trajectory(xyz, self._topology)
         trajectory.unitcell_vectors = box
-        kinds = sorted(set(self._types))
-        wanted: dict[str, tuple[str | None, str | None]] = {"all": (None, None)}
-        if 1 < len(kinds) <= 3:
-            for first, second in itertools.combinations_with_replacement(kinds, 2):
-                wanted[f"{first}-{second}"] = (first, second)
         out = {}
-        for key, (first, second) in wanted.items():
+        for key, (first, second) in rdf_selections(self._types).items():
             one = self._selection(rng, first)
             if second == first:
                 i, j = np.triu_indices(len(one), 1)
@@ -289,37 +338,55 @@ class RDFCollector:
             # a body's own beads sit on its lattice: their pairs are structure, not g(r)
             body = self._body_of
             pairs = pairs[(body[pairs[:, 0]] != body[pairs[:, 1]]) | (body[pairs[:, 0]] < 0)]
-            # compute_rdf holds every distance at once: take the frames in chunks of about
-            # 2e7 distances and weight each chunk's g(r) by its frames (same box throughout)
-            chunk = max(1, int(2e7 // max(1, len(pairs))))
-            total = None
-            for start in range(0, len(trajectory), chunk):
-                part = trajectory[start : start + chunk]
-                r, g = mdtraj.compute_rdf(part, pairs, r_range=(0.0, self.r_max), n_bins=self.bins)
-                total = g * len(part) if total is None else total + g * len(part)
-            out[key] = (r, total / len(trajectory))
-        return out
+            # one frame at a time: compute_rdf holds every distance of the frames it is given
+            curves = []
+            for k in range(len(trajectory)):
+                r, g = mdtraj.compute_rdf(
+                    trajectory[k], pairs, r_range=(0.0, self.r_max), n_bins=self.bins
+                )
+                curves.append(g)
+            out[key] = np.array(curves)
+        return r, out
 
     def write(self, path: str | os.PathLike) -> dict:
         """Write ``r`` and every g(r) as CSV columns; return what the summary says of them."""
-        curves = self.compute()
-        r = next(iter(curves.values()))[0]
-        columns = {"r": r, **{f"g_{k}": g for k, (_, g) in curves.items()}}
-        header = ",".join(columns)
-        np.savetxt(
-            path,
-            np.column_stack(list(columns.values())),
-            delimiter=",",
-            header=header,
-            comments="",
-            fmt="%.8g",
-        )
-        return {
-            "file": str(path),
-            "frames": self.frames,
-            "first_peak": {key: _first_peak(r, g) for key, (r, g) in curves.items()},
-            "units": "r in nm (reduced length); g dimensionless",
-        }
+        r, curves = self.frame_curves()
+        return write_rdf(path, r, curves, self.r_cut)
+
+
+def write_rdf(
+    path: str | os.PathLike, r: np.ndarray, frame_curves: dict[str, np.ndarray], r_cut: float
+) -> dict:
+    """Write the frame-averaged g(r) of ``frame_curves`` ({"all": (F, bins), "A-B": ...}) as
+    CSV columns ``r``, ``g_all``, ``g_A-B``, ...; return the summary's ``rdf`` entry: the
+    file, the frame count, each curve's first peak and ``within_cutoff``, the volume-weighted
+    mean of g over r < ``r_cut`` (the beads a bead interacts with, relative to an ideal gas)
+    per frame, averaged with its standard error (:func:`~openmm_dpd.observables.estimate`).
+    One layout for every engine's g(r) (``openmm-dpd run``, ``summarize-lammps``)."""
+    from .observables import summary_entry
+
+    means = {key: g.mean(axis=0) for key, g in frame_curves.items()}
+    columns = {"r": r, **{f"g_{k}": g for k, g in means.items()}}
+    np.savetxt(
+        path,
+        np.column_stack(list(columns.values())),
+        delimiter=",",
+        header=",".join(columns),
+        comments="",
+        fmt="%.8g",
+    )
+    weight = np.where(r < r_cut, r**2, 0.0)
+    units = "dimensionless (mean g(r) for r < r_cut, weighted by r^2)"
+    return {
+        "file": str(path),
+        "frames": len(next(iter(frame_curves.values()))),
+        "first_peak": {key: _first_peak(r, g) for key, g in means.items()},
+        "r_cut": float(r_cut),
+        "within_cutoff": {
+            key: summary_entry(g @ weight / weight.sum(), units) for key, g in frame_curves.items()
+        },
+        "units": "r in nm (reduced length); g dimensionless",
+    }
 
 
 def _first_peak(r: np.ndarray, g: np.ndarray, within: float = 1.5) -> dict | None:

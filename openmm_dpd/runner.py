@@ -20,33 +20,26 @@ from pathlib import Path
 import numpy as np
 import openmm
 
-from .model import Constraints, create_simulation, particle_masses
+from .model import Constraints, particle_masses
 from .observables import (
+    UNITS,
     ObservableReporter,
     degrees_of_freedom,
-    estimate,
     kinetic_temperature,
+    observable_summary,
 )
-from .reporters import CSVWriter, RDFCollector, TrajectoryWriter, write_topology
+from .reporters import (
+    CSVWriter,
+    RDFCollector,
+    TrajectoryWriter,
+    finite_json,
+    read_csv_samples,
+    write_topology,
+)
 from .rigid import FRAME_TYPE
-from .scene import BuiltScene, Scene, build
+from .scene import Scene, build, simulation_for
 
-__all__ = ["UNITS", "RunResult", "run_scene"]
-
-# reduced DPD units carry OpenMM's numbers (r_c = 1 nm, m = 1 Da, kT = 1 kJ/mol)
-UNITS = {
-    "kT": "kJ/mol (reduced energy)",
-    "pressure": "kJ/mol/nm^3 (reduced pressure)",
-    "stress": "kJ/mol/nm^3 (reduced stress)",
-    "body_kT": "kJ/mol (reduced energy)",
-}
-
-
-def _units(name: str) -> str:
-    for prefix, unit in UNITS.items():
-        if name.startswith(prefix):
-            return unit
-    raise KeyError(name)
+__all__ = ["UNITS", "RunResult", "run_scene", "simulation_for"]
 
 
 @dataclass
@@ -59,30 +52,6 @@ class RunResult:
     @property
     def interrupted(self) -> bool:
         return bool(self.summary.get("interrupted"))
-
-
-def simulation_for(built: BuiltScene, record_constraint_forces: bool | None = None):
-    """The scene's simulation: ``openmm.app.Simulation`` with the DPD integrator, or the
-    quaternion driver for ``method = "quaternion"``.  Constraint forces are recorded when
-    the scene's outputs need them, unless ``record_constraint_forces`` says otherwise."""
-    scene, model = built.scene, built.model
-    spec = scene.integrator
-    if record_constraint_forces is None:
-        record_constraint_forces = built.needs_constraint_forces
-    if scene.method() == "quaternion":
-        from .quaternion import QuaternionSimulation
-
-        return QuaternionSimulation(model, spec.dt, spec.lambda_, spec.platform)
-    return create_simulation(
-        model,
-        dt=spec.dt,
-        lambda_=spec.lambda_,
-        platform=spec.platform,
-        threads=spec.threads,
-        deterministic=spec.deterministic,
-        record_constraint_forces=record_constraint_forces,
-        scheme=spec.scheme,
-    )
 
 
 def _progress(total: int, label: str, enabled: bool):
@@ -237,19 +206,6 @@ def _advance(
         bar.update(n)
 
 
-def _observable_summary(recorder: ObservableReporter) -> dict:
-    out = {}
-    for name, values in recorder.samples.items():
-        entry = {"units": _units(name), "n_samples": len(values)}
-        if len(values) >= 2:
-            e = estimate(values)
-            entry.update(mean=e.mean, stderr=e.stderr, inefficiency=e.inefficiency)
-        else:
-            entry.update(mean=float(values[0]) if values else None, stderr=None)
-        out[name] = entry
-    return out
-
-
 def run_scene(
     scene: Scene,
     *,
@@ -384,7 +340,7 @@ def run_scene(
         "wall_seconds": wall,
         "wall_seconds_total": time.perf_counter() - started,
         "wall_seconds_per_time_unit": wall / (done * spec.dt) if done else None,
-        "observables": _observable_summary(recorder),
+        "observables": observable_summary(recorder.samples),
         "warnings": warnings,
     }
     if rdf is not None and rdf.frames:
@@ -401,7 +357,7 @@ def run_scene(
     result["files"] = dict(files)
     if summary_path is not None:
         summary_path.parent.mkdir(parents=True, exist_ok=True)
-        summary_path.write_text(json.dumps(_finite(result), indent=2))
+        summary_path.write_text(json.dumps(finite_json(result), indent=2))
     if error is not None:
         raise error
     return RunResult(summary=result, files=files)
@@ -422,20 +378,15 @@ def _load_checkpoint(simulation, directory: Path) -> dict:
 
 def _reload_samples(path: Path, rows: int, recorder: ObservableReporter) -> None:
     """The first ``rows`` CSV rows back into ``recorder`` (the rows up to the checkpoint)."""
-    import csv as _csv
-
-    with open(path, newline="") as handle:
-        reader = _csv.DictReader(handle)
-        kept = [row for _, row in zip(range(rows), reader, strict=False)]
-    if len(kept) < rows or (kept and set(recorder.samples) - set(kept[0])):
+    steps, samples = read_csv_samples(path, rows)
+    if len(steps) < rows or (rows and set(recorder.samples) - set(samples)):
         raise ValueError(
             f"{path} does not hold the {rows} rows the checkpoint expects (or its columns "
             "differ): it was changed since; start afresh without --resume"
         )
-    for row in kept:
-        recorder.steps.append(int(row["step"]))
-        for name, values in recorder.samples.items():
-            values.append(float(row[name]))
+    recorder.steps.extend(steps)
+    for name, values in recorder.samples.items():
+        values.extend(samples[name])
 
 
 def _explained(error: Exception, simulation, checkpoints: _Checkpoints | None) -> Exception:
@@ -453,16 +404,3 @@ def _explained(error: Exception, simulation, checkpoints: _Checkpoints | None) -
             f"{message}; the last good checkpoint is step {step} in {checkpoints.path}"
         )
     return error
-
-
-def _finite(value):
-    """JSON has no NaN: non-finite numbers become null."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, np.generic):
-        return _finite(value.item())
-    return value

@@ -29,7 +29,7 @@ import numpy as np
 
 from ._memory import check_bead_count
 from .integrator import SCHEMES
-from .model import DPDModel, build_system, outside_bodies
+from .model import DPDModel, build_system, create_simulation, outside_bodies
 from .params import DPDParameters
 from .rigid import BodyTemplate, place_bodies, rod, sphere, spheroid
 
@@ -50,6 +50,7 @@ __all__ = [
     "load_scene",
     "scene_from_dict",
     "scene_to_toml",
+    "simulation_for",
     "standard_fluid_scene",
 ]
 
@@ -734,6 +735,30 @@ def build(scene: Scene) -> BuiltScene:
         if spec.density and plan.counts[name] and name not in present
     ]
     return BuiltScene(scene=scene, model=model, warnings=warnings)
+
+
+def simulation_for(built: BuiltScene, record_constraint_forces: bool | None = None):
+    """The scene's simulation: ``openmm.app.Simulation`` with the DPD integrator, or the
+    quaternion driver for ``method = "quaternion"``.  Constraint forces are recorded when
+    the scene's outputs need them, unless ``record_constraint_forces`` says otherwise."""
+    scene, model = built.scene, built.model
+    spec = scene.integrator
+    if record_constraint_forces is None:
+        record_constraint_forces = built.needs_constraint_forces
+    if scene.method() == "quaternion":
+        from .quaternion import QuaternionSimulation
+
+        return QuaternionSimulation(model, spec.dt, spec.lambda_, spec.platform)
+    return create_simulation(
+        model,
+        dt=spec.dt,
+        lambda_=spec.lambda_,
+        platform=spec.platform,
+        threads=spec.threads,
+        deterministic=spec.deterministic,
+        record_constraint_forces=record_constraint_forces,
+        scheme=spec.scheme,
+    )
 
 
 def standard_fluid_scene(steps: int = 2000, equilibration: int = 500) -> Scene:

@@ -150,28 +150,16 @@ def _bench_size(
 
 def _lammps(threads: int = 2):
     """A LAMMPS instance from the PyPI ``lammps`` package with the OPENMP package on
-    ``threads`` threads, or None when it is not installed (the benchmark installs nothing).
-
-    The PyPI wheel links MPI; the ``mpich`` wheel puts libmpi in the environment's lib
-    folder, which the loader does not search, so it is preloaded from there when present.
-    """
-    import ctypes
-    import glob
-
+    ``threads`` threads, or None when it is not installed (the benchmark installs nothing)."""
     from .. import _kernels
+    from ..export.lammps_run import open_lammps
 
-    for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12")):
-        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
     # LAMMPS loads its own OpenMP runtime, which reads GOMP_SPINCOUNT as it loads: it gets
     # the environment the user gave, not the package's bound (measured: 2-5 % slower with it)
     ours = os.environ.pop("GOMP_SPINCOUNT") if _kernels.SETS_SPINCOUNT else None
     try:
-        from lammps import lammps
-
-        return lammps(cmdargs=["-log", "none", "-screen", "none", "-sf", "omp", "-pk", "omp",
-                               str(threads)])  # fmt: skip
-    except (ImportError, OSError):
-        return None
+        return open_lammps(["-log", "none", "-screen", "none", "-sf", "omp", "-pk", "omp",
+                            str(threads)])  # fmt: skip
     finally:
         if ours is not None:
             os.environ["GOMP_SPINCOUNT"] = ours
