@@ -1,6 +1,7 @@
 """Studies: commands that drive whole runs and read their results, above the run machinery.
 
 ``accuracy`` (what accuracy costs in time), ``stability`` (the largest stable Δt), ``crosscheck``
-(the RATTLE route against the quaternion route).  A study may use everything below it (scenes,
+(the RATTLE route against the quaternion route), ``lammps`` (our run against the LAMMPS run of
+a scene).  A study may use everything below it (scenes,
 the runner, observables); nothing below imports a study.
 """
