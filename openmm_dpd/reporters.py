@@ -258,12 +258,14 @@ def rdf_selections(bead_types) -> dict[str, tuple[str | None, str | None]]:
 
 class RDFCollector:
     """An OpenMM reporter that keeps the beads' positions every ``interval`` steps and turns
-    them into g(r) with mdtraj's ``compute_rdf``, frame by frame: all beads together, and each
-    pair of bead types when there are at most three.  Pairs inside one rigid body are left
-    out (they are its lattice, not the liquid's structure).  At most 2000 beads of each
-    selection take part (a seeded random subset), which keeps the pair count, not the
-    statistics, bounded.  The frames' spread gives the error of g(r)'s mean within the
-    largest pair cutoff (:func:`write_rdf`)."""
+    them into g(r) frame by frame (mdtraj's periodic distances, normalised as its
+    ``compute_rdf``): all beads together, and each pair of bead types when there are at most
+    three.  Pairs inside one rigid body are left out (they are its lattice, not the liquid's
+    structure).  At most 2000 beads of each selection take part (a seeded random subset, the
+    same for every frame), which keeps the pair count, not the statistics, bounded.  The
+    frames' spread gives the error of g(r)'s mean within the largest pair cutoff
+    (:func:`write_rdf`); it cannot see the subset's own sampling error (``docs/lammps.md``
+    measures it for a mixed selection)."""
 
     MAX_ATOMS = 2000
 
@@ -322,6 +324,9 @@ class RDFCollector:
         import mdtraj
 
         rng = np.random.default_rng(self._seed)
+        edges = np.linspace(0.0, self.r_max, self.bins + 1)
+        r = 0.5 * (edges[1:] + edges[:-1])
+        shell = 4.0 / 3.0 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
         xyz = np.array(self._frames)
         box = np.repeat(self._box[None].astype(np.float32), len(xyz), axis=0)
         trajectory = mdtraj.Trajectory(xyz, self._topology)
@@ -338,13 +343,16 @@ class RDFCollector:
             # a body's own beads sit on its lattice: their pairs are structure, not g(r)
             body = self._body_of
             pairs = pairs[(body[pairs[:, 0]] != body[pairs[:, 1]]) | (body[pairs[:, 0]] < 0)]
-            # one frame at a time: compute_rdf holds every distance of the frames it is given
+            # g(r) of each frame, normalised as mdtraj's compute_rdf does (counts over the
+            # pairs' ideal-gas share of each shell); distances in chunks of about 2e7
+            chunk = max(1, int(2e7 // max(1, len(pairs))))
             curves = []
-            for k in range(len(trajectory)):
-                r, g = mdtraj.compute_rdf(
-                    trajectory[k], pairs, r_range=(0.0, self.r_max), n_bins=self.bins
-                )
-                curves.append(g)
+            for start in range(0, len(trajectory), chunk):
+                part = trajectory[start : start + chunk]
+                distances = mdtraj.compute_distances(part, pairs, periodic=True)
+                for d, volume in zip(distances, part.unitcell_volumes, strict=True):
+                    counts = np.histogram(d, bins=edges)[0]
+                    curves.append(counts * volume / (len(pairs) * shell))
             out[key] = np.array(curves)
         return r, out
 
