@@ -230,10 +230,10 @@ def _observables(deck: Deck) -> list[str]:
     out = [
         "",
         "# -- observables, sampled as the scene samples them (every interval production step)",
-        "#    into the scene's CSV, openmm-dpd's columns: kT = sum m v^2 / dof (fix rigid",
-        "#    removes 3n - 6 per body, as openmm-dpd counts them), pressure and stress from",
-        "#    compute pressure (kinetic + conservative, dissipative and random virial, bonds,",
-        "#    and the rigid bodies' constraint part)",
+        "#    into the scene's CSV, openmm-dpd's columns: kT = sum m v^2 / dof (3 per bead,",
+        "#    less 3, less 3n - 6 per rigid body, as openmm-dpd counts them), pressure and",
+        "#    stress from compute pressure (kinetic + conservative, dissipative and random",
+        "#    virial, bonds, and the rigid bodies' constraint part)",
     ]
     if "bodies" in wants:
         out += [
@@ -292,8 +292,13 @@ def input_script(deck: Deck) -> str:
         "#    same numbers); mdpd holds the per-atom predictor velocity that fix mvv/dpd needs",
         "units lj",
         f"atom_style {deck.atom_style}",
-        "# pair dpd needs the ghost atoms' velocities; the cutoff reaches g(r)'s range and",
-        "# across a rigid body (fix rigid/nve/small)",
+        "# pair dpd needs the ghost atoms' velocities; the cutoff reaches "
+        + ", ".join(
+            ["the pair cutoff"]
+            + (["g(r)'s range"] if "rdf" in deck.observables else [])
+            + (["across a rigid body (fix rigid/nve/small)"] if deck.body_molecules else [])
+        )
+        + " (plus the skin)",
         f"comm_modify vel yes cutoff {deck.comm_cutoff!r}",
         f"read_data {deck.data_file}",
     ]
