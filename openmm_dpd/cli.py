@@ -553,6 +553,8 @@ def _print_suspensions(result: dict) -> None:
             f"{r['batchelor']:>11.3f}{r['krieger_dougherty']:>8.3f}"
             f"{r['stress_xy_share']['constraints']:>12.3f}{body:>9.3f}"
         )
+
+
 def _scene_with(args: argparse.Namespace):
     """The scene of ``args.scene`` with ``--steps``/``--equilibrate`` applied."""
     import dataclasses
