@@ -39,6 +39,7 @@ __all__ = [
     "estimate",
     "kinetic_temperature",
     "observable_summary",
+    "shear_summary",
     "summary_entry",
 ]
 
@@ -278,3 +279,15 @@ class ObservableReporter:
 
     def summary(self) -> dict[str, Estimate]:
         return {name: estimate(values) for name, values in self.samples.items()}
+
+
+def shear_summary(rate: float, strain: float, stress_xy) -> dict:
+    """A sheared run's ``shear`` entry: the rate, the strain and, from the σ_xy samples, the
+    viscosity η = ⟨σ_xy⟩/γ̇ ± its standard error (tension-positive σ: the pressure tensor's
+    −⟨P_xy⟩/γ̇)."""
+    out = {"rate": rate, "strain": strain}
+    if rate and len(stress_xy) >= 2:
+        e = estimate(stress_xy)
+        out.update(eta=e.mean / rate, eta_stderr=e.stderr / abs(rate),
+                   units="eta in Da/(nm ps) (reduced viscosity)")  # fmt: skip
+    return out

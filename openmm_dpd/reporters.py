@@ -21,6 +21,7 @@ __all__ = [
     "load_state_record",
     "rdf_selections",
     "read_csv_samples",
+    "write_profile",
     "write_rdf",
     "write_topology",
 ]
@@ -504,26 +505,26 @@ class VelocityProfile:
         )
 
     def write(self, path: str | os.PathLike, rate: float) -> dict:
-        """The profile as CSV (y, u_x, stderr, the imposed γ̇ (y − L_y/2)); what the summary
-        says of it."""
-        from .observables import estimate
-
+        """The profile as CSV and what the summary says of it (:func:`write_profile`)."""
         y, u, stderr = self.profile()
-        imposed = rate * (y - 0.5 * self.length_y)
-        np.savetxt(
-            path,
-            np.column_stack([y, u, stderr, imposed]),
-            delimiter=",",
-            header="y,u_x,u_x_stderr,imposed",
-            comments="",
-            fmt="%.8g",
-        )
-        slope = estimate(self.slopes)
-        return {
-            "file": str(path),
-            "samples": len(self.slopes),
-            "slope": slope.mean,
-            "slope_stderr": slope.stderr,
-            "imposed_rate": rate,
-            "units": "y in nm, u_x in nm/ps, slope in 1/ps (reduced units)",
-        }
+        return write_profile(path, y, u, stderr, self.slopes, rate, self.length_y)
+
+
+def write_profile(path, y, u, stderr, slopes, rate: float, length_y: float) -> dict:
+    """A flow profile as CSV (y, u_x, stderr, the imposed γ̇ (y − L_y/2)) and the summary's
+    ``profile`` entry: the per-sample slopes' mean ± standard error against the rate."""
+    from .observables import estimate
+
+    y = np.asarray(y)
+    imposed = rate * (y - 0.5 * length_y)
+    np.savetxt(path, np.column_stack([y, u, stderr, imposed]), delimiter=",",
+               header="y,u_x,u_x_stderr,imposed", comments="", fmt="%.8g")  # fmt: skip
+    slope = estimate(slopes)
+    return {
+        "file": str(path),
+        "samples": len(slopes),
+        "slope": slope.mean,
+        "slope_stderr": slope.stderr,
+        "imposed_rate": rate,
+        "units": "y in nm, u_x in nm/ps, slope in 1/ps (reduced units)",
+    }

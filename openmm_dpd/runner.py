@@ -25,9 +25,9 @@ from .observables import (
     UNITS,
     ObservableReporter,
     degrees_of_freedom,
-    estimate,
     kinetic_temperature,
     observable_summary,
+    shear_summary,
 )
 from .reporters import (
     CSVWriter,
@@ -363,7 +363,10 @@ def run_scene(
         path = place("rdf", out.rdf_file)
         result["rdf"] = rdf.write(path)
     if scene.shear is not None:
-        result["shear"] = _shear_summary(scene, recorder, result["steps"])
+        strain = abs(scene.shear_rate) * result["steps"] * spec.dt
+        result["shear"] = shear_summary(
+            scene.shear_rate, strain, recorder.samples.get("stress_xy", [])
+        )
         if profile is not None and len(profile.slopes) >= 2:
             result["shear"]["profile"] = profile.write(
                 place("profile", out.profile_file), scene.shear_rate
@@ -383,22 +386,6 @@ def run_scene(
     if error is not None:
         raise error
     return RunResult(summary=result, files=files, samples=recorder.samples, steps=recorder.steps)
-
-
-def _shear_summary(scene: Scene, recorder: ObservableReporter, steps: int) -> dict:
-    """The rate, the strain of the production run and, where the stress was recorded, the
-    viscosity η = ⟨σ_xy⟩/γ̇ (tension-positive σ: the pressure tensor's −⟨P_xy⟩/γ̇)."""
-    rate = scene.shear_rate
-    out = {"rate": rate, "strain": abs(rate) * steps * scene.integrator.dt}
-    samples = recorder.samples.get("stress_xy", [])
-    if rate and len(samples) >= 2:
-        e = estimate(samples)
-        out.update(
-            eta=e.mean / rate,
-            eta_stderr=e.stderr / abs(rate),
-            units="eta in Da/(nm ps) (reduced viscosity)",
-        )
-    return out
 
 
 def _load_checkpoint(simulation, directory: Path) -> dict:

@@ -342,3 +342,43 @@ def test_the_lammps_summary_has_our_keys(compared, tmp_path):
         data = read_data(deck / f"data.{result['name']}")
         assert len(trajectory.top.select("resname BDY")) == np.count_nonzero(data.molecules)
         assert trajectory.n_frames == result["steps"] // 100 + 1  # every 100, from the start
+
+
+@needs_lammps
+def test_a_sheared_fluid_exports_with_its_leaning_box_and_agrees_on_eta(tmp_path):
+    """Shear: the data file's box is triclinic, the deck leans it by fix deform (remap v,
+    fix nve: lambda = 1/2, as the deck says) and measures its own profile; η on the rate
+    the fluid really has agrees with ours within Z combined standard errors.  kT is not
+    compared: LAMMPS runs at lambda = 1/2 under shear, hotter by design (docs/lammps.md)."""
+    from openmm_dpd.scene import ShearSpec
+    from openmm_dpd.studies.lammps import compare_with_lammps
+
+    scene = small_scene("standard_fluid", steps=2000, equilibration=300)
+    scene = dataclasses.replace(
+        scene,
+        shear=ShearSpec(rate=0.5),
+        integrator=dataclasses.replace(scene.integrator, dt=0.02),
+        output=dataclasses.replace(scene.output, observables=["kT", "stress", "profile"]),
+    )
+    result = compare_with_lammps(scene, tmp_path, ranks=2)
+    deck = tmp_path / "lammps"
+    data = read_data(deck / f"data.{result['name']}")
+    assert data.triclinic
+    script = (deck / f"in.{result['name']}").read_text()
+    assert "fix shear all deform 1 xy erate 0.5 remap v flip yes" in script
+    assert "fix dpd all nve" in script and "compute peculiar all temp/deform" in script
+    rows = {row["observable"]: row for row in result["rows"]}
+    assert {"eta", "profile slope", "eta (measured rate)"} <= set(rows)
+    row = rows["eta (measured rate)"]
+    assert abs(row["difference"]) <= Z * row["combined_stderr"], row
+    theirs = result["lammps"]["shear"]
+    assert theirs["rate"] == 0.5 and theirs["profile"]["samples"] > 100
+    assert (deck / "profile.csv").is_file()
+
+
+def test_a_sheared_suspension_is_refused_by_name(tmp_path):
+    from openmm_dpd.scene import load_scene
+
+    scene = load_scene(EXAMPLES / "sheared_suspension.toml")
+    with pytest.raises(ExportError, match=r"shear\.rate = 0\.1 with rigid bodies.*remap v"):
+        export_lammps(scene, tmp_path / "deck")

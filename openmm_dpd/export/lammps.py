@@ -57,6 +57,18 @@ class LammpsExport:
 def _refusals(scene: Scene) -> list[str]:
     """What in ``scene`` LAMMPS cannot take, each naming the key and what to do."""
     refused = []
+    if scene.shear_rate and any(body.count for body in scene.bodies):
+        refused.append(
+            f"shear.rate = {scene.shear_rate:g} with rigid bodies: LAMMPS's remap v does not "
+            "remap a rigid body's centre-of-mass velocity across the sliding boundary (fix "
+            "rigid), so its bodies would jump in velocity there; export the sheared fluid, or "
+            "the suspension at rest"
+        )
+    if scene.wants("stress_parts"):
+        refused.append(
+            'output.observables "stress_parts": LAMMPS\'s compute pressure gives the total '
+            "stress only; leave it out of the exported scene (stress is exported)"
+        )
     if scene.integrator.scheme != "lambda":
         refused.append(
             f'integrator.scheme = "{scene.integrator.scheme}": LAMMPS has the lambda '
@@ -158,6 +170,9 @@ def _files(scene: Scene, name: str) -> dict[str, str]:
     if scene.wants("rdf"):
         files["rdf"] = out.rdf_file or "rdf.csv"
         files["rdf_frames"] = Path(files["rdf"]).stem + ".lammps"
+    if scene.wants("profile"):
+        files["profile"] = out.profile_file or "profile.csv"
+        files["profile_frames"] = Path(files["profile"]).stem + ".lammps"
     if out.trajectory:
         files["trajectory"] = str(Path(out.trajectory).with_suffix(".dcd"))
         files["topology"] = str(Path(out.trajectory).with_suffix(".pdb"))
@@ -228,6 +243,9 @@ def export_lammps(
     molecules, body_span = _molecules(built, beads)
     needs_molecules = bool(model.bonds) or body_span is not None
     wrapped, images = wrap(positions[beads], model.box_lengths)
+    velocities = velocities.copy()
+    if scene.shear_rate:  # the Galilean shift that temp/deform's profile origin asks for
+        velocities[:, 0] += 0.5 * scene.shear_rate * model.box_lengths[1]
     bonds = None
     if model.bonds:
         bonds = np.array([(1, lammps_id[i], lammps_id[j]) for i, j in model.bonds])
@@ -244,6 +262,7 @@ def export_lammps(
         molecules=molecules if needs_molecules else None,
         bonds=bonds,
         bond_types=1 if model.bonds else 0,
+        triclinic=bool(scene.shear_rate),
     )
     write_data(directory / files["data"], data)
 
@@ -298,6 +317,9 @@ def export_lammps(
         checkpoint_interval=out.checkpoint_interval,
         files=files,
         source=f" from {source}" if source else "",
+        shear_rate=scene.shear_rate,
+        box_y=float(model.box_lengths[1]),
+        profile_bins=out.profile_bins,
     )
     (directory / files["input"]).write_text(input_script(deck))
     (directory / files["scene"]).write_text(scene_to_toml(scene))
@@ -319,6 +341,9 @@ def export_lammps(
         "n_bodies": deck.n_bodies,
         "type_names": type_names,
         "observables": list(out.observables),
+        "shear_rate": scene.shear_rate,
+        "box": [float(x) for x in model.box_lengths],
+        "profile_bins": out.profile_bins,
         "files": files,
         "rdf": {
             "curves": list(rdf_pairs),

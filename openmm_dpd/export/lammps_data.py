@@ -42,6 +42,7 @@ class LammpsData:
     molecules: np.ndarray | None = None
     bonds: np.ndarray | None = None
     bond_types: int = 0
+    triclinic: bool = False  # a sheared scene's box: tilt factors xy xz yz (0 at step 0)
 
     @property
     def unwrapped(self) -> np.ndarray:
@@ -76,6 +77,8 @@ def write_data(path: str | os.PathLike, data: LammpsData) -> None:
         out.write("\n")
         for axis, length in zip("xyz", data.box_lengths, strict=True):
             out.write(f"0 {float(length)!r} {axis}lo {axis}hi\n")
+        if data.triclinic:  # fix deform tilts it: LAMMPS needs a triclinic box from the start
+            out.write("0.0 0.0 0.0 xy xz yz\n")
         out.write("\nMasses\n\n")
         for k, (name, mass) in enumerate(zip(data.type_names, data.masses, strict=True)):
             out.write(f"{k + 1} {float(mass)!r}  # {name}\n")
@@ -164,6 +167,7 @@ def read_data(path: str | os.PathLike) -> LammpsData:
         molecules=molecules,
         bonds=bonds,
         bond_types=int(header.get("bond types", 0)),
+        triclinic="xy xz yz" in header,
     )
 
 

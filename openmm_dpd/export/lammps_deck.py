@@ -53,6 +53,9 @@ class Deck:
     checkpoint_interval: int = 0
     files: dict[str, str] = field(default_factory=dict)
     source: str = ""
+    shear_rate: float = 0.0
+    box_y: float = 0.0
+    profile_bins: int = 20
 
 
 def _differences(deck: Deck) -> list[str]:
@@ -61,6 +64,19 @@ def _differences(deck: Deck) -> list[str]:
         "  another number of ranks is another trajectory with the same statistics; openmm-dpd's",
         "  noise is a function of (seed, step, i, j), the same on any machine.",
     ]
+    if deck.shear_rate:
+        lines += [
+            "shear: fix deform xy erate with remap v (the box leans as openmm-dpd's does);",
+            "  fix mvv/dpd refuses remap v (its predictor is not remapped, LAMMPS issue",
+            "  #3831), so the beads move by fix nve: lambda = 1/2 everywhere, not "
+            f"{deck.lambda_!r}.",
+            "  LAMMPS's remap v and pair dpd's ghost velocities let the sliding boundary slip",
+            "  (measured with this wheel: a bulk slope of ~0.7 of the rate at L = 10), so this",
+            "  deck measures its own flow profile; compare eta on the measured bulk rate.",
+            "  The velocities are shifted by rate * L_y / 2 along x (a Galilean shift, the same",
+            "  physics) so that compute temp/deform, whose flow is zero at ylo, subtracts",
+            "  openmm-dpd's profile rate * (y - L_y/2).",
+        ]
     if deck.body_molecules is not None:
         lines += [
             "rigid bodies: fix rigid/nve/small integrates them with NO_SQUISH quaternions",
@@ -197,6 +213,20 @@ def _bodies(deck: Deck) -> list[str]:
 
 
 def _integration(deck: Deck) -> list[str]:
+    if deck.shear_rate:
+        return [
+            "",
+            f"# -- integration under shear at rate {deck.shear_rate!r}: velocity Verlet at",
+            "#    lambda = 1/2 (fix nve; fix mvv/dpd refuses remap v) and the box leaning by",
+            "#    fix deform, flipped by L_x past L_x/2 as openmm-dpd flips it",
+            f"neighbor {SKIN!r} bin",
+            "# the leaning box moves the images every step: rebuild the lists every step (with",
+            "# check yes, LAMMPS reports nearly every build as dangerous)",
+            "neigh_modify every 1 delay 0 check no",
+            f"timestep {deck.dt!r}",
+            "fix dpd all nve",
+            f"fix shear all deform 1 xy erate {deck.shear_rate!r} remap v flip yes",
+        ]
     out = [
         "",
         "# -- integration: the lambda-predictor velocity Verlet (Groot & Warren; Martys &",
@@ -216,17 +246,7 @@ def _integration(deck: Deck) -> list[str]:
 
 
 def _observables(deck: Deck) -> list[str]:
-    columns = ["step", "time", "kT"]
-    values = ["$(step)", "$(time:%.10g)", "$(c_thermo_temp:%.10g)"]
-    wants = set(deck.observables)
-    if "pressure" in wants:
-        columns.append("pressure")
-        values.append("$(c_thermo_press:%.10g)")
-    if "stress" in wants:
-        # openmm-dpd's stress is tension-positive: sigma = -P
-        for k, name in enumerate(("xx", "yy", "zz", "xy", "xz", "yz")):
-            columns.append(f"stress_{name}")
-            values.append(f"$(-c_thermo_press[{k + 1}]:%.10g)")
+    temperature, pressure = "thermo_temp", "thermo_press"
     out = [
         "",
         "# -- observables, sampled as the scene samples them (every interval production step)",
@@ -235,6 +255,24 @@ def _observables(deck: Deck) -> list[str]:
         "#    stress from compute pressure (kinetic + conservative, dissipative and random",
         "#    virial, bonds, and the rigid bodies' constraint part)",
     ]
+    if deck.shear_rate:
+        temperature, pressure = "peculiar", "peculiar_press"
+        out += [
+            "# under shear kT and the kinetic stress are those of the peculiar velocities",
+            "compute peculiar all temp/deform",
+            "compute peculiar_press all pressure peculiar",
+        ]
+    columns = ["step", "time", "kT"]
+    values = ["$(step)", "$(time:%.10g)", f"$(c_{temperature}:%.10g)"]
+    wants = set(deck.observables)
+    if "pressure" in wants:
+        columns.append("pressure")
+        values.append(f"$(c_{pressure}:%.10g)")
+    if "stress" in wants:
+        # openmm-dpd's stress is tension-positive: sigma = -P
+        for k, name in enumerate(("xx", "yy", "zz", "xy", "xz", "yz")):
+            columns.append(f"stress_{name}")
+            values.append(f"$(-c_{pressure}[{k + 1}]:%.10g)")
     if "bodies" in wants:
         out += [
             "# bodies' mean translational and rotational kT: 2 KE / (3 bodies)",
@@ -249,6 +287,15 @@ def _observables(deck: Deck) -> list[str]:
         f'fix observables all print {deck.interval} "{",".join(values)}" file {csv} '
         f'screen no title "{",".join(columns)}"'
     )
+    if "profile" in wants:
+        out += [
+            f"# the flow profile: v_x in {deck.profile_bins} slabs along y every {deck.interval} "
+            "steps",
+            f"compute layers all chunk/atom bin/1d y lower {1.0 / deck.profile_bins!r} "
+            "units reduced",
+            f"fix profile all ave/chunk {deck.interval} 1 {deck.interval} layers vx "
+            f"file {deck.files['profile_frames']}",
+        ]
     if "rdf" in wants:
         pairs = " ".join(f"{i} {j}" for i, j in deck.rdf_pairs.values())
         out += [

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..observables import observable_summary
-from ..reporters import finite_json, read_csv_samples, write_rdf
+from ..observables import estimate, observable_summary, shear_summary
+from ..reporters import finite_json, read_csv_samples, write_profile, write_rdf
 from .lammps import EXPORT_FILE
 
-__all__ = ["load_trajectory", "read_rdf_frames", "summarize_lammps"]
+__all__ = ["load_trajectory", "read_profile_frames", "read_rdf_frames", "summarize_lammps"]
 
 _LOOP = re.compile(r"Loop time of (\S+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 
@@ -82,6 +82,44 @@ def read_rdf_frames(path: Path, after_step: int) -> tuple[np.ndarray, list[np.nd
     return (np.zeros(0) if r is None else r), frames
 
 
+def read_profile_frames(path: Path, after_step: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Slab coordinates (fractions of L_y), and per frame after ``after_step`` the bead
+    counts and mean v_x of each slab, from a ``fix ave/chunk ... vx`` file."""
+    with open(path) as handle:
+        lines = [line for line in handle if not line.startswith("#") and line.strip()]
+    coordinates, counts, velocities = None, [], []
+    k = 0
+    while k < len(lines):
+        step, rows, _ = (float(w) for w in lines[k].split())
+        block = np.array([line.split() for line in lines[k + 1 : k + 1 + int(rows)]], float)
+        k += 1 + int(rows)
+        coordinates = block[:, 1]
+        if step > after_step:
+            counts.append(block[:, 2])
+            velocities.append(block[:, 3])
+    return coordinates, np.array(counts), np.array(velocities)
+
+
+def _profile(directory: Path, meta: dict, start: int) -> dict:
+    """The run's flow profile in this package's form: v_x less the deck's Galilean shift of
+    rate L_y/2, each sample's count-weighted slope, the mean per slab with its error."""
+    path = directory / meta["files"]["profile_frames"]
+    if not path.is_file():
+        raise _not_run(directory, meta, path.name)
+    coordinates, counts, velocities = read_profile_frames(path, start)
+    rate, length_y = meta["shear_rate"], meta["box"][1]
+    y = coordinates * length_y
+    velocities = velocities - 0.5 * rate * length_y
+    slopes = []
+    for n, u in zip(counts, velocities, strict=True):
+        mean_y = n @ y / n.sum()
+        slopes.append(float((n * (y - mean_y)) @ u / ((n * (y - mean_y)) @ (y - mean_y))))
+    per_slab = [estimate(velocities[:, k]) for k in range(len(y))]
+    return write_profile(directory / meta["files"]["profile"], y,
+                         [e.mean for e in per_slab], [e.stderr for e in per_slab], slopes,
+                         rate, length_y)  # fmt: skip
+
+
 def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -> dict:
     """Turn the outputs of an exported deck's LAMMPS run (run in ``directory``) into this
     package's summary, written to ``summary`` (default: the scene's summary file in
@@ -108,7 +146,9 @@ def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -
     loop = log["loops"][-1] if finished else None
     wall = loop["seconds"] if loop else None
     done = loop["steps"] if loop else (steps[kept[-1]] - start if kept else 0)
-    method = "fix mvv/dpd" + (" + fix rigid/nve/small (NO_SQUISH)" if meta["n_bodies"] else "")
+    rate = meta.get("shear_rate", 0.0)
+    method = "fix nve + fix deform (remap v)" if rate else "fix mvv/dpd"
+    method += " + fix rigid/nve/small (NO_SQUISH)" if meta["n_bodies"] else ""
     result = {
         "scene": meta["scene"],
         "engine": log["version"] or "LAMMPS",
@@ -129,6 +169,12 @@ def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -
         "warnings": list(meta["warnings"]) + log["warnings"],
     }
     written = {"summary": None, "csv": str(csv)}
+    if rate:
+        result["shear"] = shear_summary(rate, abs(rate) * done * meta["dt"],
+                                        samples.get("stress_xy", []))  # fmt: skip
+        if "profile" in meta["observables"]:
+            result["shear"]["profile"] = _profile(directory, meta, start)
+            written["profile"] = result["shear"]["profile"]["file"]
     if "rdf" in meta["observables"]:
         frames_file = directory / files["rdf_frames"]
         if not frames_file.is_file():

@@ -1,7 +1,7 @@
 """This package's run and the LAMMPS run of the same scene, side by side
 (``openmm-dpd compare-lammps``): run the scene, export it, run the deck under MPI, read it
-back, and compare kT, the pressure, the bodies' kT and g(r) within the combined standard
-error.
+back, and compare kT, the pressure, the bodies' kT, g(r) and, under shear, η and the flow
+profile within the combined standard error.
 
 Both runs start from the same state (the export writes the state ``openmm-dpd run`` starts
 from) and sample the same steps; their noise differs (per rank in LAMMPS), so they agree in
@@ -34,6 +34,10 @@ def comparison_rows(ours: dict, theirs: dict) -> list[dict]:
         for name in COMPARED
         if name in ours["observables"] and name in theirs["observables"]
     ]
+    for name, entry in _shear_rows(ours).items():
+        other = _shear_rows(theirs).get(name)
+        if other is not None:
+            pairs.append((name, entry, other))
     if "rdf" in ours and "rdf" in theirs:
         for key, entry in ours["rdf"]["within_cutoff"].items():
             if key in theirs["rdf"]["within_cutoff"]:
@@ -55,6 +59,24 @@ def comparison_rows(ours: dict, theirs: dict) -> list[dict]:
             row.update(difference=two["mean"] - one["mean"], combined_stderr=combined)
             row["z"] = row["difference"] / combined if combined > 0 else None
         rows.append(row)
+    return rows
+
+
+def _shear_rows(summary: dict) -> dict[str, dict]:
+    """A sheared run's η on the imposed rate, its profile's slope, and η on that measured
+    rate (LAMMPS's sliding boundary can slip, so the fair comparison is on the rate the
+    fluid really has), as summary entries (mean, stderr)."""
+    shear = summary.get("shear")
+    if not shear or "eta" not in shear:
+        return {}
+    rows = {"eta": {"mean": shear["eta"], "stderr": shear["eta_stderr"]}}
+    profile = shear.get("profile")
+    if profile:
+        slope, slope_err = profile["slope"], profile["slope_stderr"]
+        rows["profile slope"] = {"mean": slope, "stderr": slope_err}
+        eta = shear["eta"] * shear["rate"] / slope
+        relative = math.hypot(shear["eta_stderr"] / shear["eta"], slope_err / slope)
+        rows["eta (measured rate)"] = {"mean": eta, "stderr": abs(eta) * relative}
     return rows
 
 
