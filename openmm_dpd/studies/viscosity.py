@@ -379,7 +379,8 @@ def suspension_series(
         row["phi_bead"] = count * sphere_volume / volume
         rows.append(row)
     fluid_row = rows[0]
-    for row in rows:
+    fluid_row.update(eta_r=1.0, eta_r_stderr=0.0)  # by definition; its error is in the others'
+    for row in rows[1:]:
         ratio = row["eta"] / fluid_row["eta"]
         row["eta_r"] = ratio
         row["eta_r_stderr"] = ratio * math.hypot(
