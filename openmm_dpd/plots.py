@@ -61,15 +61,14 @@ def plot_run(
     rdf,
     model,
     positions: np.ndarray,
+    profile: dict | None = None,
 ) -> None:
-    """Write a PNG of the run: kT (and pressure) against time, g(r) if collected, and the
-    final configuration's middle slab."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    panels = 3 if rdf is not None and rdf.frames else 2
+    """Write a PNG of the run: kT (and pressure) against time, g(r) if collected, the flow
+    profile of a sheared run (``profile``: ``y``, ``u``, ``u_stderr``, ``rate``, ``length_y``),
+    and the final configuration's middle slab."""
+    plt = _pyplot()
+    with_rdf = rdf is not None and rdf.frames
+    panels = 2 + bool(with_rdf) + (profile is not None)
     figure, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.6))
     time = np.array(recorder.steps) * dt
     axis = axes[0]
@@ -82,8 +81,20 @@ def plot_run(
         twin.plot(time, recorder.samples["pressure"], lw=0.8, color="C3")
         twin.set_ylabel("pressure", color="C3")
     axis.set_title("observables")
-    if panels == 3:
+    if profile is not None:
         axis = axes[1]
+        y, rate, length_y = np.asarray(profile["y"]), profile["rate"], profile["length_y"]
+        axis.errorbar(y, profile["u"], yerr=2 * np.asarray(profile["u_stderr"]), fmt="o", ms=3,
+                      capsize=2, color="C0", label="measured, ±2 stderr")  # fmt: skip
+        line = np.array([0.0, length_y])
+        axis.plot(line, rate * (line - 0.5 * length_y), color="k", lw=0.8,
+                  label=f"γ̇ (y − L_y/2), γ̇ = {rate:g}")  # fmt: skip
+        axis.set_xlabel("y")
+        axis.set_ylabel("u_x(y)")
+        axis.set_title("flow profile")
+        axis.legend(fontsize=7)
+    if with_rdf:
+        axis = axes[-2]
         for key, (r, g) in rdf.compute().items():
             axis.plot(r, g, lw=1.0, label=key)
         axis.axhline(1.0, color="k", lw=0.6, ls="--")

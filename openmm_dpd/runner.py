@@ -376,7 +376,12 @@ def run_scene(
 
         path = place("plot", out.plot)
         positions = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
-        plot_run(path, scene.name, recorder, spec.dt, rdf, model, positions)
+        flow = None
+        if profile is not None and len(profile.slopes) >= 2:
+            y, u, u_stderr = profile.profile()
+            flow = dict(y=y, u=u, u_stderr=u_stderr, rate=scene.shear_rate,
+                        length_y=profile.length_y)  # fmt: skip
+        plot_run(path, scene.name, recorder, spec.dt, rdf, model, positions, flow)
     # a file with no frame (interval longer than the run) was never opened; the warnings say so
     files = {k: v for k, v in files.items() if k == "summary" or Path(v).exists()}
     result["files"] = dict(files)
