@@ -375,6 +375,12 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
         scene = load_scene(args.scene)
         if not any(body.count for body in scene.bodies):
             raise ValueError(f"{args.scene}: the cross-check needs rigid bodies in the scene")
+        if scene.shear_rate:
+            raise ValueError(
+                f"{args.scene}: the cross-check steps the quaternion route, which cannot "
+                "shear; remove [shear] (a stored sheared RATTLE run replays through "
+                "openmm_dpd.quaternion.replay)"
+            )
         factory = lambda: build(scene).model  # noqa: E731
     try:
         dts = [float(x) for x in args.dts.split(",") if x.strip()]

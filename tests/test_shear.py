@@ -312,3 +312,31 @@ def test_a_sheared_scene_round_trips_through_toml_and_runs_from_the_command_line
     shear_summary = json.loads(summary.read_text())["shear"]
     assert shear_summary["rate"] == 0.2 and shear_summary["strain"] == pytest.approx(0.16)
     assert {"eta", "eta_stderr", "profile"} <= set(shear_summary)
+
+
+def test_studies_that_cannot_shear_say_so(tmp_path, capsys):
+    from openmm_dpd.cli import main
+    from openmm_dpd.scene import scene_to_toml
+    from openmm_dpd.studies.accuracy import accuracy_sweep
+
+    sheared = _scene(shear=ShearSpec(rate=0.1))
+    with pytest.raises(ValueError, match="accuracy sweep measures a scene at rest"):
+        accuracy_sweep(
+            sheared,
+            dts=[0.02],
+            lambdas=[0.65],
+            schemes=["lambda"],
+            steps=10,
+            equilibration=0,
+            reference_dt=0.01,
+            progress=False,
+        )
+    from openmm_dpd.scene import BodySpec
+
+    with_bodies = _scene(
+        shear=ShearSpec(rate=0.1), bodies=[BodySpec(shape="sphere", type="W", radius=1.0)]
+    )
+    path = tmp_path / "sheared.toml"
+    path.write_text(scene_to_toml(with_bodies))
+    assert main(["crosscheck", str(path), "--quick"]) == 2
+    assert "quaternion route, which cannot shear" in capsys.readouterr().err

@@ -227,6 +227,12 @@ def accuracy_sweep(
     for scheme in schemes:
         if scheme not in SCHEMES:
             raise ValueError(f"scheme {scheme!r} is not known; use some of {', '.join(SCHEMES)}")
+    if scene.shear_rate:
+        raise ValueError(
+            "the accuracy sweep measures a scene at rest (its reference run and OpenMM's "
+            "DPDIntegrator peer do not shear): remove the [shear] table, or measure the "
+            "sheared scene with openmm-dpd viscosity --dt ... --lambda ..."
+        )
     if scene.bodies:
         schemes = [s for s in schemes if s != PEER]
     points = [
