@@ -383,6 +383,9 @@ def _effect_scenes(box: float):
     def output(**changes):
         return dataclasses.replace(base.output, **changes)
 
+    fused = dataclasses.replace(
+        base, integrator=dataclasses.replace(base.integrator, fused_pairs=True)
+    )
     n_chains = round(0.2 * 3.0 * box**3 / 10)
     polymers = dataclasses.replace(
         base,
@@ -408,6 +411,8 @@ def _effect_scenes(box: float):
             base, shear=ShearSpec(rate=0.2))),
         ("+ shear and its stress every 10 steps", dataclasses.replace(
             base, shear=ShearSpec(rate=0.2), output=output(observables=["kT", "stress"]))),
+        ("fused pair path (gamma = 4.5)", fused),
+        ("fused, + shear (rate 0.2)", dataclasses.replace(fused, shear=ShearSpec(rate=0.2))),
         ("+ bonds (20 % of beads in chains of 10)", polymers),
         ("+ rigid bodies (spheres R = 1.5, ~10 %)", bodies),
         ("+ bodies' stress every 10 steps", dataclasses.replace(
