@@ -18,7 +18,7 @@ import numpy as np
 import openmm
 
 from .model import DPDModel, particle_masses
-from .shear import SHEAR_RATE_PARAMETER, peculiar
+from .shear import peculiar_velocities
 from .stress import (
     VOIGT,
     hand_over_virial,
@@ -218,9 +218,7 @@ class ObservableReporter:
         box = None
         if self.model.shear_rate:
             box = state.getPeriodicBoxVectors(asNumpy=True)._value
-            rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER)
-            positions = state.getPositions(asNumpy=True)._value
-            velocities = peculiar(positions, velocities, rate, float(box[1][1]))
+            velocities = peculiar_velocities(simulation.context, state)
         self.steps.append(step)
         self.samples["kT"].append(kinetic_temperature(velocities, self._masses, self._dof))
         if self.bodies:

@@ -83,12 +83,9 @@ def plot_run(
     axis.set_title("observables")
     if profile is not None:
         axis = axes[1]
-        y, rate, length_y = np.asarray(profile["y"]), profile["rate"], profile["length_y"]
-        axis.errorbar(y, profile["u"], yerr=2 * np.asarray(profile["u_stderr"]), fmt="o", ms=3,
-                      capsize=2, color="C0", label="measured, ±2 stderr")  # fmt: skip
-        line = np.array([0.0, length_y])
-        axis.plot(line, rate * (line - 0.5 * length_y), color="k", lw=0.8,
-                  label=f"γ̇ (y − L_y/2), γ̇ = {rate:g}")  # fmt: skip
+        rate = profile["rate"]
+        _draw_profile(axis, profile, rate, profile["length_y"], "C0", "measured, ±2 stderr",
+                      f"γ̇ (y − L_y/2), γ̇ = {rate:g}")  # fmt: skip
         axis.set_xlabel("y")
         axis.set_ylabel("u_x(y)")
         axis.set_title("flow profile")
@@ -221,24 +218,23 @@ def plot_flow_curve(
     plt.close(figure)
 
 
+def _draw_profile(axis, profile: dict, rate: float, length_y: float, color: str, label: str,
+                  line_label: str | None = None) -> None:  # fmt: skip
+    """A measured u_x(y) (± 2 stderr) and, as a line, the imposed γ̇ (y − L_y/2)."""
+    axis.errorbar(np.asarray(profile["y"]), profile["u"],
+                  yerr=2 * np.asarray(profile["u_stderr"]), fmt="o", ms=3, capsize=2,
+                  color=color, label=label)  # fmt: skip
+    line = np.array([0.0, length_y])
+    axis.plot(line, rate * (line - 0.5 * length_y), color=color if line_label is None else "k",
+              lw=0.8, label=line_label)  # fmt: skip
+
+
 def plot_profiles(path: str | os.PathLike, title: str, profiles: dict, length_y: float) -> None:
     """Measured u_x(y) of each rate (± 2 stderr) against the imposed γ̇ (y − L_y/2)."""
     plt = _pyplot()
     figure, axis = plt.subplots(figsize=(5.0, 3.8))
     for k, (rate, profile) in enumerate(sorted(profiles.items())):
-        y = np.asarray(profile["y"])
-        axis.errorbar(
-            y,
-            profile["u"],
-            yerr=2 * np.asarray(profile["u_stderr"]),
-            fmt="o",
-            ms=3,
-            color=f"C{k}",
-            capsize=2,
-            label=f"γ̇ = {rate:g}",
-        )
-        line = np.array([0.0, length_y])
-        axis.plot(line, rate * (line - 0.5 * length_y), color=f"C{k}", lw=0.8)
+        _draw_profile(axis, profile, rate, length_y, f"C{k}", f"γ̇ = {rate:g}")
     axis.set_xlabel("y")
     axis.set_ylabel("u_x(y); lines: γ̇ (y − L_y/2)")
     axis.set_title(title, fontsize=9)

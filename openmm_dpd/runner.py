@@ -40,7 +40,7 @@ from .reporters import (
 )
 from .rigid import FRAME_TYPE
 from .scene import Scene, build, simulation_for
-from .shear import SHEAR_RATE_PARAMETER, peculiar
+from .shear import peculiar_velocities
 
 __all__ = ["UNITS", "RunResult", "run_scene", "simulation_for"]
 
@@ -125,9 +125,7 @@ class _Watchdog:
                 f"dt (now {dt})"
             )
         if self._sheared:
-            rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER)
-            box_y = state.getPeriodicBoxVectors(asNumpy=True)._value[1, 1]
-            v = peculiar(state.getPositions(asNumpy=True)._value, v, rate, box_y)
+            v = peculiar_velocities(simulation.context, state)
         kT = kinetic_temperature(v, self._masses, self._dof)
         if temperature and not kT <= self.max_kT:
             raise RunStoppedError(

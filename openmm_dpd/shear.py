@@ -34,6 +34,7 @@ __all__ = [
     "check_shear",
     "flow_velocity",
     "peculiar",
+    "peculiar_velocities",
     "tilt_of",
 ]
 
@@ -70,6 +71,15 @@ def peculiar(positions: np.ndarray, velocities: np.ndarray, rate: float, length_
     out = np.array(velocities, dtype=float)
     out[:, 0] -= flow_velocity(positions[:, 1], rate, length_y)
     return out
+
+
+def peculiar_velocities(context, state) -> np.ndarray:
+    """The peculiar velocities of a State of a sheared Context, at the Context's current
+    rate (its parameter ``dpd_shear_rate``) and the State's box."""
+    box_y = float(state.getPeriodicBoxVectors(asNumpy=True)._value[1, 1])
+    rate = context.getParameter(SHEAR_RATE_PARAMETER)
+    positions = state.getPositions(asNumpy=True)._value
+    return peculiar(positions, state.getVelocities(asNumpy=True)._value, rate, box_y)
 
 
 def check_shear(

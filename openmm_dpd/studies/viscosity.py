@@ -95,16 +95,26 @@ def default_fluid_scene(box: float = 10.0) -> Scene:
 
 
 def _measuring(
-    scene: Scene, rate: float, steps: int, equilibration: int, interval: int, directory: Path
+    scene: Scene,
+    rate: float,
+    steps: int,
+    equilibration: int,
+    interval: int,
+    directory: Path,
+    observables: list[str] | None = None,
+    csv: bool = True,
 ) -> Scene:
-    """``scene`` sheared at ``rate`` (none at 0), recording what a viscosity needs."""
-    observables = ["kT", "stress", "stress_parts"] + (["profile"] if rate else [])
-    if any(body.count for body in scene.bodies):
-        observables.append("bodies")
+    """``scene`` sheared at ``rate`` (none at 0), recording what a viscosity from shear
+    needs (or the ``observables`` given); ``csv`` False writes no CSV of the samples."""
+    if observables is None:
+        observables = ["kT", "stress", "stress_parts"] + (["profile"] if rate else [])
+        if any(body.count for body in scene.bodies):
+            observables.append("bodies")
     output = OutputSpec(
         directory=str(directory),
         observables=observables,
         interval=interval,
+        csv=OutputSpec.csv if csv else "",
         profile_bins=scene.output.profile_bins,
     )
     integrator = dataclasses.replace(scene.integrator, steps=steps, equilibration=equilibration)
@@ -135,7 +145,7 @@ def _row(rate: float, result: RunResult) -> dict:
         "steps": summary["steps"],
         "strain": shear["strain"],
     }
-    total = estimate(samples["stress_xy"]).mean
+    total = float(np.mean(samples["stress_xy"]))
     row["stress_xy_share"] = {
         part: float(np.mean(samples[f"stress_xy_{part}"]) / total) for part in STRESS_PARTS
     }
@@ -226,10 +236,10 @@ def equilibrium_viscosity(
     progress: bool = True,
 ) -> dict:
     """η of the unsheared scene by :func:`einstein_helfand` on the stress of every step."""
-    unsheared = _measuring(scene, 0.0, steps, equilibration, 1, Path(output_dir) / "equilibrium")
-    unsheared = dataclasses.replace(
-        unsheared,
-        output=dataclasses.replace(unsheared.output, observables=["kT", "stress"], csv=""),
+    directory = Path(output_dir) / "equilibrium"
+    # every step's stress: kept in memory for the estimate, not written as a CSV
+    unsheared = _measuring(
+        scene, 0.0, steps, equilibration, 1, directory, ["kT", "stress"], csv=False
     )
     result = run_scene(unsheared, progress=progress)
     stresses = np.array([result.samples[f"stress_{c}"] for c in ("xy", "xz", "yz")])
