@@ -19,6 +19,7 @@ from .observables import (
     kinetic_temperature,
 )
 from .params import DPDParameters, PairParameters
+from .reporters import TrajectoryWriter, write_topology
 from .rigid import (
     BodyKinematics,
     BodyTemplate,
@@ -44,6 +45,7 @@ __all__ = [
     "PairParameters",
     "PlacedBody",
     "RigidBodies",
+    "TrajectoryWriter",
     "bond_force",
     "build_system",
     "conservative_force",
@@ -63,6 +65,7 @@ __all__ = [
     "suspension",
     "to_quantity",
     "to_reduced",
+    "write_topology",
 ]
 
 __version__ = "0.1.0"

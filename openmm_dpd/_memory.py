@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 import os
 
+from .errors import InputError
+
 __all__ = ["BYTES_PER_BEAD", "available_bytes", "check_bead_count", "estimated_bytes"]
 
 BYTES_PER_BEAD = 2048
@@ -50,16 +52,16 @@ def check_bead_count(n_beads: float, cause: str, fix: str) -> int:
     the memory it needs and ``fix`` (what to change)."""
     n = float(n_beads)
     if not math.isfinite(n) or n < 0:
-        raise ValueError(f"{cause}: gives {n_beads} beads, which is no count; {fix}")
+        raise InputError(f"{cause}: gives {n_beads} beads, which is no count; {fix}")
     need = estimated_bytes(n)
     if n > MAX_PARTICLES:
-        raise ValueError(
+        raise InputError(
             f"{cause}: {n:.3g} beads would need about {_gib(need)}, and OpenMM holds at most "
             f"{MAX_PARTICLES:,} particles; {fix}"
         )
     have = available_bytes()
     if need > have:
-        raise ValueError(
+        raise InputError(
             f"{cause}: {n:,.0f} beads would need about {_gib(need)} "
             f"({BYTES_PER_BEAD // 1024} KiB per bead), more than the {_gib(have)} this "
             f"machine has available; {fix}"

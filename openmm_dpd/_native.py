@@ -30,6 +30,7 @@ import numpy as np
 import openmm
 
 from . import _kernels
+from .errors import InputError, SetupError
 
 __all__ = [
     "NATIVE_PLATFORMS",
@@ -82,13 +83,13 @@ def _load() -> ctypes.CDLL:
     info = build_info()
     where = _library_dir()
     if where is None or not (where / _LIBRARY).exists():
-        raise RuntimeError(
+        raise SetupError(
             "the native DPD plugin is not built (" + "; ".join(info["notes"]) + "): install a "
             f"C++ compiler (apt-get install g++), {_REINSTALL}"
         )
     running = openmm.version.full_version
     if info["openmm_version"] != running:
-        raise RuntimeError(
+        raise SetupError(
             f"the native DPD plugin was built against OpenMM {info['openmm_version']} but "
             f"OpenMM {running} is running (their C++ ABIs differ); {_REINSTALL}"
         )
@@ -169,8 +170,8 @@ def availability(platform: str) -> str | None:
         fix = {
             "OpenCL": "install an OpenCL driver (e.g. Debian's pocl-opencl-icd for the CPU, "
             "or the GPU vendor's)",
-            "CUDA": "install OpenMM's CUDA platform (pip install openmm[cuda12] or "
-            "openmm-cuda-13) on a machine with an NVIDIA driver",
+            "CUDA": "on a machine with an NVIDIA driver, install "
+            + _WHAT_TO_INSTALL["CUDA"],
         }.get(platform, f"use one of {NUMBA_PLATFORMS + NATIVE_PLATFORMS}")
         return (
             f"OpenMM has no {platform} platform here (it has {', '.join(_openmm_platforms())}); "
@@ -194,19 +195,19 @@ def route_for(platform: str, route: str | None = None) -> str:
     Reference/CPU and native on OpenCL/CUDA.  Raises ValueError naming what to install."""
     known = NUMBA_PLATFORMS + NATIVE_PLATFORMS
     if platform not in known:
-        raise ValueError(f"platform {platform!r} is not supported; use one of {known}")
+        raise InputError(f"platform {platform!r} is not supported; use one of {known}")
     if route is not None and route not in ROUTES:
-        raise ValueError(f"route {route!r} is not known; use one of {ROUTES}")
+        raise InputError(f"route {route!r} is not known; use one of {ROUTES}")
     chosen = route or ("numba" if platform in NUMBA_PLATFORMS else "native")
     if chosen == "numba" and platform not in NUMBA_PLATFORMS:
-        raise ValueError(
+        raise InputError(
             f"the numba route runs on {' and '.join(NUMBA_PLATFORMS)} only (its PythonForce "
             f"reads the Context mid-step); {platform} needs the native route"
         )
     if chosen == "native":
         missing = availability(platform)
         if missing is not None:
-            raise ValueError(
+            raise SetupError(
                 f"platform {platform!r} is not available to the DPD pair force: {missing}"
             )
     return chosen
@@ -217,14 +218,14 @@ def platform_properties(platform: str, precision: str | None) -> dict[str, str]:
     single, would keep the integrator's positions and velocities in single precision too)."""
     if platform not in NATIVE_PLATFORMS:
         if precision is not None:
-            raise ValueError(
+            raise InputError(
                 f"precision = {precision!r} applies to OpenCL and CUDA; {platform} has no "
                 "such setting"
             )
         return {}
     precision = precision or "mixed"
     if precision not in PRECISIONS:
-        raise ValueError(f"precision {precision!r} is not known; use one of {PRECISIONS}")
+        raise InputError(f"precision {precision!r} is not known; use one of {PRECISIONS}")
     return {"Precision": precision}
 
 

@@ -13,12 +13,12 @@ import json
 import math
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
-import openmm
-
 from ._memory import check_bead_count
+from .errors import InputError
 from .model import create_simulation, standard_fluid
 from .observables import ObservableReporter
 
@@ -222,9 +222,9 @@ def _floats(text: str, name: str) -> list[float]:
     try:
         values = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise ValueError(f"{name} {text!r}: give numbers separated by commas") from None
+        raise InputError(f"{name} {text!r}: give numbers separated by commas") from None
     if not values:
-        raise ValueError(f"{name} {text!r}: give at least one number")
+        raise InputError(f"{name} {text!r}: give at least one number")
     return values
 
 
@@ -276,7 +276,7 @@ def _run_accuracy(args: argparse.Namespace) -> int:
     lambdas = _floats(args.lambdas, "--lambdas") if args.lambdas else defaults["lambdas"]
     schemes = args.schemes.split(",") if args.schemes else list(SCHEMES)
     if min(dts) <= 0 or not all(0 <= x <= 1 for x in lambdas):
-        raise ValueError("--dts must be > 0 and --lambdas in [0, 1]")
+        raise InputError("--dts must be > 0 and --lambdas in [0, 1]")
     _check_writable(args.json)
     result = accuracy_sweep(
         scene,
@@ -335,7 +335,7 @@ def _run_stability(args: argparse.Namespace) -> int:
     gammas = [4.5] if args.quick else _floats(args.gamma, "--gamma")
     lambdas = _floats(args.lambdas, "--lambdas")
     if min(a_values) < 0 or min(gammas) < 0 or not all(0 <= x <= 1 for x in lambdas):
-        raise ValueError("--a and --gamma must be >= 0, --lambdas in [0, 1]")
+        raise InputError("--a and --gamma must be >= 0, --lambdas in [0, 1]")
     _check_writable(args.json)
     rows = stability_map(
         a_values, gammas, lambdas, box=args.box, time=5.0 if args.quick else args.time
@@ -374,9 +374,9 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
 
         scene = load_scene(args.scene)
         if not any(body.count for body in scene.bodies):
-            raise ValueError(f"{args.scene}: the cross-check needs rigid bodies in the scene")
+            raise InputError(f"{args.scene}: the cross-check needs rigid bodies in the scene")
         if scene.shear_rate:
-            raise ValueError(
+            raise InputError(
                 f"{args.scene}: the cross-check steps the quaternion route, which cannot "
                 "shear; remove [shear] (a stored sheared RATTLE run replays through "
                 "openmm_dpd.quaternion.replay)"
@@ -385,9 +385,9 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
     try:
         dts = [float(x) for x in args.dts.split(",") if x.strip()]
     except ValueError:
-        raise ValueError(f"--dts {args.dts!r}: give time steps like 0.02,0.01,0.005") from None
+        raise InputError(f"--dts {args.dts!r}: give time steps like 0.02,0.01,0.005") from None
     if len(dts) < 2 or min(dts) <= 0:
-        raise ValueError(f"--dts {args.dts!r}: give at least two positive time steps")
+        raise InputError(f"--dts {args.dts!r}: give at least two positive time steps")
     _check_writable(args.json)
     result = crosscheck(
         factory, dts=dts, time=0.2 if args.quick else args.time, lambda_=args.lambda_
@@ -489,7 +489,7 @@ def _run_viscosity(args: argparse.Namespace) -> int:
     if args.fractions:
         fractions = _floats(args.fractions, "--fractions")
         if not all(0 < f < 0.5 for f in fractions):
-            raise ValueError(f"--fractions {args.fractions!r}: each must lie in (0, 0.5)")
+            raise InputError(f"--fractions {args.fractions!r}: each must lie in (0, 0.5)")
         result = suspension_study(
             scene,
             fractions,
@@ -732,19 +732,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.run(args)
-    except KeyError as error:  # str() of a KeyError quotes its message
-        print(f"openmm-dpd: error: {error.args[0]}", file=sys.stderr)
-        return 2
-    except (
-        ValueError,
-        TypeError,
-        RuntimeError,
-        FloatingPointError,
-        OSError,
-        openmm.OpenMMException,
-    ) as error:
+    except (InputError, FloatingPointError, OSError) as error:
+        # a user's mistake, a run the watchdog stopped, or a file that cannot be read or
+        # written: the message names the problem and the fix
         print(f"openmm-dpd: error: {error}", file=sys.stderr)
         return 2
+    except Exception:
+        traceback.print_exc()
+        print(
+            "openmm-dpd: internal error: this is a bug in openmm-dpd, not a problem with your "
+            "input; please report it with the traceback above",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

@@ -23,9 +23,11 @@ import numpy as np
 import openmm
 
 from . import _kernels, _native
+from .errors import InputError, SetupError
 from .params import DPDParameters
 from .rigid import FRAME_TYPE, RigidBodies
 from .shear import SHEAR_RATE_PARAMETER
+from .units import to_reduced
 
 __all__ = ["PairForce", "bond_force", "conservative_force", "pair_force_of"]
 
@@ -143,29 +145,33 @@ def conservative_force(
 
 def bond_force(
     bonds: Iterable[tuple[int, int]],
-    k: float,
-    r0: float = 0.0,
+    k: float | openmm.unit.Quantity,
+    r0: float | openmm.unit.Quantity = 0.0,
     kind: str = "harmonic",
-    r_max: float | None = None,
+    r_max: float | openmm.unit.Quantity | None = None,
 ) -> openmm.Force:
     """Bonds between beads: harmonic, energy k/2 (r − r0)², or FENE,
-    −k r_max²/2 · ln(1 − (r/r_max)²).  Periodic (minimum image)."""
+    −k r_max²/2 · ln(1 − (r/r_max)²).  Periodic (minimum image).  k [energy/length²], r0
+    and r_max [length]."""
+    k, r0 = to_reduced(k, "stiffness", "k"), to_reduced(r0, "length", "r0")
+    if r_max is not None:
+        r_max = to_reduced(r_max, "length", "r_max")
     if not k > 0:
-        raise ValueError(f"bond constant k = {k} must be > 0")
+        raise InputError(f"bond constant k = {k} must be > 0")
     if kind == "harmonic":
         if r0 < 0:
-            raise ValueError(f"bond length r0 = {r0} must be >= 0")
+            raise InputError(f"bond length r0 = {r0} must be >= 0")
         force = openmm.HarmonicBondForce()
         for i, j in bonds:
             force.addBond(int(i), int(j), float(r0), float(k))
     elif kind == "fene":
         if r_max is None or not r_max > 0:
-            raise ValueError("a FENE bond needs r_max > 0 (the maximum extension)")
+            raise InputError("a FENE bond needs r_max > 0 (the maximum extension)")
         force = openmm.CustomBondForce(f"-0.5*{k!r}*{r_max!r}^2*log(1-(r/{r_max!r})^2)")
         for i, j in bonds:
             force.addBond(int(i), int(j), [])
     else:
-        raise ValueError(f"unknown bond kind {kind!r}; use 'harmonic' or 'fene'")
+        raise InputError(f"unknown bond kind {kind!r}; use 'harmonic' or 'fene'")
     force.setUsesPeriodicBoundaryConditions(True)
     force.setName(f"DPD bonds ({kind})")
     return force
@@ -205,7 +211,7 @@ class _PairComputation:
     def bind(self, context: openmm.Context) -> None:
         platform = context.getPlatform().getName()
         if self.native is None and platform not in _native.NUMBA_PLATFORMS:
-            raise RuntimeError(
+            raise SetupError(
                 f"the DPD pair force's numba route runs on the "
                 f"{' and '.join(_native.NUMBA_PLATFORMS)} platforms, not {platform}: its "
                 "PythonForce reads the Context mid-step, which is only safe where forces are "
@@ -264,7 +270,7 @@ class _PairComputation:
         box_lengths = np.diag(box).copy()
         tilt = float(box[1, 0])
         if np.count_nonzero(box - np.diag(box_lengths)) > (tilt != 0.0):
-            raise ValueError(
+            raise InputError(
                 "the DPD pair kernel takes a box that is rectangular or leans along x only "
                 "(b = (tilt, L_y, 0), as shear makes it); c must be (0, 0, L_z)"
             )
@@ -364,15 +370,17 @@ class PairForce:
         seed: int,
         rigid: RigidBodies | None = None,
         conservative: bool = False,
-        shear_rate: float | None = None,
+        shear_rate: float | openmm.unit.Quantity | None = None,
     ) -> None:
         bead_types = list(bead_types)
+        if shear_rate is not None:
+            shear_rate = to_reduced(shear_rate, "rate", "shear_rate")
         if (
             isinstance(seed, bool)
             or not isinstance(seed, (int, np.integer))
             or not 0 <= int(seed) < 2**53
         ):
-            raise ValueError(f"seed = {seed!r} must be an integer with 0 <= seed < 2**53")
+            raise InputError(f"seed = {seed!r} must be an integer with 0 <= seed < 2**53")
         is_bead = np.array([t != FRAME_TYPE for t in bead_types], dtype=bool)
         beads = None if is_bead.all() else np.flatnonzero(is_bead)
         bead_names = [t for t in bead_types if t != FRAME_TYPE]
@@ -440,7 +448,7 @@ class PairForce:
         if route == self.route:
             return
         if route == "native" and self._shear_rate is not None:
-            raise ValueError(
+            raise InputError(
                 "a sheared (Lees–Edwards) model runs on the numba route only, on the "
                 "Reference and CPU platforms: the native plugin's pair force has no leaning "
                 "box or image velocity yet; use platform='CPU'"
@@ -546,7 +554,7 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
         if computation is not None:
             found.append(computation)
     if len(found) > 1:
-        raise ValueError("a System may hold one DPD PairForce; merge the type tables into one")
+        raise InputError("a System may hold one DPD PairForce; merge the type tables into one")
     if not found:
         return None
     view = PairForce.__new__(PairForce)

@@ -24,6 +24,7 @@ import weakref
 import numpy as np
 import openmm
 
+from .errors import InputError
 from .forces import (
     DT_PARAMETER,
     ITERATION_PARAMETER,
@@ -39,7 +40,7 @@ from .shear import (
     WRAP_INTERVAL,
     LeesEdwards,
 )
-from .units import particle_masses, to_reduced
+from .units import particle_masses, to_reduced, warn_if_unusual
 
 __all__ = ["SCHEMES", "DPDVerletIntegrator"]
 
@@ -57,7 +58,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         The System it will integrate; it decides which steps the script needs (the predictor
         only with a DPD pair force, constraint steps only with constraints).
     dt : float or Quantity
-        Time step [time], > 0.
+        Time step [time], > 0; outside [1e-3, 0.2] (DPD uses 0.01-0.06) it warns once
+        (:class:`~openmm_dpd.errors.UnitsWarning`: most likely a unit slip).
     lambda_ : float
         Predictor weight λ in [0, 1]; 0.65 is Groot & Warren's choice, 0.5 plain Verlet.
     constraint_tolerance : float
@@ -78,7 +80,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
     def __init__(
         self,
         system: openmm.System,
-        dt: float = 0.04,
+        dt: float | openmm.unit.Quantity = 0.04,
         lambda_: float = 0.65,
         constraint_tolerance: float = 1e-10,
         record_constraint_forces: bool = False,
@@ -86,18 +88,19 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self_consistent_tolerance: float = 1e-6,
         max_iterations: int = 50,
     ) -> None:
-        dt = to_reduced(dt, "time")
+        given_dt, dt = dt, to_reduced(dt, "time", "dt")
         if not math.isfinite(dt) or dt <= 0:
-            raise ValueError(f"time step dt = {dt} must be > 0 (DPD uses 0.01-0.06)")
+            raise InputError(f"time step dt = {dt} must be > 0 (DPD uses 0.01-0.06)")
+        warn_if_unusual(dt, "time", "dt", given_dt)
         if scheme not in SCHEMES:
-            raise ValueError(f"scheme {scheme!r} is not known; use one of {SCHEMES}")
+            raise InputError(f"scheme {scheme!r} is not known; use one of {SCHEMES}")
         if not (self_consistent_tolerance > 0 and int(max_iterations) >= 1):
-            raise ValueError("self_consistent_tolerance must be > 0 and max_iterations >= 1")
+            raise InputError("self_consistent_tolerance must be > 0 and max_iterations >= 1")
         lambda_ = float(lambda_)
         if not 0.0 <= lambda_ <= 1.0:
-            raise ValueError(f"lambda = {lambda_} must lie in [0, 1] (0.5: plain Verlet)")
+            raise InputError(f"lambda = {lambda_} must lie in [0, 1] (0.5: plain Verlet)")
         if not system.usesPeriodicBoundaryConditions():
-            raise ValueError(
+            raise InputError(
                 "the System is not periodic: DPD needs periodic box vectors and a periodic "
                 "conservative force (build it with openmm_dpd.build_system)"
             )
@@ -118,7 +121,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             f.getForceGroup() == PAIR_FORCE_GROUP and int(f.this) != int(self._pair.force.this)
             for f in system.getForces()
         ):
-            raise ValueError(
+            raise InputError(
                 f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
                 "move the other forces to groups 0-30"
             )
@@ -163,7 +166,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         if rate is None:
             return None
         if abs(rate) * dt > MAX_STRAIN_PER_STEP:
-            raise ValueError(
+            raise InputError(
                 f"shear rate {rate:g} with dt = {dt:g} strains the fluid by {abs(rate) * dt:.3g} "
                 f"per step, more than {MAX_STRAIN_PER_STEP:g}: the time step does not resolve "
                 f"the flow; use dt <= {MAX_STRAIN_PER_STEP / abs(rate):.3g}"

@@ -11,10 +11,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import openmm
-from openmm import app
+from openmm import app, unit
 
 from . import _native
 from ._memory import check_bead_count
+from .errors import InputError
 from .forces import PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
@@ -29,7 +30,7 @@ from .rigid import (
     place_bodies,
 )
 from .shear import check_shear
-from .units import kelvin, particle_masses, to_reduced
+from .units import kelvin, particle_masses, to_reduced, to_reduced_array
 
 BODY_RESIDUE = "BDY"
 POLYMER_RESIDUE = "PLY"
@@ -80,15 +81,15 @@ class DPDModel:
         return float(np.prod(self.box_lengths))
 
 
-def _box(box_lengths, r_cut_max: float) -> np.ndarray:
-    given = [to_reduced(x, "length") for x in np.atleast_1d(box_lengths)]
-    if len(given) not in (1, 3):
-        raise ValueError(f"box_lengths must be one number (cubic) or three, got {len(given)}")
+def _box(box_lengths, r_cut_max: float, name: str = "box_lengths") -> np.ndarray:
+    given = np.atleast_1d(to_reduced_array(box_lengths, "length", name))
+    if given.ndim != 1 or len(given) not in (1, 3):
+        raise InputError(f"{name} must be one number (cubic) or three, got {given.size}")
     lengths = np.broadcast_to(np.asarray(given, float), (3,)).copy()
     if not np.all(np.isfinite(lengths)) or np.any(lengths <= 0):
-        raise ValueError(f"box lengths {lengths.tolist()} must be finite and > 0")
+        raise InputError(f"box lengths {lengths.tolist()} must be finite and > 0")
     if np.any(lengths < 2 * r_cut_max):
-        raise ValueError(
+        raise InputError(
             f"box {lengths.tolist()} is smaller than 2 r_cut = {2 * r_cut_max} in some "
             "dimension: a bead would meet its own periodic image; enlarge the box"
         )
@@ -138,21 +139,21 @@ def _topology(
 def build_system(
     params: DPDParameters,
     bead_types: Sequence[str],
-    box_lengths: float | Sequence[float],
+    box_lengths: float | Sequence[float] | unit.Quantity,
     seed: int,
     exclusions: Iterable[tuple[int, int]] = (),
     *,
-    positions: np.ndarray | None = None,
+    positions: np.ndarray | unit.Quantity | None = None,
     bonds: Sequence[tuple[int, int]] = (),
-    bond_k: float = 4.0,
-    bond_r0: float = 0.0,
+    bond_k: float | unit.Quantity = 4.0,
+    bond_r0: float | unit.Quantity = 0.0,
     bond_kind: str = "harmonic",
-    bond_r_max: float | None = None,
+    bond_r_max: float | unit.Quantity | None = None,
     exclude_bonded: bool = False,
     bodies: Sequence[PlacedBody] = (),
     polymers: Sequence[Sequence[int]] = (),
     fused: bool = False,
-    shear_rate: float = 0.0,
+    shear_rate: float | unit.Quantity = 0.0,
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
@@ -170,14 +171,19 @@ def build_system(
     bead_types = list(bead_types)
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
     if not all_types:
-        raise ValueError("a DPD system needs at least one bead")
+        raise InputError("a DPD system needs at least one bead")
     check_bead_count(
         len(all_types), f"{len(all_types)} beads for build_system", "build a smaller system"
     )
     used = set(all_types)
     params.type_index(all_types)  # unknown type names raise here, naming the type
     box = _box(box_lengths, params.max_cutoff(used))
-    shear_rate = to_reduced(shear_rate, "rate")
+    shear_rate = to_reduced(shear_rate, "rate", "shear_rate")
+    # converted here, not only in bond_force: bond_spec keeps them for the stress and exports
+    bond_k = to_reduced(bond_k, "stiffness", "bond_k")
+    bond_r0 = to_reduced(bond_r0, "length", "bond_r0")
+    if bond_r_max is not None:
+        bond_r_max = to_reduced(bond_r_max, "length", "bond_r_max")
     if shear_rate:
         heaviest = max(params.mass(t) for t in used)
         check_shear(shear_rate, box, params.max_cutoff(used), params.kT, heaviest)
@@ -185,20 +191,24 @@ def build_system(
     bonds = [(int(i), int(j)) for i, j in bonds]
     for i, j in bonds:
         if not (0 <= i < n_free and 0 <= j < n_free) or i == j:
-            raise ValueError(f"bond ({i}, {j}) must join two different free beads 0..{n_free - 1}")
+            raise InputError(f"bond ({i}, {j}) must join two different free beads 0..{n_free - 1}")
     for k, members in enumerate(polymers):
         members = list(members)
         if not members or members != list(range(members[0], members[0] + len(members))):
-            raise ValueError(f"polymer {k} must be a contiguous run of free-bead indices")
+            raise InputError(f"polymer {k} must be a contiguous run of free-bead indices")
         if not (0 <= members[0] and members[-1] < n_free):
-            raise ValueError(f"polymer {k} must hold free beads 0..{n_free - 1}")
+            raise InputError(f"polymer {k} must hold free beads 0..{n_free - 1}")
     system = openmm.System()
     for name in bead_types:
         system.addParticle(params.mass(name))
     system.setDefaultPeriodicBoxVectors(*(np.diag(box) * openmm.unit.nanometer))
-    everything = np.zeros((n_free, 3)) if positions is None else np.asarray(positions, float)
+    everything = (
+        np.zeros((n_free, 3))
+        if positions is None
+        else to_reduced_array(positions, "length", "positions")
+    )
     if everything.shape != (n_free, 3):
-        raise ValueError(
+        raise InputError(
             f"positions must be ({n_free}, 3) for the free beads, got {everything.shape}"
         )
     rigid = None
@@ -214,7 +224,7 @@ def build_system(
         everything = np.concatenate(chunks)
     exclusions = list(exclusions) + (bonds if exclude_bonded else [])
     if fused and exclusions:
-        raise ValueError(
+        raise InputError(
             "the fused pair path has no exclusions (the kernel computes every pair within "
             "the cutoff); build with fused=False to exclude pairs"
         )
@@ -252,9 +262,14 @@ def build_system(
     )
 
 
-def outside_bodies(positions: np.ndarray, bodies: Sequence[PlacedBody], box) -> np.ndarray:
+def outside_bodies(
+    positions: np.ndarray | unit.Quantity,
+    bodies: Sequence[PlacedBody],
+    box: float | Sequence[float] | unit.Quantity,
+) -> np.ndarray:
     """Mask of ``positions`` that lie in none of the ``bodies`` (periodic)."""
-    box = np.broadcast_to(np.asarray(box, float), (3,))
+    positions = to_reduced_array(positions, "length", "positions")
+    box = np.broadcast_to(to_reduced_array(box, "length", "box"), (3,))
     keep = np.ones(len(positions), dtype=bool)
     for body in bodies:
         d = positions - body.center
@@ -265,6 +280,18 @@ def outside_bodies(positions: np.ndarray, bodies: Sequence[PlacedBody], box) -> 
         inside[np.flatnonzero(near)] = body.template.inside(local)
         keep &= ~inside
     return keep
+
+
+def _density(density) -> float:
+    """The bead number density [1/volume], e.g. 3 or 3 / unit.nanometer**3."""
+    return to_reduced(density, "density", "density")
+
+
+def _fluid_parameters(a, gamma, kT) -> tuple[float, float, float | unit.Quantity]:
+    """a and γ converted here, so that a wrong unit is named as the caller's argument (the
+    pair table would name it "a of pair ('W', 'W')"); kT goes on as given, for
+    DPDParameters to convert and to name a Quantity in its warning."""
+    return to_reduced(a, "force", "a"), to_reduced(gamma, "friction", "gamma"), kT
 
 
 def _uniform_parameters(types: Sequence[str], a: float, gamma: float, kT: float) -> DPDParameters:
@@ -281,14 +308,14 @@ def _uniform_parameters(types: Sequence[str], a: float, gamma: float, kT: float)
 def suspension(
     template: BodyTemplate,
     n_bodies: int,
-    box: float | Sequence[float] = 10.0,
-    density: float = 3.0,
-    a: float = 25.0,
-    gamma: float = 4.5,
-    kT: float = 1.0,
+    box: float | Sequence[float] | unit.Quantity = 10.0,
+    density: float | unit.Quantity = 3.0,
+    a: float | unit.Quantity = 25.0,
+    gamma: float | unit.Quantity = 4.5,
+    kT: float | unit.Quantity = 1.0,
     seed: int = 1,
     fused: bool = False,
-    shear_rate: float = 0.0,
+    shear_rate: float | unit.Quantity = 0.0,
 ) -> DPDModel:
     """Rigid bodies of one ``template`` in the standard fluid (solvent type ``W``).
 
@@ -297,11 +324,13 @@ def suspension(
     and with each other like solvent beads (a, γ); declare other types by building by hand.
     ``fused`` and ``shear_rate`` as in :func:`build_system`.
     """
+    density = _density(density)
+    a, gamma, kT = _fluid_parameters(a, gamma, kT)
     params = _uniform_parameters(["W", *sorted(set(template.bead_types) - {"W"})], a, gamma, kT)
-    lengths = _box(box, 1.0)
+    lengths = _box(box, 1.0, "box")
     check_bead_count(
-        float(density) * float(np.prod(lengths)) + float(n_bodies) * len(template.positions),
-        f"suspension(box = {box}, density = {float(density):g}, n_bodies = {n_bodies})",
+        density * float(np.prod(lengths)) + float(n_bodies) * len(template.positions),
+        f"suspension(box = {box}, density = {density:g}, n_bodies = {n_bodies})",
         "use a smaller box, density or n_bodies",
     )
     placed = place_bodies([template] * int(n_bodies), lengths, seed, gap=0.0)
@@ -321,28 +350,28 @@ def suspension(
 
 
 def standard_fluid(
-    box: float = 10.0,
-    density: float = 3.0,
-    a: float = 25.0,
-    gamma: float = 4.5,
-    kT: float = 1.0,
+    box: float | Sequence[float] | unit.Quantity = 10.0,
+    density: float | unit.Quantity = 3.0,
+    a: float | unit.Quantity = 25.0,
+    gamma: float | unit.Quantity = 4.5,
+    kT: float | unit.Quantity = 1.0,
     seed: int = 1,
     fused: bool = False,
-    shear_rate: float = 0.0,
+    shear_rate: float | unit.Quantity = 0.0,
 ) -> DPDModel:
     """Groot & Warren's standard fluid (ρ = 3, a = 25, γ = 4.5) of one bead type ``W``.
 
     Beads start at uniformly random positions (the soft repulsion allows overlaps);
     ``fused`` and ``shear_rate`` as in :func:`build_system`.
     """
-    density = float(density)
+    density = _density(density)
     if not density > 0:
-        raise ValueError(f"density = {density} must be > 0 (the standard fluid has 3)")
-    params = _uniform_parameters(["W"], a, gamma, kT)
-    lengths = _box(box, 1.0)
+        raise InputError(f"density = {density} must be > 0 (the standard fluid has 3)")
+    params = _uniform_parameters(["W"], *_fluid_parameters(a, gamma, kT))
+    lengths = _box(box, 1.0, "box")
     n = check_bead_count(
         density * float(np.prod(lengths)),
-        f"standard_fluid(box = {box}, density = {float(density):g})",
+        f"standard_fluid(box = {box}, density = {density:g})",
         "use a smaller box or density",
     )
     rng = np.random.default_rng(seed)
@@ -365,14 +394,14 @@ def _platform_properties(
     if platform != "CPU":
         return {}
     if threads is not None and threads < 1:
-        raise ValueError(f"threads = {threads}: must be at least 1 (or None: OpenMM's choice)")
+        raise InputError(f"threads = {threads}: must be at least 1 (or None: OpenMM's choice)")
     summed_in_parallel = any(
         isinstance(force, openmm.CustomNonbondedForce) for force in system.getForces()
     )
     if not (deterministic and summed_in_parallel):
         return {"Threads": str(threads)} if threads else {}
     if threads is not None and threads > 1:
-        raise ValueError(
+        raise InputError(
             f"threads = {threads} with a deterministic run: OpenMM's CPU CustomNonbondedForce "
             "sums its forces in an order that changes from run to run on more than one "
             "thread; use deterministic=False (scene: integrator.deterministic = false) to "
@@ -384,7 +413,7 @@ def _platform_properties(
 
 def create_simulation(
     model: DPDModel,
-    dt: float = 0.04,
+    dt: float | unit.Quantity = 0.04,
     lambda_: float = 0.65,
     platform: str = "CPU",
     threads: int | None = None,
@@ -413,8 +442,10 @@ def create_simulation(
     ``precision`` is ``"mixed"`` (default), ``"double"`` or ``"single"``.  ``route="native"``
     runs the plugin's C++ kernel on Reference/CPU too (slower there; for comparisons).
     """
-    chosen = _native.route_for(platform, route)
+    # the precision is the caller's own input: refuse a wrong one before asking whether this
+    # machine has the platform at all
     extra = _native.platform_properties(platform, precision)
+    chosen = _native.route_for(platform, route)
     if model.pair is not None:
         model.pair.use_route(model.system, chosen)
     integrator = DPDVerletIntegrator(
@@ -436,7 +467,7 @@ def create_simulation(
         )
     except openmm.OpenMMException as error:
         if "Precision" in extra and "precision" in str(error).lower():
-            raise ValueError(
+            raise InputError(
                 f"the {platform} device here cannot run precision = {extra['Precision']!r} "
                 f"({error}); use precision='single', or a device with double-precision support"
             ) from error
@@ -475,7 +506,7 @@ def _refuse_coincident(model: DPDModel) -> None:
         twin = first[np.argmax(counts > 1)]
         same = np.flatnonzero(np.all(wrapped == wrapped[twin], axis=1))
         i, j = index[same[0]], index[same[1]]
-        raise ValueError(
+        raise InputError(
             f"beads {i} and {j} sit at the same place (r = 0, periodic images included): a "
             "pair there has no direction, so its conservative force is undefined; move one "
             "of them (e.g. add a small random offset)"
@@ -526,7 +557,7 @@ def _apply_constraints(context: openmm.Context, system: openmm.System, integrato
     if k is not None:
         i, j, length = constraints.first[k], constraints.second[k], constraints.length[k]
         actual = float(np.linalg.norm(x[i] - x[j]))
-        raise ValueError(
+        raise InputError(
             f"constraint {k} between particles {i} and {j} cannot be satisfied: it asks "
             f"for distance {length:.6g}, the solver reached {actual:.6g}; check that the "
             "constraint lengths are consistent (e.g. obey the triangle inequality)"

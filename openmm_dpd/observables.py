@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
+from .errors import InputError
 from .model import DPDModel, particle_masses
 from .shear import peculiar_velocities
 from .stress import (
@@ -88,7 +89,7 @@ def estimate(samples) -> Estimate:
     x = np.asarray(samples, dtype=float)
     n = len(x)
     if n < 2:
-        raise ValueError("an error estimate needs at least 2 samples; run more steps")
+        raise InputError("an error estimate needs at least 2 samples; run more steps")
     if np.ptp(x) == 0.0:
         return Estimate(float(x[0]), 0.0, 1.0, n)
     timeseries = _timeseries()
@@ -138,7 +139,9 @@ class ObservableReporter:
     the integrator records (``create_simulation(..., record_constraint_forces=True)``).  The
     position half acts on the configuration at the start of the step, so the reporter also
     looks at the step before each sampled one; the first step after the reporter is added is
-    not sampled.  ``steps`` lists the sampled steps.  ``stress_parts`` also records σ_xy by
+    not sampled.  Pass ``simulation=`` to have that checked at once; otherwise it is checked
+    when the simulation first asks the reporter, before any step.  ``steps`` lists the
+    sampled steps.  ``stress_parts`` also records σ_xy by
     part (``stress_xy_kinetic``, ``_conservative``, ``_dissipative_random``, ``_bonds``,
     ``_constraints``; they add up to ``stress_xy``).
 
@@ -155,9 +158,10 @@ class ObservableReporter:
         stress: bool = False,
         bodies: bool = False,
         stress_parts: bool = False,
+        simulation=None,
     ):
         if int(reportInterval) < 1:
-            raise ValueError(f"reportInterval = {reportInterval} must be >= 1")
+            raise InputError(f"reportInterval = {reportInterval} must be >= 1")
         self.model = model
         self.reportInterval = int(reportInterval)
         self.pressure = pressure
@@ -165,7 +169,7 @@ class ObservableReporter:
         self.bodies = bodies
         self.stress_parts = stress_parts
         if bodies and (model.bodies is None or not len(model.bodies)):
-            raise ValueError("body kinetics were asked for, but the model has no rigid bodies")
+            raise InputError("body kinetics were asked for, but the model has no rigid bodies")
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)
@@ -187,8 +191,25 @@ class ObservableReporter:
         if stress_parts:
             for part in STRESS_PARTS:
                 self.samples[f"stress_xy_{part}"] = []
+        self._checked = False
+        if simulation is not None:
+            self._check(simulation)
+
+    def _check(self, simulation) -> None:
+        """Refuse a simulation this reporter cannot measure before it steps, not after."""
+        if self._constraint_part and not getattr(
+            simulation.integrator, "records_constraint_forces", False
+        ):
+            raise InputError(
+                "the pressure or stress of a System with constraints (rigid bodies) needs the "
+                "constraint forces, which this simulation does not record: create it with "
+                "create_simulation(model, ..., record_constraint_forces=True)"
+            )
+        self._checked = True
 
     def describeNextReport(self, simulation) -> dict:
+        if not self._checked:  # OpenMM asks before the first step of every step() call
+            self._check(simulation)
         interval = self.reportInterval
         steps = interval - simulation.currentStep % interval
         if self._constraint_part and interval > 1:
@@ -254,11 +275,6 @@ class ObservableReporter:
         """The step-averaged constraint virial of this step, or None where this report only
         keeps the configuration for the next one."""
         integrator = simulation.integrator
-        if not getattr(integrator, "records_constraint_forces", False):
-            raise ValueError(
-                "the stress of a System with constraints (rigid bodies) needs the constraint "
-                "forces: create the simulation with record_constraint_forces=True"
-            )
         step = simulation.currentStep
         positions = state.getPositions(asNumpy=True)._value
         accelerations = np.array(integrator.getPerDofVariableByName("a"))

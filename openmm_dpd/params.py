@@ -11,8 +11,10 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from openmm import unit
 
-from .units import to_reduced
+from .errors import InputError, UnknownNameError
+from .units import to_reduced, warn_if_unusual
 
 __all__ = ["DPDParameters", "PairParameters"]
 
@@ -29,23 +31,23 @@ class PairParameters:
 
 
 def _checked_pair(pair: tuple[str, str], a, gamma, r_cut) -> PairParameters:
-    a, gamma, r_cut = (
-        to_reduced(a, "force"),
-        to_reduced(gamma, "friction"),
-        to_reduced(r_cut, "length"),
-    )
     name = f"pair {pair}"
+    a, gamma, r_cut = (
+        to_reduced(a, "force", f"a of {name}"),
+        to_reduced(gamma, "friction", f"gamma of {name}"),
+        to_reduced(r_cut, "length", f"r_cut of {name}"),
+    )
     if not all(math.isfinite(x) for x in (a, gamma, r_cut)):
-        raise ValueError(f"{name}: a, gamma and r_cut must be finite, got {a}, {gamma}, {r_cut}")
+        raise InputError(f"{name}: a, gamma and r_cut must be finite, got {a}, {gamma}, {r_cut}")
     if a < 0:
-        raise ValueError(f"{name}: repulsion a = {a} is negative; DPD's a_ij must be >= 0")
+        raise InputError(f"{name}: repulsion a = {a} is negative; DPD's a_ij must be >= 0")
     if gamma < 0:
-        raise ValueError(
+        raise InputError(
             f"{name}: friction gamma = {gamma} is negative; use gamma >= 0 "
             "(gamma = 0 switches the thermostat off for this pair)"
         )
     if r_cut <= 0:
-        raise ValueError(f"{name}: cutoff r_cut = {r_cut} must be > 0 (the DPD unit is r_c = 1)")
+        raise InputError(f"{name}: cutoff r_cut = {r_cut} must be > 0 (the DPD unit is r_c = 1)")
     return PairParameters(a, gamma, r_cut)
 
 
@@ -61,7 +63,11 @@ class DPDParameters:
     3.0
     """
 
-    def __init__(self, kT: float = 1.0, types: Mapping[str, float] | None = None) -> None:
+    def __init__(
+        self,
+        kT: float | unit.Quantity = 1.0,
+        types: Mapping[str, float | unit.Quantity] | None = None,
+    ) -> None:
         self.kT = kT
         self._masses: dict[str, float] = {}
         self._pairs: dict[tuple[str, str], PairParameters] = {}
@@ -74,21 +80,22 @@ class DPDParameters:
         return self._kT
 
     @kT.setter
-    def kT(self, value) -> None:
-        kT = to_reduced(value, "kT")
+    def kT(self, value: float | unit.Quantity) -> None:
+        kT = to_reduced(value, "kT", "kT")
         if not math.isfinite(kT) or kT < 0:
-            raise ValueError(f"kT = {kT} must be finite and >= 0")
+            raise InputError(f"kT = {kT} must be finite and >= 0")
+        warn_if_unusual(kT, "kT", "kT", value)
         self._kT = kT
 
-    def add_type(self, name: str, mass: float = 1.0) -> None:
+    def add_type(self, name: str, mass: float | unit.Quantity = 1.0) -> None:
         """Declare a bead type with its mass [mass]."""
         if not isinstance(name, str) or not name:
-            raise ValueError(f"bead type names must be non-empty strings, got {name!r}")
+            raise InputError(f"bead type names must be non-empty strings, got {name!r}")
         if name in self._masses:
-            raise ValueError(f"bead type {name!r} is already declared")
-        mass = to_reduced(mass, "mass")
+            raise InputError(f"bead type {name!r} is already declared")
+        mass = to_reduced(mass, "mass", f"mass of bead type {name!r}")
         if not math.isfinite(mass) or mass <= 0:
-            raise ValueError(f"bead type {name!r}: mass = {mass} must be > 0")
+            raise InputError(f"bead type {name!r}: mass = {mass} must be > 0")
         self._masses[name] = mass
 
     @property
@@ -101,39 +108,49 @@ class DPDParameters:
     def _known(self, name: str) -> str:
         if name not in self._masses:
             known = ", ".join(repr(t) for t in self._masses) or "none yet"
-            raise KeyError(
+            raise UnknownNameError(
                 f"unknown bead type {name!r} (declared: {known}); declare it with add_type()"
             )
         return name
 
     def _key(self, pair: tuple[str, str]) -> tuple[str, str]:
         if not (isinstance(pair, tuple) and len(pair) == 2):
-            raise KeyError(f"pair keys are two bead type names, got {pair!r}")
+            raise UnknownNameError(f"pair keys are two bead type names, got {pair!r}")
         first, second = (self._known(t) for t in pair)
         return (first, second) if first <= second else (second, first)
 
-    def __setitem__(self, pair: tuple[str, str], values: Mapping[str, float]) -> None:
+    def __setitem__(
+        self, pair: tuple[str, str], values: Mapping[str, float | unit.Quantity]
+    ) -> None:
         unknown = set(values) - set(_PAIR_KEYS)
         if unknown:
-            raise KeyError(
+            raise UnknownNameError(
                 f"pair {pair}: unknown parameter(s) {sorted(unknown)}; allowed: {_PAIR_KEYS}"
             )
         missing = {"a", "gamma"} - set(values)
         if missing:
-            raise KeyError(f"pair {pair}: missing parameter(s) {sorted(missing)}")
+            raise UnknownNameError(f"pair {pair}: missing parameter(s) {sorted(missing)}")
         key = self._key(pair)
         self._pairs[key] = _checked_pair(
             key, values["a"], values["gamma"], values.get("r_cut", 1.0)
         )
 
-    def set_pair(self, first: str, second: str, *, a, gamma, r_cut=1.0) -> None:
+    def set_pair(
+        self,
+        first: str,
+        second: str,
+        *,
+        a: float | unit.Quantity,
+        gamma: float | unit.Quantity,
+        r_cut: float | unit.Quantity = 1.0,
+    ) -> None:
         """Set the parameters of one (unordered) type pair."""
         self[first, second] = dict(a=a, gamma=gamma, r_cut=r_cut)
 
     def __getitem__(self, pair: tuple[str, str]) -> PairParameters:
         key = self._key(pair)
         if key not in self._pairs:
-            raise KeyError(
+            raise UnknownNameError(
                 f"type pair {key} has no parameters; set params[{key[0]!r}, {key[1]!r}] = "
                 "dict(a=..., gamma=..., r_cut=...)"
             )

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
+from .errors import InputError
 from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
 from .model import particle_masses
 
@@ -89,7 +90,7 @@ class QuaternionBodies:
 
     def __post_init__(self) -> None:
         if np.any(np.asarray(self.moments) <= 0):
-            raise ValueError("principal moments must be > 0 (a planar or collinear body?)")
+            raise InputError("principal moments must be > 0 (a planar or collinear body?)")
         self.last_iterations = 0
         self.last_residual = 0.0
 
@@ -186,7 +187,7 @@ class QuaternionRoute:
 
     def __init__(self, model, context, dt: float, lambda_: float) -> None:
         if model.bodies is None or not len(model.bodies):
-            raise ValueError("the quaternion route needs a model with rigid bodies")
+            raise InputError("the quaternion route needs a model with rigid bodies")
         self.model, self.context = model, context
         self.dt, self.lambda_ = float(dt), float(lambda_)
         self.masses = particle_masses(model.system)
@@ -327,10 +328,10 @@ def replay(model, record, platform: str = "Reference") -> Replay:
 
     steps = np.asarray(record.steps)
     if len(steps) < 3 or np.any(np.diff(steps) != 1):
-        raise ValueError("a replay needs at least 3 consecutive stored steps (record every step)")
+        raise InputError("a replay needs at least 3 consecutive stored steps (record every step)")
     sheared = bool(model.shear_rate)
     if sheared and record.boxes is None:
-        raise ValueError(
+        raise InputError(
             "the model shears, but the record holds no boxes: record the run with this "
             "version's StateRecorder (it keeps each step's leaning box)"
         )
@@ -440,7 +441,7 @@ class QuaternionSimulation:
         from .model import create_simulation
 
         if model.shear_rate:
-            raise ValueError(
+            raise InputError(
                 "the quaternion route cannot shear: its Python stepper has no Lees–Edwards "
                 "box; run the bodies by RATTLE (method = 'rattle') and replay a stored "
                 "sheared run with openmm_dpd.quaternion.replay"

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
+from .errors import InputError
+
 __all__ = [
     "CSVWriter",
     "RDFCollector",
@@ -114,7 +116,7 @@ class StateRecorder:
     def record(self) -> StateRecord:
         """What was kept so far."""
         if len(self._steps) < 3:
-            raise ValueError("a state record needs at least 3 consecutive steps; run longer")
+            raise InputError("a state record needs at least 3 consecutive steps; run longer")
         return StateRecord(
             steps=np.array(self._steps),
             positions=np.array(self._positions),
@@ -131,9 +133,15 @@ class TrajectoryWriter:
     steps through mdtraj's file classes: ``.h5`` (HDF5, with the topology) or ``.dcd``
     (coordinates only: :func:`write_topology` writes the PDB to read it with).
 
-    Each frame is flushed as it is written.  ``keep`` frames of an existing file are carried
-    over (a resumed run keeps the frames up to its checkpoint and drops any written after
-    it, so no frame is lost or repeated); mdtraj cannot append, so they are rewritten.
+    ``simulation.reporters.append(TrajectoryWriter("run.h5", 100, model))`` and ``close()``
+    when done (or use it as a context manager); ``mdtraj.load("run.h5")`` then opens it.
+    The file is created at the first frame, so a run shorter than ``interval`` leaves none
+    rather than a file mdtraj cannot read.  Positions are the integrator's own (not wrapped
+    into the box): a bead keeps its place beside its velocity, and a sheared box's lean is
+    in each frame's cell.  Each frame is flushed as it is written.  ``keep`` frames of an
+    existing file are carried over (a resumed run keeps the frames up to its checkpoint and
+    drops any written after it, so no frame is lost or repeated); mdtraj cannot append, so
+    they are rewritten.
     """
 
     def __init__(
@@ -142,31 +150,24 @@ class TrajectoryWriter:
         import mdtraj
 
         self.path = str(path)
+        if int(interval) < 1:
+            raise InputError(f"trajectory interval = {interval}: must be >= 1")
         self.interval = int(interval)
         self._hdf5 = self.path.endswith(".h5")
         if not (self._hdf5 or self.path.endswith(".dcd")):
-            raise ValueError(f"trajectory {self.path!r}: use a .h5 or .dcd file")
-        topology = mdtraj.Topology.from_openmm(model.topology)
-        previous = None
+            raise InputError(f"trajectory {self.path!r}: use a .h5 or .dcd file")
+        self._topology = mdtraj.Topology.from_openmm(model.topology)
+        self._scale = 1.0 if self._hdf5 else 10.0  # nm in HDF5, angstrom in DCD
+        self._file = None
+        self.frames = 0
         if keep:
             kwargs = {} if self._hdf5 else {"top": top}
             previous = mdtraj.load(self.path, **kwargs)[:keep]
             if previous.n_frames < keep:
-                raise ValueError(
+                raise InputError(
                     f"{self.path} holds {previous.n_frames} frames, the checkpoint expects "
                     f"{keep}: it was changed since; start afresh without --resume"
                 )
-        if os.path.exists(self.path):
-            os.remove(self.path)
-        if self._hdf5:
-            self._file = mdtraj.formats.HDF5TrajectoryFile(self.path, "w")
-            self._file.topology = topology
-            self._scale = 1.0  # nm
-        else:
-            self._file = mdtraj.formats.DCDTrajectoryFile(self.path, "w")
-            self._scale = 10.0  # angstrom
-        self.frames = 0
-        if previous is not None:
             for k in range(previous.n_frames):
                 self._write(
                     previous.xyz[k],
@@ -174,12 +175,27 @@ class TrajectoryWriter:
                     previous.unitcell_lengths[k],
                     previous.unitcell_angles[k],
                 )
+        elif os.path.exists(self.path):
+            os.remove(self.path)  # a stale file from an earlier run is not this run's
+
+    def _open(self) -> None:
+        import mdtraj
+
+        if os.path.exists(self.path):
+            os.remove(self.path)
+        if self._hdf5:
+            self._file = mdtraj.formats.HDF5TrajectoryFile(self.path, "w")
+            self._file.topology = self._topology
+        else:
+            self._file = mdtraj.formats.DCDTrajectoryFile(self.path, "w")
 
     def describeNextReport(self, simulation) -> dict:
         steps = self.interval - simulation.currentStep % self.interval
         return {"steps": steps, "periodic": False, "include": ["positions"]}
 
     def _write(self, xyz_nm: np.ndarray, time: float, lengths_nm, angles_deg) -> None:
+        if self._file is None:
+            self._open()
         xyz = np.asarray(xyz_nm, np.float32)[None] * self._scale
         lengths = np.asarray(lengths_nm, np.float32)[None] * self._scale
         angles = np.asarray(angles_deg, np.float32)[None]
@@ -202,7 +218,16 @@ class TrajectoryWriter:
         self._write(positions, state.getTime()._value, lengths, (alpha, beta, gamma))
 
     def close(self) -> None:
-        self._file.close()
+        """Close the file (if a frame opened it); safe to call twice."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> TrajectoryWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def write_topology(path: str | os.PathLike, model, simulation) -> None:
@@ -456,8 +481,16 @@ class VelocityProfile:
 
         masses = particle_masses(model.system)
         self._beads = np.array(
-            [i for i, t in enumerate(model.bead_types) if t != FRAME_TYPE and masses[i] > 0]
+            [i for i, t in enumerate(model.bead_types) if t != FRAME_TYPE and masses[i] > 0],
+            dtype=np.int64,
         )
+        if len(self._beads) < 2:
+            raise InputError(
+                f"the velocity profile measures the flow of the free beads (the fluid), and "
+                f"this model has {len(self._beads)}: add a solvent type to the scene, or "
+                "leave 'profile' out of output.observables (the stress and its viscosity "
+                "need no free beads)"
+            )
         self._masses = masses[self._beads]
         self.interval = int(interval)
         self.bins = int(bins)

@@ -29,8 +29,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import openmm
+from openmm import unit
 
 from ._memory import check_bead_count
+from .errors import InputError
+from .units import to_reduced, to_reduced_array
 
 __all__ = [
     "BodyKinematics",
@@ -68,26 +71,34 @@ class BodyTemplate:
     spacing: float
 
     def __post_init__(self) -> None:
-        positions = np.asarray(self.positions, dtype=float)
+        positions = to_reduced_array(self.positions, "length", f"positions of body {self.name!r}")
         if positions.ndim != 2 or positions.shape[1] != 3:
-            raise ValueError(f"body {self.name!r}: positions must be (n, 3), got {positions.shape}")
+            raise InputError(f"body {self.name!r}: positions must be (n, 3), got {positions.shape}")
         if len(self.bead_types) != len(positions):
-            raise ValueError(
+            raise InputError(
                 f"body {self.name!r}: {len(self.bead_types)} bead types for {len(positions)} beads"
             )
         if len(positions) < 3:
-            raise ValueError(
+            raise InputError(
                 f"body {self.name!r} has {len(positions)} beads; a rigid body needs at least 3 "
                 "non-collinear beads"
             )
         centred = positions - positions.mean(axis=0)
         singular = np.linalg.svd(centred, compute_uv=False)
         if singular[1] <= 1e-8 * max(singular[0], 1e-300):
-            raise ValueError(
+            raise InputError(
                 f"body {self.name!r}: its beads are collinear; a rigid body needs at least 3 "
                 "non-collinear beads"
             )
         object.__setattr__(self, "positions", positions)
+        object.__setattr__(
+            self,
+            "size",
+            tuple(to_reduced(x, "length", f"size of body {self.name!r}") for x in self.size),
+        )
+        object.__setattr__(
+            self, "spacing", to_reduced(self.spacing, "length", f"spacing of body {self.name!r}")
+        )
 
     @property
     def extent(self) -> float:
@@ -119,7 +130,7 @@ def _lattice(half_extent: np.ndarray, spacing: float) -> np.ndarray:
 
 def _filled(kind: str, size: tuple[float, ...], bead_type: str, density: float, name: str):
     if density <= 0:
-        raise ValueError(f"bead density {density} of body {name!r} must be > 0")
+        raise InputError(f"bead density {density} of body {name!r} must be > 0")
     spacing = density ** (-1.0 / 3.0)
     probe = BodyTemplate.__new__(BodyTemplate)
     object.__setattr__(probe, "kind", kind)
@@ -142,12 +153,18 @@ def _filled(kind: str, size: tuple[float, ...], bead_type: str, density: float, 
 
 
 def sphere(
-    radius: float, bead_type: str, density: float = 3.0, shell: bool = False, name: str = "sphere"
+    radius: float | unit.Quantity,
+    bead_type: str,
+    density: float | unit.Quantity = 3.0,
+    shell: bool = False,
+    name: str = "sphere",
 ) -> BodyTemplate:
     """A sphere of radius R: filled with beads on a cubic lattice at ``density``, or (with
     ``shell``) a surface of beads at the areal density ``density**(2/3)`` (Fibonacci points)."""
+    radius = to_reduced(radius, "length", "radius")
+    density = to_reduced(density, "density", "density")
     if not radius > 0:
-        raise ValueError(f"sphere radius {radius} must be > 0")
+        raise InputError(f"sphere radius {radius} must be > 0")
     if not shell:
         return _filled("sphere", (float(radius),), bead_type, density, name)
     spacing = density ** (-1.0 / 3.0)
@@ -169,28 +186,46 @@ def sphere(
 
 
 def spheroid(
-    axial: float, equatorial: float, bead_type: str, density: float = 3.0, name: str = "spheroid"
+    axial: float | unit.Quantity,
+    equatorial: float | unit.Quantity,
+    bead_type: str,
+    density: float | unit.Quantity = 3.0,
+    name: str = "spheroid",
 ) -> BodyTemplate:
     """A filled spheroid with semi-axis ``axial`` along z and ``equatorial`` across."""
+    axial = to_reduced(axial, "length", "axial")
+    equatorial = to_reduced(equatorial, "length", "equatorial")
+    density = to_reduced(density, "density", "density")
     if not (axial > 0 and equatorial > 0):
-        raise ValueError(f"spheroid semi-axes {axial}, {equatorial} must be > 0")
+        raise InputError(f"spheroid semi-axes {axial}, {equatorial} must be > 0")
     return _filled("spheroid", (float(axial), float(equatorial)), bead_type, density, name)
 
 
 def rod(
-    length: float, radius: float, bead_type: str, density: float = 3.0, name: str = "rod"
+    length: float | unit.Quantity,
+    radius: float | unit.Quantity,
+    bead_type: str,
+    density: float | unit.Quantity = 3.0,
+    name: str = "rod",
 ) -> BodyTemplate:
     """A filled spherocylinder: a cylinder of ``length`` along z with hemispherical caps."""
+    length = to_reduced(length, "length", "length")
+    radius = to_reduced(radius, "length", "radius")
+    density = to_reduced(density, "density", "density")
     if not (length >= 0 and radius > 0):
-        raise ValueError(f"rod length {length} must be >= 0 and radius {radius} > 0")
+        raise InputError(f"rod length {length} must be >= 0 and radius {radius} > 0")
     return _filled("rod", (float(length), float(radius)), bead_type, density, name)
 
 
 def custom_body(
-    positions, bead_types: str | Sequence[str], name: str = "custom", spacing: float | None = None
+    positions,
+    bead_types: str | Sequence[str],
+    name: str = "custom",
+    spacing: float | unit.Quantity | None = None,
 ) -> BodyTemplate:
-    """A body from user-given bead positions (one type for all, or one per bead)."""
-    positions = np.asarray(positions, dtype=float)
+    """A body from user-given bead positions [length] (one type for all, or one per bead);
+    ``spacing`` (default: the median nearest-neighbour distance) sets its ``inside``."""
+    positions = to_reduced_array(positions, "length", "positions")
     types = (bead_types,) * len(positions) if isinstance(bead_types, str) else tuple(bead_types)
     if spacing is None:
         if len(positions) > 1:
@@ -199,6 +234,7 @@ def custom_body(
             spacing = float(np.median(d.min(axis=1)))
         else:
             spacing = 1.0
+    spacing = to_reduced(spacing, "length", "spacing")
     return BodyTemplate(name, positions, types, "custom", (), spacing)
 
 
@@ -247,6 +283,9 @@ class PlacedBody:
     center: np.ndarray
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", to_reduced_array(self.center, "length", "center"))
+
     def bead_positions(self) -> np.ndarray:
         local = self.template.positions - self.template.positions.mean(axis=0)
         return np.asarray(self.center) + local @ np.asarray(self.rotation).T
@@ -269,7 +308,7 @@ def check_bodies_fit(bodies: Sequence[PlacedBody], box: np.ndarray) -> None:
     """Raise if a body is wider than half the box or two bodies overlap."""
     for k, body in enumerate(bodies):
         if 2.0 * body.template.extent > 0.5 * float(np.min(box)):
-            raise ValueError(
+            raise InputError(
                 f"body {k} ({body.template.name!r}) is {2 * body.template.extent:.3g} wide, "
                 f"more than half the box ({np.min(box) / 2:.3g}); enlarge the box or shrink "
                 "the body"
@@ -282,7 +321,7 @@ def check_bodies_fit(bodies: Sequence[PlacedBody], box: np.ndarray) -> None:
                 continue
             local = minimum_image(second.bead_positions() - first.center, box) @ first.rotation
             if np.any(first.template.inside(local)):
-                raise ValueError(
+                raise InputError(
                     f"rigid bodies {k} and {m} overlap (centres {np.linalg.norm(gap):.3g} "
                     "apart); move them apart or place fewer bodies"
                 )
@@ -290,16 +329,17 @@ def check_bodies_fit(bodies: Sequence[PlacedBody], box: np.ndarray) -> None:
 
 def place_bodies(
     templates: Sequence[BodyTemplate],
-    box_lengths,
+    box_lengths: float | Sequence[float] | unit.Quantity,
     seed: int,
-    gap: float = 0.0,
+    gap: float | unit.Quantity = 0.0,
     max_attempts: int = 20000,
 ) -> list[PlacedBody]:
     """Random, non-overlapping positions and orientations for ``templates`` in the box.
 
     Bounding spheres are kept ``gap`` apart; fails with a clear error when they do not fit.
     """
-    box = np.broadcast_to(np.asarray(box_lengths, float), (3,))
+    box = np.broadcast_to(to_reduced_array(box_lengths, "length", "box_lengths"), (3,))
+    gap = to_reduced(gap, "length", "gap")
     rng = np.random.default_rng(seed)
     placed: list[PlacedBody] = []
     for k, template in enumerate(templates):
@@ -315,7 +355,7 @@ def place_bodies(
                 break
         else:
             fraction = sum(4 / 3 * math.pi * t.extent**3 for t in templates) / float(np.prod(box))
-            raise ValueError(
+            raise InputError(
                 f"could not place body {k} of {len(templates)} without overlap after "
                 f"{max_attempts} tries (bounding spheres fill {fraction:.0%} of the box); use a "
                 "larger box or fewer bodies"
@@ -355,7 +395,7 @@ def frame_points(local: np.ndarray, masses: np.ndarray) -> np.ndarray:
         return np.array([[x, y, z], [x, -y, -z], [-x, y, -z], [-x, -y, z]])
     order = np.argsort(second)[::-1]  # planar: the two non-zero moments span the triangle
     if second[order[1]] <= 1e-8 * second[order[0]]:
-        raise ValueError("a rigid body needs at least 3 non-collinear beads")
+        raise InputError("a rigid body needs at least 3 non-collinear beads")
     c, s = np.sqrt(2.0 * second[order[:2]] / total)
     theta = np.array([0.0, 2 * math.pi / 3, 4 * math.pi / 3])
     points = np.zeros((3, 3))

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import openmm
 
+from .errors import InputError
 from .model import Constraints, particle_masses
 from .observables import (
     UNITS,
@@ -238,7 +239,7 @@ def run_scene(
     spec, out = scene.integrator, scene.output
     production = spec.steps if steps is None else int(steps)
     if production < 0:
-        raise ValueError(f"steps = {production} must be >= 0")
+        raise InputError(f"steps = {production} must be >= 0")
     directory = Path(out.directory if output_dir is None else output_dir)
     directory.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
@@ -280,6 +281,8 @@ def run_scene(
                      dt=spec.dt)  # fmt: skip
     production_start = meta["production_start"] if meta else simulation.currentStep
     remaining = production - (simulation.currentStep - production_start)
+    # the reporters that can refuse the model come first, and whatever was opened before a
+    # refusal is closed again: an error here loses no file and leaves none half-written
     recorder = ObservableReporter(
         model,
         reportInterval=out.interval,
@@ -287,34 +290,39 @@ def run_scene(
         stress=scene.wants("stress"),
         bodies=scene.wants("bodies"),
         stress_parts=scene.wants("stress_parts"),
+        simulation=simulation,
     )
-    simulation.reporters.append(recorder)
+    rdf = (
+        RDFCollector(model, out.rdf_interval, out.rdf_r_max, out.rdf_bins)
+        if scene.wants("rdf")
+        else None
+    )
+    profile = (
+        VelocityProfile(model, out.interval, out.profile_bins) if scene.wants("profile") else None
+    )
     if meta and out.csv:
         _reload_samples(directory / out.csv, meta["csv_rows"], recorder)
-    csv = CSVWriter(place("csv", out.csv), recorder, spec.dt) if out.csv else None
-    trajectory = None
-    if out.trajectory:
-        path = place("trajectory", out.trajectory)
-        topology = path.with_suffix(".pdb")
-        if path.suffix == ".dcd":  # a DCD holds coordinates only: mdtraj.load needs top=
-            place("topology", topology.name)
-            if not meta:
-                write_topology(topology, model, simulation)
-        keep = meta["trajectory_frames"] if meta else 0
-        trajectory = TrajectoryWriter(path, out.trajectory_interval, model, keep, topology)
-        simulation.reporters.append(trajectory)
+    csv = trajectory = None
+    try:
+        csv = CSVWriter(place("csv", out.csv), recorder, spec.dt) if out.csv else None
+        if out.trajectory:
+            path = place("trajectory", out.trajectory)
+            topology = path.with_suffix(".pdb")
+            if path.suffix == ".dcd":  # a DCD holds coordinates only: mdtraj.load needs top=
+                place("topology", topology.name)
+                if not meta:
+                    write_topology(topology, model, simulation)
+            keep = meta["trajectory_frames"] if meta else 0
+            trajectory = TrajectoryWriter(path, out.trajectory_interval, model, keep, topology)
+    except BaseException:
+        if csv is not None:
+            csv.close(recorder)
+        raise
     checkpoints = None
     if out.checkpoint_interval:
         checkpoints = _Checkpoints(directory, out.checkpoint_interval, production_start)
         files["checkpoint"] = str(checkpoints.path)
-    rdf = None
-    if scene.wants("rdf"):
-        rdf = RDFCollector(model, out.rdf_interval, out.rdf_r_max, out.rdf_bins)
-        simulation.reporters.append(rdf)
-    profile = None
-    if scene.wants("profile"):
-        profile = VelocityProfile(model, out.interval, out.profile_bins)
-        simulation.reporters.append(profile)
+    simulation.reporters += [r for r in (recorder, trajectory, rdf, profile) if r is not None]
     first = simulation.currentStep
     interrupted, error = False, None
     clock = time.perf_counter()
@@ -382,7 +390,8 @@ def run_scene(
         plot_run(path, scene.name, recorder, spec.dt, rdf, model, positions, flow)
     # a file with no frame (interval longer than the run) was never opened; the warnings say so
     files = {k: v for k, v in files.items() if k == "summary" or Path(v).exists()}
-    result["files"] = dict(files)
+    # the summary names them relative to the output directory (it may move, or be shipped)
+    result["files"] = {k: os.path.relpath(v, directory) for k, v in files.items()}
     if summary_path is not None:
         summary_path.parent.mkdir(parents=True, exist_ok=True)
         summary_path.write_text(json.dumps(finite_json(result), indent=2))
@@ -408,7 +417,7 @@ def _reload_samples(path: Path, rows: int, recorder: ObservableReporter) -> None
     """The first ``rows`` CSV rows back into ``recorder`` (the rows up to the checkpoint)."""
     steps, samples = read_csv_samples(path, rows)
     if len(steps) < rows or (rows and set(recorder.samples) - set(samples)):
-        raise ValueError(
+        raise InputError(
             f"{path} does not hold the {rows} rows the checkpoint expects (or its columns "
             "differ): it was changed since; start afresh without --resume"
         )

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ._memory import check_bead_count
+from .errors import InputError
 from .integrator import SCHEMES
 from .model import DPDModel, build_system, create_simulation, outside_bodies
 from .params import DPDParameters
@@ -63,7 +64,7 @@ TRAJECTORY_FORMATS = (".h5", ".dcd")
 _TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,3}$")
 
 
-class SceneError(ValueError):
+class SceneError(InputError):
     """A scene that cannot be run: the message names the key (and the line of its file)."""
 
 

@@ -24,6 +24,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = [
     "MAX_STRAIN_PER_STEP",
     "OFFSET_VARIABLE",
@@ -96,16 +98,16 @@ def check_shear(
     """
     rate = float(rate)
     if not math.isfinite(rate):
-        raise ValueError(f"shear rate = {rate}: must be a finite number (γ̇, 1/time)")
+        raise InputError(f"shear rate = {rate}: must be a finite number (γ̇, 1/time)")
     lx, ly, _ = (float(x) for x in lengths)
     if ly < 3 * r_cut:
-        raise ValueError(
+        raise InputError(
             f"a box with L_y = {ly:g} cannot shear (gradient along y): it needs L_y >= "
             f"3 r_c = {3 * r_cut:g}; enlarge the box along y"
         )
     width = lx * ly / math.hypot(ly, 0.5 * lx)
     if width < 2 * r_cut:
-        raise ValueError(
+        raise InputError(
             f"a box with L_x = {lx:g}, L_y = {ly:g} cannot shear (flow along x): at the "
             f"largest tilt L_x/2 its planes across x are {width:.3g} apart, less than "
             f"2 r_c = {2 * r_cut:g}; enlarge the box"
@@ -113,7 +115,7 @@ def check_shear(
     if kT > 0:
         limit = math.sqrt(kT / heaviest) / r_cut
         if abs(rate) > limit:
-            raise ValueError(
+            raise InputError(
                 f"shear rate = {rate:g} is too large: the flow across one cutoff "
                 f"(γ̇ r_c = {abs(rate) * r_cut:.3g}) exceeds the thermal speed sqrt(kT/m) = "
                 f"{limit * r_cut:.3g} of the heaviest bead, where viscous heating outruns "

@@ -210,11 +210,12 @@ def test_bench_step_times_every_engine_side_by_side(tmp_path):
     from openmm_dpd.bench import main as bench
 
     path = tmp_path / "step.json"
-    argv = ["step", "--sizes", "400", "--min-seconds", "0.02", "--repeats", "2"]
+    argv = ["step", "--sizes", "400", "--min-seconds", "0.02", "--repeats", "2", "--deterministic"]
     assert bench([*argv, "--suspension", "2500", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())["rows"]
     engines = {row["engine"] for row in rows}
     assert {"openmm-dpd", "openmm-dpd/fused", "openmm-verlet", "openmm-dpdintegrator"} <= engines
+    assert "openmm-dpd/deterministic" in engines  # --deterministic: the split path's default
     assert {"openmm-dpd/suspension", "openmm-dpd/fused-suspension"} <= engines
     assert all(row["ms_per_step"] > 0 for row in rows)
     assert "ratio_fused_over_b" in rows[1] and "ratio_a_over_b" in rows[0]

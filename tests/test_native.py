@@ -287,7 +287,9 @@ def test_opencl_mixed_standard_fluid_matches_the_reference_table_and_the_cpu():
 # ---------------------------------------------------------------------------- bad input
 def test_a_platform_or_precision_the_build_lacks_says_what_to_install(monkeypatch):
     if "CUDA" not in _native._openmm_platforms():
-        with pytest.raises(ValueError, match=r"CUDA.*pip install openmm\[cuda12\]"):
+        with pytest.raises(
+            ValueError, match=r"CUDA.*openmm\[cuda13\]==8.6.1.*--no-build-isolation -e \."
+        ):
             dpd.create_simulation(_fluid(), platform="CUDA")
     with pytest.raises(ValueError, match=r"precision 'quad' is not known.*'mixed'"):
         dpd.create_simulation(_fluid(), platform="OpenCL", precision="quad")

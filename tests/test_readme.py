@@ -19,5 +19,6 @@ def test_readme_block_runs(k, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code = re.sub(r"\.step\(\d+\)", ".step(5)", BLOCKS[k])
     code = re.sub(r"steps=\d+", "steps=5", code)
+    code = re.sub(r"(TrajectoryWriter\([^,]+, )\d+", r"\g<1>1", code)  # frames in 5 steps
     code = code.replace('"examples/', f'"{ROOT}/examples/')
     exec(compile(code, f"README block {k}", "exec"), {})

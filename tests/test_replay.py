@@ -73,9 +73,12 @@ def test_replay_regenerates_the_forces_and_reproduces_rattles_stress(stored_run,
 def test_constrained_stress_needs_recorded_constraint_forces():
     model = _scene()
     simulation = create_simulation(model, dt=0.01, platform="Reference")
-    simulation.reporters.append(ObservableReporter(model, pressure=True))
     with pytest.raises(ValueError, match="record_constraint_forces=True"):
-        simulation.step(2)
+        ObservableReporter(model, pressure=True, simulation=simulation)  # said when attached
+    simulation.reporters.append(ObservableReporter(model, stress=True, reportInterval=50))
+    with pytest.raises(ValueError, match="record_constraint_forces=True"):
+        simulation.step(100)
+    assert simulation.currentStep == 0  # refused before the first step, not at a report
 
 
 def test_body_kinetics_need_bodies():

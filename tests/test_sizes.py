@@ -137,9 +137,14 @@ def test_estimate_matches_the_documented_rule():
         _memory.check_bead_count(float("nan"), "x", "y")
 
 
-def test_bench_memory_measures_bytes_per_bead(capsys):
+def test_bench_memory_measures_bytes_per_bead(capsys, tmp_path):
     from openmm_dpd.bench import main as bench
 
-    assert bench(["memory", "--box", "5"]) == 0
+    path = tmp_path / "memory.json"
+    assert bench(["memory", "--box", "5", "--json", str(path)]) == 0
     out = capsys.readouterr().out
     assert out.startswith("N = 375 (split path): peak ") and "bytes per bead" in out
+    assert bench(["memory", "--box", "5", "--fused", "--json", str(path)]) == 0
+    assert bench(["memory", "--box", "5", "--json", str(path)]) == 0  # replaces its own row
+    rows = json.loads(path.read_text())["rows"]
+    assert [(r["path"], r["n_particles"]) for r in rows] == [("fused", 375), ("split", 375)]

@@ -15,12 +15,15 @@ one engine.  ``--platform`` (CPU default; OpenCL, CUDA through the native plugin
 CPU); ``--routes`` adds, on Reference/CPU, the native plugin's C++ kernel beside the default
 numba route (``openmm-dpd/native``, ``openmm-dpd/fused-native``).  Every engine runs with OpenMM's
 default CPU threads (``deterministic=False``): ``create_simulation``'s deterministic default
-gives the split path's ``CustomNonbondedForce`` one thread, which costs 1.5x at N = 24000.
+gives the split path's ``CustomNonbondedForce`` one thread; ``--deterministic`` adds that
+split path (``openmm-dpd/deterministic``) beside the rest, so the row's ratio to
+``openmm-dpd`` is what determinism costs.
 
 ``profile`` splits one step at N = 24000 into the pair kernel, OpenMM's conservative force
 and the rest (the integrator script and the PythonForce round trip).
 
-``memory`` measures the peak memory per bead of a run (the size limit's rule).
+``memory`` measures the peak memory per bead of a run (the size limit's rule); one size per
+process, ``--json FILE`` adding its row to FILE's.
 
 ``effects`` runs one scene after another through ``openmm-dpd run``'s own runner, adding one
 effect at a time to the standard fluid (box 10, N = 3000, Δt = 0.02), and prints what each
@@ -41,6 +44,7 @@ import numpy as np
 import openmm
 
 from .. import _native
+from ..errors import InputError
 from ..model import DPDModel, build_system, create_simulation, standard_fluid, suspension
 from ..rigid import sphere
 from ..units import kelvin
@@ -108,6 +112,7 @@ def _round_robin(
 def _bench_size(
     n_target: int, dt: float, min_seconds: float, seed: int, repeats: int = 3,
     platform: str = "CPU", precision: str | None = None, routes: bool = False,
+    deterministic: bool = False,
 ) -> list[dict]:  # fmt: skip
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, seed)
@@ -119,10 +124,13 @@ def _bench_size(
         ("openmm-dpd/fused", True, None),
         *((("openmm-dpd/native", False, "native"), ("openmm-dpd/fused-native", True, "native"))
           if routes else ()),
+        *((("openmm-dpd/deterministic", False, None),) if deterministic else ()),
     ):  # fmt: skip
         built = build_system(model.params, model.bead_types, model.box_lengths, seed,
                              positions=positions, fused=fused)  # fmt: skip
-        simulation = create_simulation(built, dt=dt, route=route, **on)
+        # the deterministic split path: create_simulation's default (one OpenMM thread)
+        chosen = dict(on, deterministic=True) if engine.endswith("deterministic") else on
+        simulation = create_simulation(built, dt=dt, route=route, **chosen)
         simulation.context.setVelocities(velocities)
         simulations[engine] = simulation
     verlet = openmm.VerletIntegrator(dt)
@@ -261,9 +269,23 @@ def _bench_suspension(
 
 
 def _machine() -> str:
-    return f"{_platform.processor() or _platform.machine()}, {os.cpu_count()} cores, " + (
+    return f"{_cpu()}, {os.cpu_count()} cores, " + (
         f"openmm {openmm.__version__}, python {_platform.python_version()}"
     )
+
+
+def _cpu() -> str:
+    """The CPU's model name where Linux gives it (and whether it is a virtual machine's)."""
+    arch = _platform.processor() or _platform.machine()
+    try:
+        with open("/proc/cpuinfo") as handle:
+            info = handle.read()
+    except OSError:
+        return arch
+    names = [line.split(":", 1)[1].strip() for line in info.splitlines()
+             if line.startswith("model name")]  # fmt: skip
+    guest = ", virtual machine" if " hypervisor" in info else ""
+    return f"{names[0]} ({arch}{guest})" if names else arch
 
 
 def _print_table(rows: list[dict]) -> None:
@@ -312,10 +334,10 @@ def _print_table(rows: list[dict]) -> None:
 def _step_command(args: argparse.Namespace) -> int:
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     if not sizes or min(sizes) < 100:
-        raise ValueError(f"--sizes {args.sizes!r}: give particle counts >= 100, e.g. 3000,24000")
+        raise InputError(f"--sizes {args.sizes!r}: give particle counts >= 100, e.g. 3000,24000")
     _native.route_for(args.platform)  # a platform the build lacks: say what to install
     if args.routes and args.platform not in _native.NUMBA_PLATFORMS:
-        raise ValueError(
+        raise InputError(
             f"--routes compares the two routes on Reference or CPU, not {args.platform}"
         )
     where = args.platform
@@ -325,7 +347,8 @@ def _step_command(args: argparse.Namespace) -> int:
     rows = []
     for n in sizes:
         rows.extend(_bench_size(n, args.dt, args.min_seconds, args.seed, args.repeats,
-                                args.platform, args.precision, args.routes))  # fmt: skip
+                                args.platform, args.precision, args.routes,
+                                args.deterministic))  # fmt: skip
     _print_table(rows)
     if args.suspension:
         suspended = _bench_suspension(
@@ -544,6 +567,18 @@ def _memory_command(args: argparse.Namespace) -> int:
     path = "fused" if args.fused else "split"
     print(f"N = {n} ({path} path): peak {grown / 2**20:.0f} MiB over the imports, "
           f"{grown / n:.0f} bytes per bead; {_machine()}")  # fmt: skip
+    if args.json:  # one size per process: each run adds (or replaces) its own row
+        row = {"box": args.box, "n_particles": n, "path": path, "peak_bytes": grown,
+               "bytes_per_bead": grown / n}  # fmt: skip
+        try:
+            with open(args.json) as handle:
+                rows = json.load(handle)["rows"]
+        except FileNotFoundError:
+            rows = []
+        rows = [r for r in rows if (r["n_particles"], r["path"]) != (n, path)] + [row]
+        rows.sort(key=lambda r: (r["path"], r["n_particles"]))
+        with open(args.json, "w") as handle:
+            json.dump({"machine": _machine(), "rows": rows}, handle, indent=2)
     return 0
 
 
@@ -581,6 +616,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="also time the native plugin's C++ kernel on Reference/CPU beside numba",
     )
+    step.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="also time the deterministic split path (create_simulation's default)",
+    )
     step.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     step.set_defaults(run=_step_command)
     profile = commands.add_parser("profile", help="where one DPD step's time goes")
@@ -598,6 +638,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     memory = commands.add_parser("memory", help="peak memory per bead of a run")
     memory.add_argument("--box", type=float, default=40.0, help="box edge (40: N = 192000)")
     memory.add_argument("--fused", action="store_true", help="the fused pair path")
+    memory.add_argument(
+        "--json", metavar="FILE", help="add this size's row to FILE (made if missing)"
+    )
     memory.set_defaults(run=_memory_command)
     args = parser.parse_args(argv)
     return args.run(args)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..model import POLYMER_RESIDUE
 from ..reporters import rdf_selections
 from ..rigid import FRAME_TYPE, minimum_image
@@ -31,7 +32,7 @@ __all__ = ["EXPORT_FILE", "ExportError", "LammpsExport", "export_lammps", "initi
 EXPORT_FILE = "export.json"
 
 
-class ExportError(ValueError):
+class ExportError(InputError):
     """A scene feature that LAMMPS cannot take; the message names it and what to do."""
 
 
@@ -217,7 +218,7 @@ def export_lammps(
     if isinstance(scene, BuiltScene):
         built = scene
         if seed is not None and seed != built.scene.seed:
-            raise ValueError("seed: rebuild the scene with it (pass the Scene, not a BuiltScene)")
+            raise InputError("seed: rebuild the scene with it (pass the Scene, not a BuiltScene)")
     else:
         if seed is not None:
             scene = dataclasses.replace(scene, seed=int(seed))

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["LammpsData", "read_data", "write_data"]
 
 _EXACT = "%.17g"
@@ -154,7 +156,7 @@ def read_data(path: str | os.PathLike) -> LammpsData:
     if "Bonds" in sections:
         bonds = np.array([line.split()[1:] for line in sections["Bonds"]], dtype=np.int64)
     if len(atoms) != n or len(velocities) != n:
-        raise ValueError(f"{path}: {n} atoms in the header, {len(atoms)} in Atoms")
+        raise InputError(f"{path}: {n} atoms in the header, {len(atoms)} in Atoms")
     return LammpsData(
         title=title,
         box_lengths=box,

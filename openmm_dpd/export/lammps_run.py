@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ..errors import InputError, SetupError
+
 __all__ = ["INSTALL_HINT", "LammpsNotFoundError", "find_lammps", "open_lammps", "run_lammps"]
 
 INSTALL_HINT = (
@@ -19,7 +21,7 @@ INSTALL_HINT = (
 )
 
 
-class LammpsNotFoundError(RuntimeError):
+class LammpsNotFoundError(SetupError):
     """LAMMPS (``lmp``) or ``mpiexec`` is not installed; the message says how to get it."""
 
 
@@ -59,7 +61,7 @@ def run_lammps(
     """Run ``mpiexec -n ranks lmp -in input_file [-var name value ...]`` in ``directory``;
     raise RuntimeError with the end of LAMMPS's output if it fails."""
     if ranks < 1:
-        raise ValueError(f"ranks = {ranks}: run LAMMPS on at least 1 MPI rank")
+        raise InputError(f"ranks = {ranks}: run LAMMPS on at least 1 MPI rank")
     mpiexec, lmp = find_lammps()
     command = [mpiexec, "-n", str(ranks), lmp, "-in", input_file]
     for key, value in (variables or {}).items():

@@ -6,11 +6,13 @@ in reduced lengths."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..observables import estimate, observable_summary, shear_summary
 from ..reporters import finite_json, read_csv_samples, write_profile, write_rdf
 from .lammps import EXPORT_FILE
@@ -193,7 +195,8 @@ def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -
             written[key] = str(directory / files[key])
     path = Path(summary) if summary else directory / files["summary"]
     written["summary"] = str(path)
-    result["files"] = written
+    # relative to the deck's folder, as openmm-dpd run's summary names its files
+    result["files"] = {k: os.path.relpath(v, directory) for k, v in written.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(finite_json(result), indent=2))
     return result
@@ -209,7 +212,7 @@ def load_trajectory(directory: str | Path):
     meta = _metadata(directory)
     files = meta["files"]
     if "trajectory" not in files:
-        raise ValueError(f"{directory}: the scene names no trajectory (output.trajectory)")
+        raise InputError(f"{directory}: the scene names no trajectory (output.trajectory)")
     path = directory / files["trajectory"]
     if not path.is_file():
         raise _not_run(directory, meta, path.name)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import openmm
 
+from ..errors import InputError
 from ..model import _platform_properties, create_simulation, particle_masses
 from ..observables import ObservableReporter, degrees_of_freedom, estimate, kinetic_temperature
 from ..reporters import RDFCollector
@@ -65,7 +66,7 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, make_
     """OpenMM's DPDIntegrator on the scene's conservative force (and bonds), sampled like
     the package's own runs; its pressure is the conservative + bond virial plus kinetic."""
     if scene.bodies:
-        raise ValueError("OpenMM's DPDIntegrator has no rigid bodies: leave it out for this scene")
+        raise InputError("OpenMM's DPDIntegrator has no rigid bodies: leave it out for this scene")
     pairs = {k: dataclasses.replace(v, gamma=0.0) for k, v in scene.pairs.items()}
     split = dataclasses.replace(scene.integrator, fused_pairs=False)
     frictionless = dataclasses.replace(scene, pairs=pairs, integrator=split)
@@ -226,9 +227,9 @@ def accuracy_sweep(
 
     for scheme in schemes:
         if scheme not in SCHEMES:
-            raise ValueError(f"scheme {scheme!r} is not known; use some of {', '.join(SCHEMES)}")
+            raise InputError(f"scheme {scheme!r} is not known; use some of {', '.join(SCHEMES)}")
     if scene.shear_rate:
-        raise ValueError(
+        raise InputError(
             "the accuracy sweep measures a scene at rest (its reference run and OpenMM's "
             "DPDIntegrator peer do not shear): remove the [shear] table, or measure the "
             "sheared scene with openmm-dpd viscosity --dt ... --lambda ..."
@@ -350,7 +351,8 @@ def markdown_table(result: dict) -> str:
 
 
 def write_outputs(result: dict, directory: str | Path) -> dict[str, str]:
-    """accuracy.csv, accuracy.md and the two PNG plots in ``directory``."""
+    """accuracy.csv, accuracy.md and the two PNG plots in ``directory``; their names,
+    relative to ``directory``, by key."""
     from ..plots import plot_accuracy
 
     directory = Path(directory)
@@ -368,4 +370,4 @@ def write_outputs(result: dict, directory: str | Path) -> dict[str, str]:
             writer.writerow({k: _format(v) if isinstance(v, bool) else v for k, v in row.items()})
     files["markdown"].write_text(markdown_table(result) + "\n")
     plot_accuracy(result, files["pareto"], files["error_vs_dt"])
-    return {k: str(v) for k, v in files.items()}
+    return {k: v.name for k, v in files.items()}

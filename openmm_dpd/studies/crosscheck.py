@@ -12,10 +12,12 @@ are inferred from its trajectory (reference §3).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..errors import UnitsWarning
 from ..model import Constraints, DPDModel, create_simulation, particle_masses, suspension
 from ..quaternion import QuaternionRoute
 from ..rigid import sphere
@@ -34,7 +36,9 @@ def built_in_suspension(gentle: bool = False) -> DPDModel:
     """One sphere of R = 1.2 in the standard fluid (box 6); ``gentle``: weak forces and slow
     motion (a = 2.5, γ = 0.45, kT = 1e-4, so |ω|Δt ~ 1e-4 at Δt = 0.01)."""
     if gentle:
-        return suspension(sphere(1.2, "W"), 1, box=6.0, a=2.5, gamma=0.45, kT=1e-4, seed=3)
+        with warnings.catch_warnings():  # kT = 1e-4 is this check's choice, not a unit slip
+            warnings.simplefilter("ignore", UnitsWarning)
+            return suspension(sphere(1.2, "W"), 1, box=6.0, a=2.5, gamma=0.45, kT=1e-4, seed=3)
     return suspension(sphere(1.2, "W"), 1, box=6.0, seed=3)
 
 

@@ -30,6 +30,7 @@ import numpy as np
 import openmm
 from tqdm import tqdm
 
+from ..errors import InputError
 from ..model import create_simulation
 from ..observables import STRESS_PARTS, estimate
 from ..runner import RunResult, run_scene
@@ -172,9 +173,9 @@ def shear_viscosity(
     """
     for rate in rates:
         if not math.isfinite(rate):
-            raise ValueError(f"shear rate = {rate}: must be a finite number (1/time)")
+            raise InputError(f"shear rate = {rate}: must be a finite number (1/time)")
         if not rate:
-            raise ValueError("--rates: a rate of 0 has no viscosity from shear; use --equilibrium")
+            raise InputError("--rates: a rate of 0 has no viscosity from shear; use --equilibrium")
     rows, profiles = [], {}
     for rate in rates:
         directory = Path(output_dir) / f"rate_{rate:g}"
@@ -206,7 +207,7 @@ def einstein_helfand(
     first, second = (round(lag / dt) for lag in lags)
     length = stresses.shape[1] // blocks
     if length < 5 * second:
-        raise ValueError(
+        raise InputError(
             f"an Einstein–Helfand estimate needs blocks of at least 5 x {lags[1]:g} time "
             f"units: {stresses.shape[1]} steps of dt = {dt:g} make {blocks} blocks of "
             f"{length * dt:.3g}; run longer"
@@ -451,7 +452,7 @@ def viscosity_study(
     label = f"{scene.name}: dt = {scene.integrator.dt:g}, lambda = {scene.integrator.lambda_:g}"
     plot_flow_curve(files["flow_curve"], label, rows, result.get("equilibrium"))
     plot_profiles(files["profiles"], label, profiles, float(scene.box_lengths[1]))
-    result["files"] = {k: str(v) for k, v in files.items()}
+    result["files"] = {k: v.name for k, v in files.items()}  # relative to output_dir
     return result
 
 
@@ -496,5 +497,5 @@ def suspension_study(
         "Krieger–Dougherty, φ_m = 0.63": krieger_dougherty,
     }
     plot_relative_viscosity(path, series, curves)
-    series["files"] = {"relative_viscosity": str(path)}
+    series["files"] = {"relative_viscosity": path.name}  # relative to output_dir
     return series
