@@ -2,12 +2,14 @@
 allocated, against what this machine has available.
 
 Measured peak resident memory of a built standard fluid with its Simulation, a few steps and
-a pressure reporter (`python -m openmm_dpd.bench memory`, this project's 2-core machine): 1.70-1.84
-KiB per bead from N = 24000 to 1.5 million, on the split and the fused pair path alike, over
-~110 MiB of imports.  The estimate rounds that up to 2 KiB per bead plus 256 MiB, and a size
-whose estimate exceeds the memory available now (``MemAvailable``) is refused before a single
-array is made, with a message that names the count, the memory and what asked for it.
-OpenMM numbers particles with 32-bit integers, so 2**31 − 1 is a hard limit on any machine.
+a pressure reporter (`python -m openmm_dpd.bench memory --json docs/performance-memory.json`,
+this project's 2-core machine), divided by N: 4.5-4.8 KiB per bead at N = 24000, 1.8-2.2 at
+192000 and 1.8 at 1.5 million, on the split and the fused pair path alike (about 100 MiB of
+imports dominate at small N).  The estimate rounds that up to 2 KiB per bead plus 256 MiB,
+and a size whose estimate exceeds the memory available now (``MemAvailable``) is refused
+before a single array is made, with a message that names the count, the memory and what
+asked for it.  OpenMM numbers particles with 32-bit integers, so 2**31 − 1 is a hard limit
+on any machine.
 """
 
 from __future__ import annotations

@@ -170,8 +170,7 @@ def availability(platform: str) -> str | None:
         fix = {
             "OpenCL": "install an OpenCL driver (e.g. Debian's pocl-opencl-icd for the CPU, "
             "or the GPU vendor's)",
-            "CUDA": "on a machine with an NVIDIA driver, install "
-            + _WHAT_TO_INSTALL["CUDA"],
+            "CUDA": "on a machine with an NVIDIA driver, install " + _WHAT_TO_INSTALL["CUDA"],
         }.get(platform, f"use one of {NUMBA_PLATFORMS + NATIVE_PLATFORMS}")
         return (
             f"OpenMM has no {platform} platform here (it has {', '.join(_openmm_platforms())}); "

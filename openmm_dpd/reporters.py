@@ -443,7 +443,7 @@ def write_rdf(
     weight = np.where(r < r_cut, r**2, 0.0)
     units = "dimensionless (mean g(r) for r < r_cut, weighted by r^2)"
     return {
-        "file": str(path),
+        "file": os.path.basename(path),  # beside the summary, as its "files"
         "frames": len(next(iter(frame_curves.values()))),
         "first_peak": {key: _first_peak(r, g) for key, g in means.items()},
         "r_cut": float(r_cut),
@@ -554,7 +554,7 @@ def write_profile(path, y, u, stderr, slopes, rate: float, length_y: float) -> d
                header="y,u_x,u_x_stderr,imposed", comments="", fmt="%.8g")  # fmt: skip
     slope = estimate(slopes)
     return {
-        "file": str(path),
+        "file": os.path.basename(path),  # beside the summary, as its "files"
         "samples": len(slopes),
         "slope": slope.mean,
         "slope_stderr": slope.stderr,

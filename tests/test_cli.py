@@ -219,3 +219,17 @@ def test_bench_step_times_every_engine_side_by_side(tmp_path):
     assert {"openmm-dpd/suspension", "openmm-dpd/fused-suspension"} <= engines
     assert all(row["ms_per_step"] > 0 for row in rows)
     assert "ratio_fused_over_b" in rows[1] and "ratio_a_over_b" in rows[0]
+
+
+def test_bench_effects_keeps_each_scenes_best_round(tmp_path):
+    # a smoke run in a small box: every scene of the table gets a row with one time per round
+    from openmm_dpd.bench import main as bench
+
+    path = tmp_path / "effects.json"
+    argv = ["effects", "--box", "8", "--steps", "4", "--repeats", "2", "--json", str(path)]
+    assert bench(argv) == 0
+    result = json.loads(path.read_text())
+    assert result["repeats"] == 2 and len(result["rows"]) == 12
+    for row in result["rows"]:
+        assert len(row["ms_per_step_rounds"]) == 2
+        assert row["ms_per_step"] == min(row["ms_per_step_rounds"]) > 0

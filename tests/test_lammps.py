@@ -331,7 +331,8 @@ def test_the_lammps_summary_has_our_keys(compared, tmp_path):
         ours["observables"].keys()
     )
     rdf = np.loadtxt(deck / "rdf.csv", delimiter=",", skiprows=1)
-    ours_rdf = np.loadtxt(Path(ours["rdf"]["file"]), delimiter=",", skiprows=1)
+    ours_dir = Path(result["directory"]) / "openmm-dpd"
+    ours_rdf = np.loadtxt(ours_dir / ours["rdf"]["file"], delimiter=",", skiprows=1)
     assert rdf.shape == ours_rdf.shape  # the same curves on the same grid
     np.testing.assert_allclose(rdf[:, 0], ours_rdf[:, 0], atol=1e-6)
     assert math.isclose(rdf[-1, 1], 1.0, abs_tol=0.05)  # g -> 1 at r = 3

@@ -84,6 +84,10 @@ def test_run_writes_what_the_scene_names(tmp_path, trajectory):
     assert 10 < summary["observables"]["pressure"]["mean"] < 40
     assert summary["ms_per_step"] > 0 and summary["wall_seconds_per_time_unit"] > 0
     assert summary["steps"] == 20 and not summary["interrupted"]
+    # the summary names its files relative to --output-dir (an absolute one here), so that
+    # it still holds when the folder moves or the summary is shipped
+    assert summary["files"]["csv"] == "observables.csv"
+    assert summary["files"]["summary"] == str(Path("..") / "elsewhere" / "summary.json")
     # every file lands in --output-dir, the summary where --summary says
     assert not Path("ignored").exists()
     assert sorted(p.name for p in out.iterdir()) >= sorted(

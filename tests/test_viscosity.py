@@ -113,6 +113,8 @@ def test_the_command_writes_rows_pictures_and_json(tmp_path, small_fluid):
         assert key in row and row[key] is not None
     assert (out / "flow_curve.png").stat().st_size > 0
     assert (out / "profiles.png").stat().st_size > 0
+    # named relative to --output-dir (absolute here), as the JSON under docs/ must be
+    assert result["files"] == {"flow_curve": "flow_curve.png", "profiles": "profiles.png"}
 
 
 @pytest.mark.parametrize(

@@ -20,14 +20,16 @@ split path (``openmm-dpd/deterministic``) beside the rest, so the row's ratio to
 ``openmm-dpd`` is what determinism costs.
 
 ``profile`` splits one step at N = 24000 into the pair kernel, OpenMM's conservative force
-and the rest (the integrator script and the PythonForce round trip).
+and the rest (the integrator script and the PythonForce round trip), its parts timed in turn,
+``--repeats`` rounds, each keeping its best.
 
 ``memory`` measures the peak memory per bead of a run (the size limit's rule); one size per
 process, ``--json FILE`` adding its row to FILE's.
 
 ``effects`` runs one scene after another through ``openmm-dpd run``'s own runner, adding one
-effect at a time to the standard fluid (box 10, N = 3000, Δt = 0.02), and prints what each
-costs per step: a scene pays only for the effects it calls for.
+effect at a time to the standard fluid (box 10, N = 3000, Δt = 0.02), ``--repeats`` rounds
+each keeping its best, and prints what each costs per step: a scene pays only for the
+effects it calls for.
 """
 
 from __future__ import annotations
@@ -451,17 +453,19 @@ def _effects_command(args: argparse.Namespace) -> int:
     from ..runner import run_scene
 
     print(f"each effect's cost per step, standard fluid box {args.box}; {_machine()}")
-    rows = []
+    scenes = _effect_scenes(args.box)
+    rows = [{"effect": label, "n_particles": None, "ms_per_step_rounds": []}
+            for label, _ in scenes]  # fmt: skip
     with tempfile.TemporaryDirectory() as directory:
-        for label, scene in _effect_scenes(args.box):
-            result = run_scene(scene, steps=args.steps, output_dir=directory, progress=False)
-            rows.append(
-                {
-                    "effect": label,
-                    "n_particles": result.summary["n_particles"],
-                    "ms_per_step": result.summary["ms_per_step"],
-                }
-            )
+        # every scene once per round, --repeats rounds, each keeping its best (as step does):
+        # a slow spell of a shared machine then hits one round of every scene, not one scene
+        for _ in range(max(1, args.repeats)):
+            for row, (_, scene) in zip(rows, scenes, strict=True):
+                result = run_scene(scene, steps=args.steps, output_dir=directory, progress=False)
+                row["n_particles"] = result.summary["n_particles"]
+                row["ms_per_step_rounds"].append(result.summary["ms_per_step"])
+    for row in rows:
+        row["ms_per_step"] = min(row["ms_per_step_rounds"])
     base = rows[1]["ms_per_step"]
     print(f"{'scene':<44}{'N':>7}{'ms/step':>10}{'x thermostatted fluid':>23}")
     for row in rows:
@@ -472,7 +476,8 @@ def _effects_command(args: argparse.Namespace) -> int:
         )
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"machine": _machine(), "rows": rows}, handle, indent=2)
+            json.dump({"machine": _machine(), "box": args.box, "steps": args.steps,
+                       "repeats": args.repeats, "rows": rows}, handle, indent=2)  # fmt: skip
     return 0
 
 
@@ -510,22 +515,24 @@ def _profile_command(args: argparse.Namespace) -> int:
     stepping = openmm.VerletIntegrator(args.dt)
     moving = _peer_context(model, stepping, positions, velocities)
 
-    timings = {}
-    timings["pair kernel, split (D + R)"] = time_steps(kernel(False), n, args.min_seconds)
-    timings["pair kernel, fused (C + D + R)"] = time_steps(kernel(True), n, args.min_seconds)
-    timings["OpenMM conservative force alone"] = time_steps(conservative, n, args.min_seconds)
-    # as beads move, the CustomNonbondedForce also rebuilds its neighbour list
-    timings["OpenMM conservative-only step (VerletIntegrator)"] = time_steps(
-        stepping.step, n, args.min_seconds
-    )
-    del moving
+    parts = {
+        "pair kernel, split (D + R)": kernel(False),
+        "pair kernel, fused (C + D + R)": kernel(True),
+        "OpenMM conservative force alone": conservative,
+        # as beads move, the CustomNonbondedForce also rebuilds its neighbour list
+        "OpenMM conservative-only step (VerletIntegrator)": stepping.step,
+    }
+    simulations = []
     for label, fused in (("whole step, split", False), ("whole step, fused", True)):
         built = build_system(model.params, model.bead_types, model.box_lengths, args.seed,
                              positions=positions, fused=fused)  # fmt: skip
         simulation = create_simulation(built, dt=args.dt, deterministic=False)
         simulation.context.setVelocities(velocities)
-        timings[label] = time_steps(simulation.integrator.step, n, args.min_seconds)
-        del simulation
+        simulations.append(simulation)
+        parts[label] = simulation.integrator.step
+    # every part once per round, --repeats rounds, each keeping its best (as step does)
+    timings = _round_robin(parts, n, args.min_seconds, args.repeats)
+    del moving, simulations
     split_rest = (
         timings["whole step, split"]
         - timings["pair kernel, split (D + R)"]
@@ -539,7 +546,8 @@ def _profile_command(args: argparse.Namespace) -> int:
         print(f"{label:<64}{ms:>9.2f} ms")
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"machine": _machine(), "n_particles": n, "ms": timings}, handle, indent=2)
+            json.dump({"machine": _machine(), "n_particles": n, "repeats": args.repeats,
+                       "ms": timings}, handle, indent=2)  # fmt: skip
     return 0
 
 
@@ -628,11 +636,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     profile.add_argument("--dt", type=float, default=0.04, help="time step (0.04)")
     profile.add_argument("--min-seconds", type=float, default=2.0, help="timing window")
     profile.add_argument("--seed", type=int, default=1)
+    profile.add_argument(
+        "--repeats", type=int, default=3, help="rounds over all parts; each keeps its best (3)"
+    )
     profile.add_argument("--json", metavar="FILE", help="write the timings as JSON")
     profile.set_defaults(run=_profile_command)
     effects = commands.add_parser("effects", help="what each effect of a scene costs per step")
     effects.add_argument("--box", type=float, default=10.0, help="box edge (10: N = 3000)")
     effects.add_argument("--steps", type=int, default=300, help="timed steps per scene (300)")
+    effects.add_argument(
+        "--repeats", type=int, default=3, help="rounds over all scenes; each keeps its best (3)"
+    )
     effects.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     effects.set_defaults(run=_effects_command)
     memory = commands.add_parser("memory", help="peak memory per bead of a run")

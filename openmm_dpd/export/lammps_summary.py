@@ -176,7 +176,7 @@ def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -
                                         samples.get("stress_xy", []))  # fmt: skip
         if "profile" in meta["observables"]:
             result["shear"]["profile"] = _profile(directory, meta, start)
-            written["profile"] = result["shear"]["profile"]["file"]
+            written["profile"] = str(directory / result["shear"]["profile"]["file"])
     if "rdf" in meta["observables"]:
         frames_file = directory / files["rdf_frames"]
         if not frames_file.is_file():
