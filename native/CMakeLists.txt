@@ -4,18 +4,25 @@
 # package runs on its numba route (Reference and CPU platforms); the OpenCL plugin is built
 # where the OpenCL headers and loader are found, the CUDA one where nvcc's toolkit and
 # OpenMM's CUDA platform library (the openmm-cuda-* wheel) are.
+#
+# Layout, as OpenMM's plugins: openmmapi/ (the Force, its ForceImpl and kernel interface, the
+# shared host/device noise), platforms/{reference,common,opencl,cuda}/ (the kernels),
+# serialization/ (the XmlSerializer proxy, registered when libOpenMMDPD loads) and python/
+# (the SWIG module openmm_dpd._lib.dpdplugin).  libOpenMMDPD holds the API, the proxy and the
+# Reference/CPU kernel; libOpenMMDPDOpenCL and libOpenMMDPDCUDA the common-compute kernel.
 cmake_minimum_required(VERSION 3.18)
 project(openmm_dpd_native LANGUAGES NONE)
 
 set(DPD_INSTALL_DIR "openmm_dpd/_lib")
-set(DPD_REPORT "")
+# the notes of build_info.json, gathered from every directory
 macro(dpd_note text)
     message(STATUS "openmm-dpd native: ${text}")
-    list(APPEND DPD_REPORT "${text}")
+    set_property(GLOBAL APPEND PROPERTY DPD_REPORT "${text}")
 endmacro()
 
 function(dpd_write_build_info)
-    string(REPLACE ";" "\",\n    \"" notes "${DPD_REPORT}")
+    get_property(report GLOBAL PROPERTY DPD_REPORT)
+    string(REPLACE ";" "\",\n    \"" notes "${report}")
     file(WRITE "${CMAKE_BINARY_DIR}/build_info.json"
         "{\n  \"openmm_version\": \"${OPENMM_VERSION}\",\n  \"plugins\": [${DPD_BUILT}],\n"
         "  \"notes\": [\n    \"${notes}\"\n  ]\n}\n")
@@ -38,9 +45,11 @@ if(NOT CMAKE_BUILD_TYPE)
     set(CMAKE_BUILD_TYPE Release)
 endif()
 
+# Python: the build environment's (its OpenMM, its swig, the module's headers)
+find_package(Python COMPONENTS Interpreter Development.Module REQUIRED)
+
 # OpenMM: the wheel's OpenMM.libs (headers, libOpenMM.so, plugins), found through Python
 if(NOT OPENMM_DIR)
-    find_package(Python COMPONENTS Interpreter REQUIRED)
     execute_process(
         COMMAND "${Python_EXECUTABLE}" -c
             "import os, openmm; print(os.path.join(os.path.dirname(os.path.dirname(openmm.__file__)), 'OpenMM.libs')); print(openmm.version.full_version)"
@@ -64,31 +73,44 @@ set(CMAKE_BUILD_WITH_INSTALL_RPATH ON)
 # the host's noise must round as numba does: no fused multiply-adds
 add_compile_options(-ffp-contract=off)
 
-# the device sources, embedded as strings
-file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/kernels/preamble.cc" DPD_SOURCE_PREAMBLE)
-file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/dpd_noise.h" DPD_SOURCE_NOISE)
-file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/dpd_rigid.h" DPD_SOURCE_RIGID)
-file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/kernels/dpdPairs.cc" DPD_SOURCE_PAIRS)
-configure_file(common/DPDKernelSources.cpp.in "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp" @ONLY)
+# the device sources, embedded as strings (the noise and rigid-body motion are shared with the
+# host: one definition, in openmmapi)
+set(DPD_SHARED "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmm_dpd/internal")
+set(DPD_KERNELS "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels")
+file(READ "${DPD_KERNELS}/preamble.cc" DPD_SOURCE_PREAMBLE)
+file(READ "${DPD_SHARED}/dpd_noise.h" DPD_SOURCE_NOISE)
+file(READ "${DPD_SHARED}/dpd_rigid.h" DPD_SOURCE_RIGID)
+file(READ "${DPD_KERNELS}/dpdPairs.cc" DPD_SOURCE_PAIRS)
+configure_file(platforms/common/src/DPDKernelSources.cpp.in "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp" @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
-    common/kernels/preamble.cc common/dpd_noise.h common/dpd_rigid.h common/kernels/dpdPairs.cc)
+    "${DPD_KERNELS}/preamble.cc" "${DPD_SHARED}/dpd_noise.h" "${DPD_SHARED}/dpd_rigid.h" "${DPD_KERNELS}/dpdPairs.cc")
 
-# the API, the C interface for Python and the Reference/CPU kernel
-add_library(OpenMMDPD SHARED src/DPDPairForce.cpp src/capi.cpp reference/ReferenceDPDKernels.cpp)
-target_include_directories(OpenMMDPD PUBLIC include common "${OPENMM_INCLUDE}" PRIVATE reference)
+# the API, its serialization proxy and the Reference/CPU kernel
+add_library(OpenMMDPD SHARED
+    openmmapi/src/DPDPairForce.cpp
+    serialization/src/DPDPairForceProxy.cpp
+    serialization/src/DPDSerializationProxyRegistration.cpp
+    platforms/reference/src/ReferenceDPDKernels.cpp
+    platforms/reference/src/ReferenceDPDKernelFactory.cpp)
+target_include_directories(OpenMMDPD
+    PUBLIC openmmapi/include serialization/include "${OPENMM_INCLUDE}"
+    PRIVATE platforms/reference/src)
 target_compile_definitions(OpenMMDPD PRIVATE DPD_OPENMM_VERSION="${OPENMM_VERSION}")
 target_link_libraries(OpenMMDPD PUBLIC "${OPENMM_LIBRARY}")
 install(TARGETS OpenMMDPD LIBRARY DESTINATION ${DPD_INSTALL_DIR})
 set(DPD_BUILT "\"Reference\"")
 
-set(DPD_COMMON_SOURCES common/CommonDPDKernels.cpp "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp")
+# the Python module (SWIG)
+add_subdirectory(python)
+
+set(DPD_COMMON_SOURCES platforms/common/src/CommonDPDKernels.cpp "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp")
 
 # OpenCL
 find_package(OpenCL QUIET)
 find_library(OPENMM_OPENCL_LIBRARY OpenMMOpenCL PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
 if(OpenCL_FOUND AND OPENMM_OPENCL_LIBRARY)
-    add_library(OpenMMDPDOpenCL SHARED opencl/OpenCLDPDFactory.cpp ${DPD_COMMON_SOURCES})
-    target_include_directories(OpenMMDPDOpenCL PRIVATE common "${OPENMM_INCLUDE}/openmm/opencl")
+    add_library(OpenMMDPDOpenCL SHARED platforms/opencl/src/OpenCLDPDKernelFactory.cpp ${DPD_COMMON_SOURCES})
+    target_include_directories(OpenMMDPDOpenCL PRIVATE platforms/common/src "${OPENMM_INCLUDE}/openmm/opencl")
     target_link_libraries(OpenMMDPDOpenCL PRIVATE OpenMMDPD "${OPENMM_OPENCL_LIBRARY}" OpenCL::OpenCL)
     install(TARGETS OpenMMDPDOpenCL LIBRARY DESTINATION ${DPD_INSTALL_DIR})
     string(APPEND DPD_BUILT ", \"OpenCL\"")
@@ -103,7 +125,7 @@ endif()
 find_package(CUDAToolkit QUIET)
 find_library(OPENMM_CUDA_LIBRARY OpenMMCUDA PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
 if(CUDAToolkit_FOUND)
-    set(DPD_CUDA_SOURCES cuda/CudaDPDFactory.cpp ${DPD_COMMON_SOURCES})
+    set(DPD_CUDA_SOURCES platforms/cuda/src/CudaDPDKernelFactory.cpp ${DPD_COMMON_SOURCES})
     if(OPENMM_CUDA_LIBRARY)
         add_library(OpenMMDPDCUDA SHARED ${DPD_CUDA_SOURCES})
         # libcuda (the driver) comes with OpenMM's CUDA platform library, which needs it anyway
@@ -120,7 +142,7 @@ if(CUDAToolkit_FOUND)
     endif()
     foreach(target OpenMMDPDCUDA OpenMMDPDCUDACheck)
         if(TARGET ${target})
-            target_include_directories(${target} PRIVATE common "${OPENMM_INCLUDE}/openmm/cuda")
+            target_include_directories(${target} PRIVATE platforms/common/src "${OPENMM_INCLUDE}/openmm/cuda")
             target_link_libraries(${target} PRIVATE CUDA::toolkit)
         endif()
     endforeach()

@@ -1,5 +1,6 @@
 """openmm-dpd: dissipative particle dynamics for OpenMM, with the λ-predictor velocity Verlet."""
 
+from . import _native
 from .forces import PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .model import (
@@ -69,3 +70,6 @@ __all__ = [
 ]
 
 __version__ = "0.1.0"
+
+# where the native plugin is built: XmlSerializer and new Contexts know its DPDPairForce
+_native.load()

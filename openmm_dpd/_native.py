@@ -14,15 +14,20 @@ Two routes compute the same forces with the same noise:
   package installs and runs on the numba route, and GPU platforms are refused with a message
   that says what to install.
 
-Python reaches the plugin through a small C interface (ctypes) and the C++ pointers that
-SWIG's ``.this`` gives; the ziggurat tables are handed over from :mod:`openmm_dpd._kernels`, so
-the noise has one definition (``tests/test_native.py`` compares θ bit for bit).
+Python reaches the plugin through its SWIG module ``openmm_dpd._lib.dpdplugin`` (built with
+the plugin, ``native/python/dpdplugin.i``), whose ``DPDPairForce`` is an ``openmm.Force``
+subclass: a System takes it with ``addForce`` and serializes it with ``XmlSerializer``, and
+``DPDPairForce.cast`` gives it back typed from ``System.getForce``.  Loading the module
+registers the force's serialization proxy; :func:`load` also registers the kernels with
+OpenMM's platforms (``import openmm_dpd`` calls it where the plugin is built).  The ziggurat
+tables are handed over from :mod:`openmm_dpd._kernels`, so the noise has one definition
+(``tests/test_native.py`` compares θ bit for bit).
 """
 
 from __future__ import annotations
 
-import ctypes
 import functools
+import importlib
 import json
 from pathlib import Path
 
@@ -38,6 +43,8 @@ __all__ = [
     "ROUTES",
     "NativePairForce",
     "availability",
+    "load",
+    "native_force_in",
     "route_for",
 ]
 
@@ -46,6 +53,7 @@ NATIVE_PLATFORMS = ("OpenCL", "CUDA")
 ROUTES = ("numba", "native")
 PRECISIONS = ("single", "mixed", "double")
 _LIBRARY = "libOpenMMDPD.so"
+_MODULE = "openmm_dpd._lib.dpdplugin"
 _PLUGINS = {"OpenCL": "libOpenMMDPDOpenCL.so", "CUDA": "libOpenMMDPDCUDA.so"}
 _REINSTALL = "then reinstall the package (pip install -e . from its checkout)"
 _WHAT_TO_INSTALL = {
@@ -78,8 +86,8 @@ def build_info() -> dict:
 
 
 @functools.cache
-def _load() -> ctypes.CDLL:
-    """The plugin's library, its kernels registered with OpenMM (once per process)."""
+def _load():
+    """The plugin's Python module, its kernels registered with OpenMM (once per process)."""
     info = build_info()
     where = _library_dir()
     if where is None or not (where / _LIBRARY).exists():
@@ -93,74 +101,35 @@ def _load() -> ctypes.CDLL:
             f"the native DPD plugin was built against OpenMM {info['openmm_version']} but "
             f"OpenMM {running} is running (their C++ ABIs differ); {_REINSTALL}"
         )
-    library = ctypes.CDLL(str(where / _LIBRARY), mode=ctypes.RTLD_GLOBAL)
+    try:
+        module = importlib.import_module(_MODULE)
+    except ImportError as error:
+        raise SetupError(
+            f"the native DPD plugin is built but its Python module {_MODULE} does not load "
+            f"({error}); {_REINSTALL}"
+        ) from error
     openmm.Platform.loadPluginLibrary(str(where / _LIBRARY))
     for platform, name in _PLUGINS.items():
         if (where / name).exists() and platform in _openmm_platforms():
             openmm.Platform.loadPluginLibrary(str(where / name))
-    _declare(library)
-    return library
+    return module
+
+
+def load() -> bool:
+    """Load the plugin where it is built (its serialization proxy and kernels registered, so
+    that ``XmlSerializer`` and Contexts know ``DPDPairForce``); False where it is not, or
+    does not fit the running OpenMM (:func:`availability` says why)."""
+    try:
+        _load()
+    except SetupError:
+        return False
+    return True
 
 
 def _openmm_platforms() -> list[str]:
     return [
         openmm.Platform.getPlatform(k).getName() for k in range(openmm.Platform.getNumPlatforms())
     ]
-
-
-def _declare(lib: ctypes.CDLL) -> None:
-    p, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-    ip, dp = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
-    lib.dpd_last_error.restype = ctypes.c_char_p
-    lib.dpd_built_against.restype = ctypes.c_char_p
-    lib.dpd_force_create.argtypes = [
-        i,
-        ip,
-        ip,
-        ip,
-        i,
-        dp,
-        dp,
-        dp,
-        i,
-        d,
-        d,
-        dp,
-        dp,
-        ctypes.POINTER(p),
-    ]
-    lib.dpd_force_add_frame.argtypes = [p, i, ip]
-    lib.dpd_force_add_to_system.argtypes = [p, p, ip]
-    lib.dpd_force_delete.argtypes = [p]
-    lib.dpd_force_set_compute_virial.argtypes = [p, i]
-    lib.dpd_force_last.argtypes = [p, p, ip, ctypes.POINTER(ctypes.c_longlong), dp, dp]
-    lib.dpd_gaussian_many.argtypes = [
-        ctypes.c_uint64,
-        ctypes.c_uint64,
-        i,
-        ctypes.POINTER(ctypes.c_longlong),
-        ctypes.POINTER(ctypes.c_longlong),
-        dp,
-        dp,
-        dp,
-    ]
-
-
-def _check(lib: ctypes.CDLL, status: int) -> None:
-    if status:
-        raise RuntimeError(lib.dpd_last_error().decode())
-
-
-def _ints(values):
-    """(pointer, array): the pointer is valid while the array is kept."""
-    array = np.ascontiguousarray(values, dtype=np.int32)
-    return array.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), array
-
-
-def _doubles(values):
-    """(pointer, array), as :func:`_ints`."""
-    array = np.ascontiguousarray(values, dtype=np.float64)
-    return array.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), array
 
 
 def availability(platform: str) -> str | None:
@@ -229,81 +198,80 @@ def platform_properties(platform: str, precision: str | None) -> dict[str, str]:
     return {"Precision": precision}
 
 
+def native_force_in(system: openmm.System):
+    """The plugin's typed ``DPDPairForce`` objects in ``system`` (e.g. one that came from
+    ``XmlSerializer``), as (index, force) pairs; none where the plugin is not built."""
+    if not load():
+        return []
+    plugin = _load()
+    return [
+        (k, plugin.DPDPairForce.cast(force))
+        for k, force in enumerate(system.getForces())
+        if plugin.DPDPairForce.isinstance(force)
+    ]
+
+
 class NativePairForce:
-    """An ``OpenMMDPD::DPDPairForce`` handed to a System (which then owns it)."""
+    """An ``OpenMMDPD::DPDPairForce`` handed to a System (which then owns it); ``force`` is the
+    typed Python object (an ``openmm.Force``)."""
 
     def __init__(self, system: openmm.System, tables: dict, body_frames, conservative: bool,
                  seed: int, kT: float) -> None:  # fmt: skip
-        lib = _load()
-        n = len(tables["type"])
-        handle = ctypes.c_void_p()
-        keep = [_ints(tables[k]) for k in ("type", "body", "key")]
-        floats = [_doubles(tables[k]) for k in ("gamma", "a", "r_cut")]
-        zig = [_doubles(_kernels._ZIG_X), _doubles(_kernels._ZIG_F)]
-        _check(
-            lib,
-            lib.dpd_force_create(
-                n, keep[0][0], keep[1][0], keep[2][0], int(tables["gamma"].shape[0]),
-                floats[0][0], floats[1][0], floats[2][0], int(conservative), float(seed),
-                float(kT), zig[0][0], zig[1][0], ctypes.byref(handle),
-            ),
+        plugin = _load()
+        force = plugin.DPDPairForce(
+            _int_list(tables["type"]), _int_list(tables["body"]), _int_list(tables["key"]),
+            int(tables["gamma"].shape[0]), _float_list(tables["gamma"]),
+            _float_list(tables["a"]), _float_list(tables["r_cut"]), bool(conservative),
+            float(seed), float(kT), _float_list(_kernels._ZIG_X), _float_list(_kernels._ZIG_F),
         )  # fmt: skip
         for frame in body_frames:
-            pointer, _array = _ints(frame)
-            _check(lib, lib.dpd_force_add_frame(handle, len(frame), pointer))
-        index = ctypes.c_int()
-        _check(
-            lib,
-            lib.dpd_force_add_to_system(
-                handle, ctypes.c_void_p(int(system.this)), ctypes.byref(index)
-            ),
-        )
-        self.pointer = handle.value
-        self.n_particles = n
-        self.index = index.value
-        self.force = system.getForce(index.value)  # a SWIG view of it, for groups and names
+            force.addBodyFrame(_int_list(frame))
+        self.index = system.addForce(force)  # the System owns it from here on
+        self._adopt(force)
+
+    @classmethod
+    def of(cls, force) -> NativePairForce:
+        """A view of a ``DPDPairForce`` already in a System (``cast`` from ``getForce``)."""
+        view = cls.__new__(cls)
+        view.index = None
+        view._adopt(force)
+        return view
+
+    def _adopt(self, force) -> None:
+        self.force = force
+        self.n_particles = force.getNumParticles()
 
     def set_compute_virial(self, compute: bool) -> None:
-        _load().dpd_force_set_compute_virial(ctypes.c_void_p(self.pointer), int(compute))
+        self.force.setComputeVirial(bool(compute))
 
     def last(self, context: openmm.Context, forces: bool = False):
         """(step, virial (2, 3, 3), forces (N, 3) or None) of the last evaluation in
         ``context``, or None before the first."""
-        lib = _load()
-        found = ctypes.c_int()
-        step = ctypes.c_longlong()
-        virial = np.zeros(12)
-        out = np.zeros((self.n_particles, 3)) if forces else None
-        _check(
-            lib,
-            lib.dpd_force_last(
-                ctypes.c_void_p(self.pointer), ctypes.c_void_p(int(context.this)),
-                ctypes.byref(found), ctypes.byref(step),
-                virial.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                None if out is None else out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-            ),
-        )  # fmt: skip
-        if not found.value:
+        found, step, virial = self.force.getLast(context)
+        if not found:
             return None
+        virial = np.asarray(virial)
         tensors = np.stack(
             [_kernels._voigt_to_tensor(virial[:6]), _kernels._voigt_to_tensor(virial[6:])]
         )
-        return int(step.value), tensors, out
+        return int(step), tensors, self.force.getLastForces(context) if forces else None
+
+
+def _int_list(values) -> list[int]:
+    return np.asarray(values, dtype=np.int64).ravel().tolist()
+
+
+def _float_list(values) -> list[float]:
+    return np.asarray(values, dtype=np.float64).ravel().tolist()
 
 
 def pair_gaussian(seed: int, step: int, i, j) -> np.ndarray:
-    """θ_ij of one step from the plugin's own noise (the C++ of ``native/common/dpd_noise.h``)."""
-    lib = _load()
+    """θ_ij of one step from the plugin's own noise (the C++ of
+    ``native/openmmapi/include/openmm_dpd/internal/dpd_noise.h``)."""
+    plugin = _load()
     i_arr, j_arr = np.broadcast_arrays(np.asarray(i, np.int64), np.asarray(j, np.int64))
-    i_arr, j_arr = np.ascontiguousarray(i_arr.ravel()), np.ascontiguousarray(j_arr.ravel())
-    out = np.empty(i_arr.shape[0])
-    x, f = np.ascontiguousarray(_kernels._ZIG_X), np.ascontiguousarray(_kernels._ZIG_F)
-    pointer = ctypes.POINTER(ctypes.c_longlong)
-    lib.dpd_gaussian_many(
-        int(seed), int(step), len(out),
-        i_arr.ctypes.data_as(pointer), j_arr.ctypes.data_as(pointer),
-        x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-        f.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-        out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+    out = plugin.pairGaussians(
+        int(seed), int(step), i_arr.ravel().tolist(), j_arr.ravel().tolist(),
+        _float_list(_kernels._ZIG_X), _float_list(_kernels._ZIG_F),
     )  # fmt: skip
-    return out
+    return np.asarray(out, dtype=np.float64)

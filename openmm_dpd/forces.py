@@ -547,17 +547,47 @@ class PairForce:
 
 
 def pair_force_of(system: openmm.System) -> PairForce | None:
-    """The :class:`PairForce` whose PythonForce is in ``system``, or None."""
+    """The :class:`PairForce` whose force (PythonForce or native) is in ``system``, or None.
+
+    A native ``DPDPairForce`` this process did not make (a System from ``XmlSerializer``) is
+    recognised by its type and given a computation of its own tables (unsheared, no
+    :class:`RigidBodies`: enough to drive and read it)."""
     found = []
     for force in system.getForces():
         computation = _COMPUTATIONS.get(int(force.this))
         if computation is not None:
-            found.append(computation)
+            found.append((force, computation))
+    known = {int(force.this) for force, _ in found}
+    for _, native in _native.native_force_in(system):
+        if int(native.this) not in known:
+            found.append((native, _native_computation(native)))
     if len(found) > 1:
         raise InputError("a System may hold one DPD PairForce; merge the type tables into one")
     if not found:
         return None
     view = PairForce.__new__(PairForce)
-    view._computation = found[0]
-    view.force = next(f for f in system.getForces() if int(f.this) in _COMPUTATIONS)
+    view.force, view._computation = found[0]
     return view
+
+
+def _native_computation(force) -> _PairComputation:
+    """A computation for a native ``DPDPairForce`` made elsewhere, from its own tables; kept
+    (weakly, as every computation) under the force's pointer while something holds it."""
+    n = force.getNumTypes()
+    gamma, a, r_cut = (
+        np.asarray(values, dtype=np.float64).reshape(n, n)
+        for values in (force.getGamma(), force.getA(), force.getRCut())
+    )
+    key = np.asarray(force.getPairKeys(), dtype=np.int64)
+    is_bead = key >= 0
+    beads = None if is_bead.all() else np.flatnonzero(is_bead)
+    computation = _PairComputation(
+        gamma, a, r_cut,
+        np.asarray(force.getTypes(), dtype=np.int64)[is_bead],
+        np.asarray(force.getBodies(), dtype=np.int64)[is_bead],
+        beads, None, force.getConservative(), False,
+    )  # fmt: skip
+    computation.compute_virial = force.getComputeVirial()
+    computation.native = _native.NativePairForce.of(force)
+    _COMPUTATIONS[int(force.this)] = computation
+    return computation

@@ -11,19 +11,56 @@
 #include <cstdint>
 #include <map>
 
-#include "dpd_host.h"
+#include "openmm_dpd/internal/dpd_host.h"
 
 using namespace OpenMM;
 using namespace OpenMMDPD;
 using namespace std;
 
+/* Initializes `array` with `size` elements, or resizes it if it has another size; true if it
+   changed (kernels holding it then need their arguments set again). */
+static bool ensureArray(ComputeContext& cc, ComputeArray& array, int size, int elementSize, const string& name) {
+    if (!array.isInitialized()) {
+        array.initialize(cc, size, elementSize, name);
+        return true;
+    }
+    if ((int) array.getSize() == size)
+        return false;
+    array.resize(size);
+    return true;
+}
+
 void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
     ContextSelector selector(cc);
-    read(force);
-    int n = system.getNumParticles();
     // the neighbour list only: an interaction without source, as OpenMM's DPDIntegrator does
     cc.getNonbondedUtilities().addInteraction(true, true, false, force.getMaxCutoff(), vector<vector<int> >(), "",
                                               force.getForceGroup());
+    int n = system.getNumParticles();
+    bool doubles = cc.getUseDoublePrecision() || cc.getUseMixedPrecision();
+    int mixedSize = doubles ? sizeof(double) : sizeof(float);
+    info.initialize<mm_int4>(cc, n, "dpdInfo");
+    zigXArray.initialize(cc, 129, mixedSize, "dpdZigguratX");
+    zigFArray.initialize(cc, 129, mixedSize, "dpdZigguratF");
+    pairForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdPairForce");
+    virialBuffer.initialize<long long>(cc, 12, "dpdVirial");
+    siteVelocity.initialize(cc, max(n, 1), 4 * mixedSize, "dpdSiteVelocity");
+    savedPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * (cc.getUseDoublePrecision() ? sizeof(double) : sizeof(float)),
+                         "dpdSavedPosq");
+    differs.initialize<int>(cc, 1, "dpdDiffers");
+    upload(force);
+}
+
+void CommonCalcDPDPairForceKernel::copyParametersToContext(ContextImpl& context, const DPDPairForce& force) {
+    ContextSelector selector(cc);
+    upload(force);
+    hasLast = false;
+}
+
+void CommonCalcDPDPairForceKernel::upload(const DPDPairForce& force) {
+    int oldTypes = numTypes, oldSites = numSites, oldBodies = numBodies;
+    bool oldConservative = conservative;
+    read(force);
+    int n = (int) force.getTypes().size();
     vector<mm_int4> infoVec(n);
     vector<mm_int2> siteVec;
     for (int i = 0; i < n; i++) {
@@ -31,36 +68,33 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
         if (force.getBodies()[i] >= 0)
             siteVec.push_back(mm_int2(i, force.getBodies()[i]));
     }
-    info.initialize<mm_int4>(cc, n, "dpdInfo");
     info.upload(infoVec);
     bool doubles = cc.getUseDoublePrecision() || cc.getUseMixedPrecision();
     int realSize = cc.getUseDoublePrecision() ? sizeof(double) : sizeof(float);
     int mixedSize = doubles ? sizeof(double) : sizeof(float);
-    table.initialize(cc, numTypes * numTypes, 4 * realSize, "dpdTable");
-    zigXArray.initialize(cc, 129, mixedSize, "dpdZigguratX");
-    zigFArray.initialize(cc, 129, mixedSize, "dpdZigguratF");
+    bool changed = ensureArray(cc, table, numTypes * numTypes, 4 * realSize, "dpdTable");
     zigXArray.upload(zigX, true);
     zigFArray.upload(zigF, true);
-    pairForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdPairForce");
-    virialBuffer.initialize<long long>(cc, 12, "dpdVirial");
-    siteVelocity.initialize(cc, max(n, 1), 4 * mixedSize, "dpdSiteVelocity");
     numSites = (int) siteVec.size();
     numBodies = (int) force.getBodyFrames().size();
     if (numSites > 0) {
         vector<mm_int4> frameVec;
         for (const vector<int>& f : force.getBodyFrames())
             frameVec.push_back(mm_int4(f[0], f[1], f[2], f.size() == 4 ? f[3] : -1));
-        frames.initialize<mm_int4>(cc, numBodies, "dpdFrames");
+        changed |= ensureArray(cc, frames, numBodies, sizeof(mm_int4), "dpdFrames");
         frames.upload(frameVec);
-        sites.initialize<mm_int2>(cc, numSites, "dpdSites");
+        changed |= ensureArray(cc, sites, numSites, sizeof(mm_int2), "dpdSites");
         sites.upload(siteVec);
-        internalIndex.initialize<int>(cc, n, "dpdInternalIndex");
-        bodyCentre.initialize(cc, numBodies, 4 * mixedSize, "dpdBodyCentre");
-        bodyVelocity.initialize(cc, numBodies, 4 * mixedSize, "dpdBodyVelocity");
-        bodyOmega.initialize(cc, numBodies, 4 * mixedSize, "dpdBodyOmega");
+        changed |= ensureArray(cc, internalIndex, n, sizeof(int), "dpdInternalIndex");
+        changed |= ensureArray(cc, bodyCentre, numBodies, 4 * mixedSize, "dpdBodyCentre");
+        changed |= ensureArray(cc, bodyVelocity, numBodies, 4 * mixedSize, "dpdBodyVelocity");
+        changed |= ensureArray(cc, bodyOmega, numBodies, 4 * mixedSize, "dpdBodyOmega");
     }
-    savedPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * realSize, "dpdSavedPosq");
-    differs.initialize<int>(cc, 1, "dpdDiffers");
+    tableKT = -1.0;  // upload the table at the next evaluation
+    // the program is specialised on the number of types and the conservative flag, and its
+    // kernels hold the arrays: compile again where either changed
+    if (changed || numTypes != oldTypes || conservative != oldConservative || numSites != oldSites || numBodies != oldBodies)
+        compiled = false;
 }
 
 void CommonCalcDPDPairForceKernel::compile() {

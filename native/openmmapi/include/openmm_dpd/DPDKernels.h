@@ -56,6 +56,9 @@ public:
     CalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform) : OpenMM::KernelImpl(name, platform) {}
     virtual void initialize(const OpenMM::System& system, const DPDPairForce& force) = 0;
     virtual double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) = 0;
+    /* Takes the force's current particles, tables, frames and flags (see
+       DPDPairForce::updateParametersInContext); forgets the last evaluation. */
+    virtual void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) = 0;
     /* See DPDPairForce::getLast. */
     virtual bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) = 0;
 };

@@ -19,11 +19,13 @@ public:
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
     std::vector<std::string> getKernelNames() override { return {CalcDPDPairForceKernel::Name()}; }
+    void updateParametersInContext(OpenMM::ContextImpl& context);
     CalcDPDPairForceKernel& kernel() { return kernel_.getAs<CalcDPDPairForceKernel>(); }
 
 private:
     const DPDPairForce& owner;
     OpenMM::Kernel kernel_;
+    double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
 };
 
 } // namespace OpenMMDPD

@@ -19,9 +19,11 @@ public:
         : CalcDPDPairForceKernel(name, platform), cc(cc) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
 
 private:
+    void upload(const DPDPairForce& force);
     void compile();
     void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, bool full);
     void uploadTable(double kT, bool noisy);

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <cstdint>
 
-#include "dpd_host.h"
+#include "openmm_dpd/internal/dpd_host.h"
 
 using namespace OpenMM;
 using namespace OpenMMDPD;
@@ -27,6 +27,8 @@ void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPD
     key = force.getPairKeys();
     read(force);
     frames = force.getBodyFrames();
+    beads.clear();
+    sites.clear();
     for (int i = 0; i < (int) key.size(); i++) {
         if (key[i] >= 0)
             beads.push_back(i);
@@ -36,6 +38,11 @@ void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPD
             sites.push_back(i);
         }
     }
+}
+
+void ReferenceCalcDPDPairForceKernel::copyParametersToContext(ContextImpl& context, const DPDPairForce& force) {
+    initialize(context.getSystem(), force);
+    hasLast = false;
 }
 
 void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vector<Vec3>& v, const Vec3& box) const {
@@ -213,20 +220,4 @@ bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& s
     if (forces != nullptr)
         *forces = lastForces;
     return true;
-}
-
-KernelImpl* ReferenceDPDKernelFactory::createKernelImpl(string name, const Platform& platform, ContextImpl& context) const {
-    if (name == CalcDPDPairForceKernel::Name())
-        return new ReferenceCalcDPDPairForceKernel(name, platform);
-    throw OpenMMException("ReferenceDPDKernelFactory: unknown kernel " + name);
-}
-
-extern "C" void registerPlatforms() {}
-
-extern "C" void registerKernelFactories() {
-    for (int i = 0; i < Platform::getNumPlatforms(); i++) {
-        Platform& platform = Platform::getPlatform(i);
-        if (dynamic_cast<ReferencePlatform*>(&platform) != nullptr)
-            platform.registerKernelFactory(CalcDPDPairForceKernel::Name(), new ReferenceDPDKernelFactory());
-    }
 }

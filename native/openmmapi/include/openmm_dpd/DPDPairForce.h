@@ -12,11 +12,17 @@
  * on a frame of 3 or 4 massive particles; a site moves with v = V + omega x d of its frame,
  * frame particles take no part, and pairs inside one body are skipped.  The pair virial
  * (conservative and dissipative + random) is accumulated when asked for.
+ *
+ * Like OpenMM's own forces, changing the particles, tables, frames or the conservative flag
+ * has no effect on a Context that already exists until updateParametersInContext() is called;
+ * the default seed and kT are the defaults of the Context parameters dpd_seed and dpd_kT (a
+ * live Context changes them with Context::setParameter); computeVirial acts at once.
  */
 
 #include "openmm/Context.h"
 #include "openmm/Force.h"
 #include "openmm/Vec3.h"
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -29,6 +35,8 @@ public:
     static const char* kTParameter() { return "dpd_kT"; }
     static const char* dtParameter() { return "dpd_dt"; }
     static const char* iterationParameter() { return "dpd_iteration"; }
+    /* The number of strip edges of the ziggurat tables (128 strips). */
+    static int zigguratSize() { return 129; }
 
     /*
      * pairKey[i]: the index of particle i in the noise's bead numbering (-1: inert, e.g. a
@@ -40,29 +48,63 @@ public:
                  int numTypes, const std::vector<double>& gamma, const std::vector<double>& a,
                  const std::vector<double>& rCut, bool conservative, double seed, double kT,
                  const std::vector<double>& zigX, const std::vector<double>& zigF);
-    /* A rigid body's frame: its 3 or 4 massive particles (equal masses). */
-    int addBodyFrame(const std::vector<int>& frameParticles);
 
     int getNumParticles() const { return (int) type.size(); }
-    int getNumTypes() const { return numTypes; }
     const std::vector<int>& getTypes() const { return type; }
     const std::vector<int>& getBodies() const { return body; }
     const std::vector<int>& getPairKeys() const { return pairKey; }
+    /* Replaces the three per-particle lists at once (they must stay the same length). */
+    void setParticles(const std::vector<int>& type, const std::vector<int>& body, const std::vector<int>& pairKey);
+
+    int getNumTypes() const { return numTypes; }
     const std::vector<double>& getGamma() const { return gamma; }
     const std::vector<double>& getA() const { return a; }
     const std::vector<double>& getRCut() const { return rCut; }
+    /* Replaces the pair tables (numTypes x numTypes each, row-major). */
+    void setPairTables(int numTypes, const std::vector<double>& gamma, const std::vector<double>& a,
+                       const std::vector<double>& rCut);
+
+    /* A rigid body's frame: its 3 or 4 massive particles (equal masses).  Returns its index. */
+    int addBodyFrame(const std::vector<int>& frameParticles);
+    int getNumBodyFrames() const { return (int) frames.size(); }
+    const std::vector<int>& getBodyFrame(int index) const;
+    void setBodyFrame(int index, const std::vector<int>& frameParticles);
     const std::vector<std::vector<int> >& getBodyFrames() const { return frames; }
+    /* Replaces all frames (each of 3 or 4 particles). */
+    void setBodyFrames(const std::vector<std::vector<int> >& frames);
+
     const std::vector<double>& getZigguratX() const { return zigX; }
     const std::vector<double>& getZigguratF() const { return zigF; }
+    void setZiggurat(const std::vector<double>& zigX, const std::vector<double>& zigF);
+
     bool getConservative() const { return conservative; }
+    void setConservative(bool conservative) { this->conservative = conservative; }
     bool getThermostat() const;
     double getMaxCutoff() const;
+    /* The default of dpd_seed (an integer 0 <= seed < 2^53, kept as a double parameter). */
     double getDefaultSeed() const { return seed; }
+    void setDefaultSeed(double seed);
+    /* The default of dpd_kT. */
     double getDefaultKT() const { return kT; }
+    void setDefaultKT(double kT);
 
-    /* Whether each evaluation also accumulates the pair virial (read by getLastVirial). */
+    /* Whether each evaluation also accumulates the pair virial (read by getLast); acts at once. */
     void setComputeVirial(bool compute) { computeVirial = compute; }
     bool getComputeVirial() const { return computeVirial; }
+
+    /*
+     * Checks the force against a System of numParticles particles: one entry per particle,
+     * types inside the tables, sites naming existing frames, frames of particles of the
+     * System.  Throws OpenMMException with what is wrong.
+     */
+    void check(int numParticles) const;
+
+    /*
+     * Pushes the current particles, tables, frames, ziggurat and conservative flag into the
+     * live `context`.  The particle count must not change, nor may the largest cutoff grow
+     * (the neighbour list of the common platforms was built for it).
+     */
+    void updateParametersInContext(OpenMM::Context& context);
 
     /*
      * What the last evaluation in `context` computed: whether there was one, its dpd_step,
@@ -85,6 +127,17 @@ private:
     bool conservative, computeVirial;
     double seed, kT;
 };
+
+/*
+ * The noise theta_ij of one step for the pairs (i[k], j[k]) (order within a pair does not
+ * matter): the host build of the same source the kernels use, with the given ziggurat tables.
+ */
+std::vector<double> pairGaussians(uint64_t seed, uint64_t step, const std::vector<long long>& i,
+                                  const std::vector<long long>& j, const std::vector<double>& zigX,
+                                  const std::vector<double>& zigF);
+
+/* The OpenMM version this library was built against. */
+const char* builtAgainstOpenMM();
 
 } // namespace OpenMMDPD
 

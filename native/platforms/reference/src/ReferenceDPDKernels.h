@@ -16,6 +16,7 @@ public:
         : CalcDPDPairForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
 
 private:

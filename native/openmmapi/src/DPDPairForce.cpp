@@ -1,0 +1,205 @@
+/* DPDPairForce and its ForceImpl: validation, default parameters, dispatch to the kernel. */
+
+#include "openmm_dpd/DPDPairForce.h"
+#include "openmm_dpd/internal/DPDPairForceImpl.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/internal/ContextImpl.h"
+#include <algorithm>
+#include <cmath>
+
+#include "openmm_dpd/internal/dpd_host.h"
+
+#ifndef DPD_OPENMM_VERSION
+#define DPD_OPENMM_VERSION "unknown"
+#endif
+
+using namespace OpenMM;
+using namespace OpenMMDPD;
+using namespace std;
+
+static void checkParticles(const vector<int>& type, const vector<int>& body, const vector<int>& pairKey) {
+    if (body.size() != type.size() || pairKey.size() != type.size())
+        throw OpenMMException("DPDPairForce: type, body and pairKey must have one entry per particle");
+}
+
+static void checkTables(int numTypes, const vector<double>& gamma, const vector<double>& a, const vector<double>& rCut) {
+    size_t tables = numTypes > 0 ? (size_t) numTypes * numTypes : 0;
+    if (numTypes < 1 || gamma.size() != tables || a.size() != tables || rCut.size() != tables)
+        throw OpenMMException("DPDPairForce: gamma, a and rCut must be numTypes x numTypes tables");
+    for (int i = 0; i < numTypes; i++)
+        for (int j = 0; j < numTypes; j++) {
+            size_t ij = (size_t) i * numTypes + j, ji = (size_t) j * numTypes + i;
+            if (gamma[ij] != gamma[ji] || a[ij] != a[ji] || rCut[ij] != rCut[ji])
+                throw OpenMMException("DPDPairForce: the pair tables must be symmetric");
+            if (!(gamma[ij] >= 0) || !std::isfinite(a[ij]) || !(rCut[ij] >= 0) || !std::isfinite(rCut[ij]))
+                throw OpenMMException("DPDPairForce: gamma and rCut must be >= 0 and finite, a finite");
+        }
+    if (*max_element(rCut.begin(), rCut.end()) <= 0)
+        throw OpenMMException("DPDPairForce: no pair has a cutoff > 0");
+}
+
+static void checkFrame(const vector<int>& frame) {
+    if (frame.size() != 3 && frame.size() != 4)
+        throw OpenMMException("DPDPairForce: a body frame has 3 or 4 particles");
+}
+
+static void checkZiggurat(const vector<double>& zigX, const vector<double>& zigF) {
+    if ((int) zigX.size() != DPDPairForce::zigguratSize() || (int) zigF.size() != DPDPairForce::zigguratSize())
+        throw OpenMMException("DPDPairForce: the ziggurat tables must have 129 entries each");
+}
+
+DPDPairForce::DPDPairForce(const vector<int>& type, const vector<int>& body, const vector<int>& pairKey, int numTypes,
+                           const vector<double>& gamma, const vector<double>& a, const vector<double>& rCut,
+                           bool conservative, double seed, double kT, const vector<double>& zigX,
+                           const vector<double>& zigF)
+    : numTypes(1), conservative(conservative), computeVirial(false), seed(0), kT(0) {
+    setParticles(type, body, pairKey);
+    setPairTables(numTypes, gamma, a, rCut);
+    setZiggurat(zigX, zigF);
+    setDefaultSeed(seed);
+    setDefaultKT(kT);
+}
+
+void DPDPairForce::setParticles(const vector<int>& type, const vector<int>& body, const vector<int>& pairKey) {
+    checkParticles(type, body, pairKey);
+    this->type = type;
+    this->body = body;
+    this->pairKey = pairKey;
+}
+
+void DPDPairForce::setPairTables(int numTypes, const vector<double>& gamma, const vector<double>& a,
+                                 const vector<double>& rCut) {
+    checkTables(numTypes, gamma, a, rCut);
+    this->numTypes = numTypes;
+    this->gamma = gamma;
+    this->a = a;
+    this->rCut = rCut;
+}
+
+int DPDPairForce::addBodyFrame(const vector<int>& frameParticles) {
+    checkFrame(frameParticles);
+    frames.push_back(frameParticles);
+    return (int) frames.size() - 1;
+}
+
+const vector<int>& DPDPairForce::getBodyFrame(int index) const {
+    if (index < 0 || index >= (int) frames.size())
+        throw OpenMMException("DPDPairForce: body frame index out of range");
+    return frames[index];
+}
+
+void DPDPairForce::setBodyFrame(int index, const vector<int>& frameParticles) {
+    if (index < 0 || index >= (int) frames.size())
+        throw OpenMMException("DPDPairForce: body frame index out of range");
+    checkFrame(frameParticles);
+    frames[index] = frameParticles;
+}
+
+void DPDPairForce::setBodyFrames(const vector<vector<int> >& frames) {
+    for (const vector<int>& frame : frames)
+        checkFrame(frame);
+    this->frames = frames;
+}
+
+void DPDPairForce::setZiggurat(const vector<double>& zigX, const vector<double>& zigF) {
+    checkZiggurat(zigX, zigF);
+    this->zigX = zigX;
+    this->zigF = zigF;
+}
+
+void DPDPairForce::setDefaultSeed(double seed) {
+    if (!(seed >= 0 && seed < 9007199254740992.0 && seed == std::floor(seed)))
+        throw OpenMMException("DPDPairForce: the seed must be an integer with 0 <= seed < 2^53");
+    this->seed = seed;
+}
+
+void DPDPairForce::setDefaultKT(double kT) {
+    if (!(kT >= 0) || !std::isfinite(kT))
+        throw OpenMMException("DPDPairForce: kT must be >= 0 and finite");
+    this->kT = kT;
+}
+
+bool DPDPairForce::getThermostat() const {
+    return any_of(gamma.begin(), gamma.end(), [](double g) { return g > 0; });
+}
+
+double DPDPairForce::getMaxCutoff() const {
+    return *max_element(rCut.begin(), rCut.end());
+}
+
+void DPDPairForce::check(int numParticles) const {
+    if (getNumParticles() != numParticles)
+        throw OpenMMException("DPDPairForce: its particle count differs from the System's");
+    for (int i = 0; i < numParticles; i++) {
+        if (pairKey[i] >= 0 && (type[i] < 0 || type[i] >= numTypes))
+            throw OpenMMException("DPDPairForce: a bead's type is outside the tables");
+        if (body[i] >= (int) frames.size())
+            throw OpenMMException("DPDPairForce: a site names a body without a frame");
+    }
+    for (const vector<int>& frame : frames)
+        for (int p : frame)
+            if (p < 0 || p >= numParticles)
+                throw OpenMMException("DPDPairForce: a body frame names a particle outside the System");
+}
+
+void DPDPairForce::updateParametersInContext(Context& context) {
+    dynamic_cast<DPDPairForceImpl&>(getImplInContext(context)).updateParametersInContext(getContextImpl(context));
+}
+
+bool DPDPairForce::getLast(Context& context, long long& step, double* virial, vector<Vec3>* forces) {
+    DPDPairForceImpl& impl = dynamic_cast<DPDPairForceImpl&>(getImplInContext(context));
+    return impl.kernel().getLast(getContextImpl(context), step, virial, forces);
+}
+
+ForceImpl* DPDPairForce::createImpl() const {
+    return new DPDPairForceImpl(*this);
+}
+
+void DPDPairForceImpl::initialize(ContextImpl& context) {
+    const System& system = context.getSystem();
+    owner.check(system.getNumParticles());
+    kernel_ = context.getPlatform().createKernel(CalcDPDPairForceKernel::Name(), context);
+    kernel().initialize(system, owner);
+    initialCutoff = owner.getMaxCutoff();
+}
+
+void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
+    owner.check(context.getSystem().getNumParticles());
+    if (owner.getMaxCutoff() > initialCutoff)
+        throw OpenMMException("DPDPairForce: updateParametersInContext cannot raise the largest cutoff above the one the "
+                              "Context was created with; create a new Context");
+    kernel().copyParametersToContext(context, owner);
+    context.systemChanged();
+}
+
+double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeForces, bool includeEnergy, int groups) {
+    if ((groups & (1 << owner.getForceGroup())) != 0)
+        return kernel().execute(context, owner, includeForces, includeEnergy);
+    return 0.0;
+}
+
+map<string, double> DPDPairForceImpl::getDefaultParameters() {
+    return {{DPDPairForce::stepParameter(), 0.0},
+            {DPDPairForce::seedParameter(), owner.getDefaultSeed()},
+            {DPDPairForce::kTParameter(), owner.getDefaultKT()},
+            {DPDPairForce::dtParameter(), 0.0},
+            {DPDPairForce::iterationParameter(), 0.0}};
+}
+
+vector<double> OpenMMDPD::pairGaussians(uint64_t seed, uint64_t step, const vector<long long>& i, const vector<long long>& j,
+                                        const vector<double>& zigX, const vector<double>& zigF) {
+    if (i.size() != j.size())
+        throw OpenMMException("pairGaussians: i and j must have the same length");
+    checkZiggurat(zigX, zigF);
+    dpd_u64 stepKey = dpdStepKey(seed, step);
+    vector<double> out(i.size());
+    for (size_t k = 0; k < i.size(); k++) {
+        long long lo = min(i[k], j[k]), hi = max(i[k], j[k]);
+        out[k] = dpdGaussian(stepKey, (dpd_u64) lo, (dpd_u64) hi, zigX.data(), zigF.data());
+    }
+    return out;
+}
+
+const char* OpenMMDPD::builtAgainstOpenMM() {
+    return DPD_OPENMM_VERSION;
+}

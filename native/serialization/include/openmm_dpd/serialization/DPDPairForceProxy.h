@@ -1,0 +1,25 @@
+#ifndef OPENMM_DPD_PAIR_FORCE_PROXY_H_
+#define OPENMM_DPD_PAIR_FORCE_PROXY_H_
+
+/*
+ * The XmlSerializer proxy of DPDPairForce: everything the force holds (per-particle type,
+ * body and noise key, the pair tables, the body frames, the ziggurat tables, the conservative
+ * and computeVirial flags, the default seed and kT, its name and force group), under the
+ * version number version().  Registered when libOpenMMDPD is loaded.
+ */
+
+#include "openmm/serialization/SerializationProxy.h"
+
+namespace OpenMMDPD {
+
+class DPDPairForceProxy : public OpenMM::SerializationProxy {
+public:
+    static int version() { return 1; }
+    DPDPairForceProxy();
+    void serialize(const void* object, OpenMM::SerializationNode& node) const override;
+    void* deserialize(const OpenMM::SerializationNode& node) const override;
+};
+
+} // namespace OpenMMDPD
+
+#endif

@@ -1,0 +1,108 @@
+/* XmlSerializer proxy of DPDPairForce. */
+
+#include "openmm_dpd/serialization/DPDPairForceProxy.h"
+#include "openmm_dpd/DPDPairForce.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/serialization/SerializationNode.h"
+#include <string>
+#include <vector>
+
+using namespace OpenMM;
+using namespace OpenMMDPD;
+using namespace std;
+
+DPDPairForceProxy::DPDPairForceProxy() : SerializationProxy("DPDPairForce") {}
+
+void DPDPairForceProxy::serialize(const void* object, SerializationNode& node) const {
+    const DPDPairForce& force = *reinterpret_cast<const DPDPairForce*>(object);
+    node.setIntProperty("version", version());
+    node.setIntProperty("forceGroup", force.getForceGroup());
+    node.setStringProperty("name", force.getName());
+    node.setBoolProperty("conservative", force.getConservative());
+    node.setBoolProperty("computeVirial", force.getComputeVirial());
+    node.setDoubleProperty("seed", force.getDefaultSeed());
+    node.setDoubleProperty("kT", force.getDefaultKT());
+    node.setIntProperty("numTypes", force.getNumTypes());
+    SerializationNode& particles = node.createChildNode("Particles");
+    for (int i = 0; i < force.getNumParticles(); i++)
+        particles.createChildNode("Particle")
+            .setIntProperty("type", force.getTypes()[i])
+            .setIntProperty("body", force.getBodies()[i])
+            .setIntProperty("key", force.getPairKeys()[i]);
+    SerializationNode& pairs = node.createChildNode("Pairs");
+    int numTypes = force.getNumTypes();
+    for (int i = 0; i < numTypes; i++)
+        for (int j = 0; j < numTypes; j++) {
+            int k = i * numTypes + j;
+            pairs.createChildNode("Pair")
+                .setIntProperty("i", i)
+                .setIntProperty("j", j)
+                .setDoubleProperty("gamma", force.getGamma()[k])
+                .setDoubleProperty("a", force.getA()[k])
+                .setDoubleProperty("rCut", force.getRCut()[k]);
+        }
+    SerializationNode& frames = node.createChildNode("BodyFrames");
+    for (const vector<int>& frame : force.getBodyFrames()) {
+        SerializationNode& f = frames.createChildNode("Frame");
+        for (int p : frame)
+            f.createChildNode("Particle").setIntProperty("index", p);
+    }
+    SerializationNode& ziggurat = node.createChildNode("Ziggurat");
+    for (int k = 0; k < DPDPairForce::zigguratSize(); k++)
+        ziggurat.createChildNode("Edge").setDoubleProperty("x", force.getZigguratX()[k]).setDoubleProperty("f", force.getZigguratF()[k]);
+}
+
+void* DPDPairForceProxy::deserialize(const SerializationNode& node) const {
+    int stored = node.getIntProperty("version");
+    if (stored < 1 || stored > version())
+        throw OpenMMException("DPDPairForce: unsupported serialization version " + to_string(stored) +
+                              " (this build reads versions 1 to " + to_string(version()) + ")");
+    vector<int> type, body, key;
+    for (const SerializationNode& p : node.getChildNode("Particles").getChildren()) {
+        type.push_back(p.getIntProperty("type"));
+        body.push_back(p.getIntProperty("body"));
+        key.push_back(p.getIntProperty("key"));
+    }
+    int numTypes = node.getIntProperty("numTypes");
+    if (numTypes < 1)
+        throw OpenMMException("DPDPairForce: numTypes must be >= 1");
+    size_t tables = (size_t) numTypes * numTypes;
+    vector<double> gamma(tables), a(tables), rCut(tables);
+    vector<bool> seen(tables, false);
+    for (const SerializationNode& p : node.getChildNode("Pairs").getChildren()) {
+        int i = p.getIntProperty("i"), j = p.getIntProperty("j");
+        if (i < 0 || j < 0 || i >= numTypes || j >= numTypes)
+            throw OpenMMException("DPDPairForce: a pair's types are outside the tables");
+        size_t k = (size_t) i * numTypes + j;
+        gamma[k] = p.getDoubleProperty("gamma");
+        a[k] = p.getDoubleProperty("a");
+        rCut[k] = p.getDoubleProperty("rCut");
+        seen[k] = true;
+    }
+    for (bool s : seen)
+        if (!s)
+            throw OpenMMException("DPDPairForce: the serialized pair tables are incomplete");
+    vector<double> zigX, zigF;
+    for (const SerializationNode& e : node.getChildNode("Ziggurat").getChildren()) {
+        zigX.push_back(e.getDoubleProperty("x"));
+        zigF.push_back(e.getDoubleProperty("f"));
+    }
+    DPDPairForce* force = new DPDPairForce(type, body, key, numTypes, gamma, a, rCut, node.getBoolProperty("conservative"),
+                                           node.getDoubleProperty("seed"), node.getDoubleProperty("kT"), zigX, zigF);
+    try {
+        for (const SerializationNode& f : node.getChildNode("BodyFrames").getChildren()) {
+            vector<int> frame;
+            for (const SerializationNode& p : f.getChildren())
+                frame.push_back(p.getIntProperty("index"));
+            force->addBodyFrame(frame);
+        }
+        force->setComputeVirial(node.getBoolProperty("computeVirial", false));
+        force->setForceGroup(node.getIntProperty("forceGroup", 0));
+        force->setName(node.getStringProperty("name", force->getName()));
+    }
+    catch (...) {
+        delete force;
+        throw;
+    }
+    return force;
+}
