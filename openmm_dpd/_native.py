@@ -29,6 +29,8 @@ from __future__ import annotations
 import functools
 import importlib
 import json
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -53,15 +55,16 @@ NATIVE_PLATFORMS = ("OpenCL", "CUDA")
 ROUTES = ("numba", "native")
 PRECISIONS = ("single", "mixed", "double")
 _LIBRARY = "libOpenMMDPD.so"
-_MODULE = "openmm_dpd._lib.dpdplugin"
+_PACKAGE = "openmm_dpd._lib"
+_MODULE = f"{_PACKAGE}.dpdplugin"
 _PLUGINS = {"OpenCL": "libOpenMMDPDOpenCL.so", "CUDA": "libOpenMMDPDCUDA.so"}
 _REINSTALL = "then reinstall the package (pip install -e . from its checkout)"
 _WHAT_TO_INSTALL = {
     "OpenCL": "the OpenCL headers and loader (Debian: apt-get install ocl-icd-opencl-dev "
     f"opencl-c-headers; an OpenCL driver too, e.g. pocl-opencl-icd for the CPU), {_REINSTALL}",
     "CUDA": "the CUDA toolkit (nvcc on PATH) and OpenMM's CUDA platform, and build against "
-    "it: pip install 'openmm[cuda13]==8.6.1' scikit-build-core, then pip install "
-    "--no-build-isolation -e . (an isolated build sees no CUDA platform)",
+    "it: pip install 'openmm[cuda13]==8.6.1' scikit-build-core 'swig>=4.4,<5', then pip "
+    "install --no-build-isolation -e . (an isolated build sees no CUDA platform)",
 }
 
 
@@ -102,7 +105,7 @@ def _load():
             f"OpenMM {running} is running (their C++ ABIs differ); {_REINSTALL}"
         )
     try:
-        module = importlib.import_module(_MODULE)
+        module = _import_module(where)
     except ImportError as error:
         raise SetupError(
             f"the native DPD plugin is built but its Python module {_MODULE} does not load "
@@ -113,6 +116,20 @@ def _load():
         if (where / name).exists() and platform in _openmm_platforms():
             openmm.Platform.loadPluginLibrary(str(where / name))
     return module
+
+
+def _import_module(where: Path):
+    """The SWIG module, by name; where this ``openmm_dpd`` is a checkout run over an installed
+    build (``_lib`` in site-packages, not beside this file), from ``where`` itself."""
+    try:
+        return importlib.import_module(_MODULE)
+    except ModuleNotFoundError as error:
+        if error.name not in (_PACKAGE, _MODULE):
+            raise
+    package = types.ModuleType(_PACKAGE)
+    package.__path__ = [str(where)]
+    sys.modules[_PACKAGE] = package
+    return importlib.import_module(_MODULE)
 
 
 def load() -> bool:
@@ -139,8 +156,7 @@ def availability(platform: str) -> str | None:
         fix = {
             "OpenCL": "install an OpenCL driver (e.g. Debian's pocl-opencl-icd for the CPU, "
             "or the GPU vendor's)",
-            "CUDA": "on a machine with an NVIDIA driver, install "
-            + _WHAT_TO_INSTALL["CUDA"],
+            "CUDA": "on a machine with an NVIDIA driver, install " + _WHAT_TO_INSTALL["CUDA"],
         }.get(platform, f"use one of {NUMBA_PLATFORMS + NATIVE_PLATFORMS}")
         return (
             f"OpenMM has no {platform} platform here (it has {', '.join(_openmm_platforms())}); "

@@ -126,8 +126,9 @@ def _paths(seed, step, i, j):
 
 @needs_plugin
 def test_the_plugin_noise_is_the_numba_noise_bit_for_bit():
-    """One definition: the C++ of native/common/dpd_noise.h, fed the tables of _kernels, gives
-    the numba kernel's θ exactly, on the rectangle, the wedges and the tail."""
+    """One definition: the C++ of native/openmmapi/include/openmm_dpd/internal/dpd_noise.h
+    (through the plugin's Python module), fed the tables of _kernels, gives the numba
+    kernel's θ exactly, on the rectangle, the wedges and the tail."""
     rng = np.random.default_rng(0)
     i = rng.integers(0, 10**6, 200_000)
     j = rng.integers(0, 10**6, 200_000)

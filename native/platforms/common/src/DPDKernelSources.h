@@ -1,7 +1,7 @@
 #ifndef OPENMM_DPD_KERNEL_SOURCES_H_
 #define OPENMM_DPD_KERNEL_SOURCES_H_
 
-/* The device sources, embedded at build time from common/kernels, common/dpd_noise.h and common/dpd_rigid.h. */
+/* The device sources, embedded at build time from kernels/ and openmm_dpd/internal/dpd_noise.h, dpd_rigid.h. */
 
 #include <string>
 

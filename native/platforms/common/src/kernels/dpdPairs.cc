@@ -1,7 +1,7 @@
 /*
  * Device kernels of DPDPairForce (OpenMM common compute: compiled as OpenCL or CUDA).
  * Prepended by the host: the defines (NUM_TYPES, NUM_ATOMS, NUM_BLOCKS, TILE_SIZE,
- * CONSERVATIVE) and the shared sources common/dpd_noise.h and common/dpd_rigid.h.
+ * CONSERVATIVE) and the shared sources openmm_dpd/internal/dpd_noise.h and dpd_rigid.h (native/openmmapi/include).
  *
  * The pair walk follows OpenMM's neighbour list: the fixed tiles (the diagonal blocks and
  * those holding exclusions of other forces), then the interacting tiles of the list, each

@@ -1,4 +1,4 @@
-/* Definitions that let common/dpd_noise.h compile as device code (OpenCL or CUDA). */
+/* Definitions that let openmm_dpd/internal/dpd_noise.h compile as device code (OpenCL or CUDA). */
 #ifdef __OPENCL_VERSION__
 #define DPD_U64(x) x##UL
 #pragma OPENCL FP_CONTRACT OFF

@@ -1,0 +1,405 @@
+"""The native plugin's Python face (the SWIG module ``openmm_dpd._lib.dpdplugin``): its
+DPDPairForce is an ``openmm.Force``, a System owns it, ``cast`` gives it back typed, its tables
+read and write, ``updateParametersInContext`` reaches a live Context, and XmlSerializer,
+``copy.deepcopy`` and pickle keep all of it, so that a deserialized System runs the original's
+trajectory: bit for bit on Reference and CPU, to test_native's tolerance on OpenCL.
+
+Each test skips (naming what is missing) where the plugin or OpenCL is not there, and fails
+instead under CI=true (the markers of tests/test_native.py)."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+import subprocess
+import sys
+import types
+
+import numpy as np
+import openmm
+import pytest
+from conftest import state_arrays
+from openmm import app
+from test_native import (
+    _fluid,
+    _gap,
+    _mixture,
+    _pair_forces,
+    _suspension,
+    _velocities,
+    needs_opencl,
+    needs_plugin,
+)
+
+import openmm_dpd as dpd
+from openmm_dpd import _kernels, _native
+from openmm_dpd.forces import PAIR_FORCE_GROUP, pair_force_of
+from openmm_dpd.model import _platform_properties
+
+
+def _plugin():
+    return _native._load()
+
+
+def _zig():
+    return list(_kernels._ZIG_X), list(_kernels._ZIG_F)
+
+
+def _small_force(n=6, conservative=False):
+    """A DPDPairForce of two types over n particles, the last two inert."""
+    plugin = _plugin()
+    gamma = [4.5, 6.0, 6.0, 3.0]
+    a = [25.0, 40.0, 40.0, 25.0]
+    r_cut = [1.0, 0.9, 0.9, 1.0]
+    type_ = [k % 2 for k in range(n)]
+    body = [-1] * n
+    key = [*range(n - 2), -1, -1]
+    return plugin.DPDPairForce(
+        type_, body, key, 2, gamma, a, r_cut, conservative, 11.0, 1.5, *_zig()
+    )
+
+
+GETTERS = (
+    "getNumParticles", "getTypes", "getBodies", "getPairKeys", "getNumTypes", "getGamma",
+    "getA", "getRCut", "getNumBodyFrames", "getBodyFrames", "getZigguratX", "getZigguratF",
+    "getConservative", "getThermostat", "getMaxCutoff", "getDefaultSeed", "getDefaultKT",
+    "getComputeVirial", "getName", "getForceGroup", "usesPeriodicBoundaryConditions",
+)  # fmt: skip
+
+
+def _everything(force) -> dict:
+    return {name: getattr(force, name)() for name in GETTERS}
+
+
+def _native_force(system):
+    found = _native.native_force_in(system)
+    assert len(found) == 1
+    return found[0][1]
+
+
+# --------------------------------------------------------------------- the typed force
+@needs_plugin
+def test_the_force_is_an_openmm_force_that_a_system_owns_and_casts_back():
+    plugin = _plugin()
+    force = _small_force()
+    assert isinstance(force, openmm.Force) and force.thisown
+    system = openmm.System()
+    for _ in range(6):
+        system.addParticle(1.0)
+    index = system.addForce(force)
+    assert not force.thisown  # the System deletes it, not Python
+    wanted = _everything(force)
+    del force
+    plain = system.getForce(index)
+    assert type(plain) is openmm.Force and plugin.DPDPairForce.isinstance(plain)
+    typed = plugin.DPDPairForce.cast(plain)
+    assert isinstance(typed, plugin.DPDPairForce) and _everything(typed) == wanted
+    with pytest.raises(openmm.OpenMMException, match="not a DPDPairForce"):
+        plugin.DPDPairForce.cast(openmm.HarmonicBondForce())
+    assert not plugin.DPDPairForce.isinstance(openmm.HarmonicBondForce())
+    with pytest.raises(Exception, match="does not own"):
+        openmm.System().addForce(typed)  # owned already: OpenMM's own guard
+
+
+@needs_plugin
+def test_getters_return_what_was_given_and_setters_change_it():
+    plugin = _plugin()
+    force = _small_force()
+    assert force.getTypes() == [0, 1, 0, 1, 0, 1]
+    assert force.getBodies() == [-1] * 6 and force.getPairKeys() == [0, 1, 2, 3, -1, -1]
+    assert force.getNumTypes() == 2 and force.getGamma() == [4.5, 6.0, 6.0, 3.0]
+    assert force.getA() == [25.0, 40.0, 40.0, 25.0] and force.getRCut() == [1.0, 0.9, 0.9, 1.0]
+    assert force.getZigguratX() == list(_kernels._ZIG_X)  # bit for bit
+    assert force.getZigguratF() == list(_kernels._ZIG_F)
+    assert (force.getDefaultSeed(), force.getDefaultKT()) == (11.0, 1.5)
+    assert not force.getConservative() and force.getThermostat() and force.getMaxCutoff() == 1.0
+    assert not force.getComputeVirial() and force.usesPeriodicBoundaryConditions()
+    assert force.getNumBodyFrames() == 0 and force.getBodyFrames() == []
+    assert plugin.DPDPairForce.zigguratSize() == 129
+    assert plugin.DPDPairForce.seedParameter() == "dpd_seed"
+
+    # NumPy arrays are taken as they are
+    force.setParticles(np.array([1, 1, 0, 0, 0, 0]), np.array([0, 0, 0, -1, -1, -1]),
+                       np.arange(6))  # fmt: skip
+    assert force.getTypes() == [1, 1, 0, 0, 0, 0] and force.getBodies()[:3] == [0, 0, 0]
+    assert force.getPairKeys() == list(range(6))
+    force.setPairTables(1, np.array([0.0]), [10.0], [1.2])
+    assert (force.getNumTypes(), force.getGamma(), force.getA(), force.getRCut()) == (
+        1, [0.0], [10.0], [1.2],
+    )  # fmt: skip
+    assert not force.getThermostat() and force.getMaxCutoff() == 1.2
+    assert force.addBodyFrame([0, 1, 2, 3]) == 0 and force.addBodyFrame((2, 3, 4)) == 1
+    assert force.getBodyFrames() == [[0, 1, 2, 3], [2, 3, 4]] and force.getBodyFrame(1) == [2, 3, 4]
+    force.setBodyFrame(1, [3, 4, 5])
+    assert force.getBodyFrame(1) == [3, 4, 5]
+    force.setBodyFrames([[5, 4, 3]])
+    assert force.getBodyFrames() == [[5, 4, 3]]
+    x, f = _zig()
+    force.setZiggurat(x[::-1], f)
+    assert force.getZigguratX() == x[::-1]
+    force.setConservative(True)
+    force.setDefaultSeed(2.0**53 - 1)
+    force.setDefaultKT(0.5)
+    force.setComputeVirial(True)
+    force.setName("mine")
+    force.setForceGroup(7)
+    assert force.getConservative() and force.getDefaultSeed() == 2.0**53 - 1
+    assert force.getDefaultKT() == 0.5 and force.getComputeVirial()
+    assert (force.getName(), force.getForceGroup()) == ("mine", 7)
+
+
+@needs_plugin
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda f: f.setParticles([0], [0, 0], [0]), "one entry per particle"),
+        (lambda f: f.setPairTables(2, [1.0, 2.0, 3.0, 4.0], [0.0] * 4, [1.0] * 4), "symmetric"),
+        (lambda f: f.setPairTables(2, [1.0] * 3, [0.0] * 3, [1.0] * 3), "numTypes x numTypes"),
+        (lambda f: f.setPairTables(1, [-1.0], [0.0], [1.0]), ">= 0"),
+        (lambda f: f.setPairTables(1, [1.0], [0.0], [0.0]), "no pair has a cutoff"),
+        (lambda f: f.addBodyFrame([0, 1]), "3 or 4 particles"),
+        (lambda f: f.setBodyFrame(0, [0, 1, 2]), "out of range"),
+        (lambda f: f.setZiggurat([0.0] * 3, [0.0] * 3), "129 entries"),
+        (lambda f: f.setDefaultSeed(0.5), "0 <= seed < 2\\^53"),
+        (lambda f: f.setDefaultSeed(2.0**53), "0 <= seed < 2\\^53"),
+        (lambda f: f.setDefaultKT(-1.0), "kT must be >= 0"),
+        (lambda f: f.setParticles([0.5], [0], [0]), "integers"),
+    ],
+)
+def test_setters_refuse_what_the_kernels_cannot_run(change, message):
+    force = _small_force()
+    before = _everything(force)
+    with pytest.raises((openmm.OpenMMException, TypeError), match=message):
+        change(force)
+    assert _everything(force) == before  # a refused change changes nothing
+
+
+@needs_plugin
+def test_a_context_refuses_a_force_that_does_not_fit_its_system():
+    force = _small_force()
+    force.setParticles([0] * 6, [1, -1, -1, -1, -1, -1], list(range(6)))  # body 1: no frame
+    system = openmm.System()
+    for _ in range(6):
+        system.addParticle(1.0)
+    system.addForce(force)
+    with pytest.raises(openmm.OpenMMException, match="a site names a body without a frame"):
+        openmm.Context(system, openmm.VerletIntegrator(0.01), openmm.Platform.getPlatform(0))
+
+
+# ------------------------------------------------------------------- the route's force
+def _native_simulation(make, platform="Reference", dt=0.01, **kwargs):
+    model = make()
+    simulation = dpd.create_simulation(model, dt=dt, platform=platform, route="native", **kwargs)
+    return model, simulation
+
+
+@needs_plugin
+def test_the_native_route_hands_the_system_the_typed_force_and_reads_it_back():
+    model, simulation = _native_simulation(_suspension)
+    force = model.pair.force
+    plugin = _plugin()
+    assert isinstance(force, plugin.DPDPairForce) and isinstance(force, openmm.Force)
+    assert force.getForceGroup() == PAIR_FORCE_GROUP
+    assert force.getNumBodyFrames() == len(model.bodies.frames) == 2
+    assert force.getBodyFrames() == [list(frame.particles) for frame in model.bodies.frames]
+    assert _everything(_native_force(model.system)) == _everything(force)
+    assert force.getLast(simulation.context)[0] is False
+    assert force.getLastForces(simulation.context) is None
+    model.pair.compute_virial = True
+    assert force.getComputeVirial()
+    simulation.step(3)
+    found, step, virial = force.getLast(simulation.context)
+    assert found and step == 3 and len(virial) == 12 and any(v != 0 for v in virial)
+    forces = force.getLastForces(simulation.context)
+    assert forces.shape == (model.n_particles, 3) and forces.dtype == np.float64
+    np.testing.assert_array_equal(forces, model.pair.last_forces)
+
+
+# ---------------------------------------------------------------- XmlSerializer, copies
+SCENES = {"fluid": _fluid, "fluid-fused": lambda: _fluid(fused=True), "suspension": _suspension}
+
+
+def _round_trip(system):
+    return openmm.XmlSerializer.deserialize(openmm.XmlSerializer.serialize(system))
+
+
+@needs_plugin
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_xml_serializer_keeps_every_table_of_the_force(scene):
+    model, _ = _native_simulation(SCENES[scene])
+    model.pair.compute_virial = True
+    xml = openmm.XmlSerializer.serialize(model.system)
+    assert f'version="{_plugin().serializationVersion()}"' in xml and "DPDPairForce" in xml
+    copy_ = openmm.XmlSerializer.deserialize(xml)
+    original, restored = _native_force(model.system), _native_force(copy_)
+    assert _everything(restored) == _everything(original)
+    assert restored.getComputeVirial() and restored.getName() == "DPD dissipative+random"
+    assert openmm.XmlSerializer.serialize(copy_) == xml
+    # the force alone, too
+    alone = openmm.XmlSerializer.deserialize(openmm.XmlSerializer.serialize(original))
+    assert _everything(_plugin().DPDPairForce.cast(alone)) == _everything(original)
+
+
+@needs_plugin
+def test_deepcopy_and_pickle_of_the_force_and_of_its_system():
+    model, _ = _native_simulation(_suspension)
+    force = model.pair.force
+    wanted = _everything(force)
+    for twin in (copy.deepcopy(force), copy.copy(force), pickle.loads(pickle.dumps(force))):
+        assert type(twin) is type(force) and twin.thisown
+        assert _everything(twin) == wanted
+        twin.setDefaultKT(3.0)  # a copy of its own
+    assert force.getDefaultKT() == wanted["getDefaultKT"]
+    for system in (copy.deepcopy(model.system), pickle.loads(pickle.dumps(model.system))):
+        assert _everything(_native_force(system)) == wanted
+
+
+@needs_plugin
+def test_a_fresh_process_deserializes_after_import_openmm_dpd_alone(tmp_path):
+    """The proxy is registered when the plugin library loads: XmlSerializer needs no Context
+    and no route chosen, only ``import openmm_dpd``."""
+    model, _ = _native_simulation(_fluid)
+    path = tmp_path / "system.xml"
+    path.write_text(openmm.XmlSerializer.serialize(model.system))
+    script = (
+        "import sys, openmm, openmm_dpd\n"
+        "from openmm_dpd import _native\n"
+        "system = openmm.XmlSerializer.deserialize(open(sys.argv[1]).read())\n"
+        "(index, force), = _native.native_force_in(system)\n"
+        "print(type(force).__name__, force.getNumParticles())\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(path)], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.split() == ["DPDPairForce", str(model.n_particles)]
+    bare = subprocess.run(
+        [sys.executable, "-c", "import sys, openmm; openmm.XmlSerializer.deserialize("
+         "open(sys.argv[1]).read())", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert bare.returncode != 0 and "no serialization proxy registered" in bare.stderr
+
+
+def _integrator_script(integrator):
+    return [integrator.getComputationStep(k) for k in range(integrator.getNumComputations())]
+
+
+def _restored_simulation(model, simulation, system, platform, dt, **properties):
+    integrator = dpd.DPDVerletIntegrator(system, dt=dt)
+    properties = _platform_properties(system, platform) | properties
+    restored = app.Simulation(
+        model.topology, system, integrator, openmm.Platform.getPlatformByName(platform), properties
+    )
+    integrator.bind(restored.context)
+    restored.context.setState(
+        simulation.context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    )
+    return restored
+
+
+@needs_plugin
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_a_deserialized_system_runs_the_same_trajectory_bit_for_bit(scene, platform):
+    make = SCENES[scene]
+    model, simulation = _native_simulation(make, platform=platform)
+    system = _round_trip(model.system)
+    restored = _restored_simulation(model, simulation, system, platform, dt=0.01)
+    # pair_force_of knows the deserialized force: the integrator's script is the original's
+    pair = pair_force_of(system)
+    assert (
+        pair is not None and pair.route == "native" and pair.conservative == model.pair.conservative
+    )
+    assert pair.thermostat and pair.shear_rate is None
+    assert _integrator_script(restored.integrator) == _integrator_script(simulation.integrator)
+    assert pair_force_of(system)._computation is pair._computation  # one computation per force
+    simulation.step(50)
+    restored.step(50)
+    for got, want in zip(state_arrays(restored), state_arrays(simulation), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert restored.integrator._pair.last_step == 50
+    model.pair.compute_virial = pair.compute_virial = True
+    simulation.step(1)
+    restored.step(1)
+    np.testing.assert_array_equal(pair.last_virial, model.pair.last_virial)
+    np.testing.assert_array_equal(pair.last_forces, model.pair.last_forces)
+
+
+@needs_opencl
+@pytest.mark.parametrize("scene", ["fluid-fused", "suspension"])
+def test_a_deserialized_system_runs_the_same_trajectory_on_opencl(scene):
+    make = SCENES[scene]
+    model, simulation = _native_simulation(make, platform="OpenCL", precision="double")
+    restored = _restored_simulation(
+        model, simulation, _round_trip(model.system), "OpenCL", dt=0.01, Precision="double"
+    )
+    simulation.step(200)
+    restored.step(200)
+    gap = _gap(state_arrays(restored)[0], state_arrays(simulation)[0], model.box_lengths)
+    assert gap < 1e-6, gap
+
+
+# -------------------------------------------------------------- updateParametersInContext
+def _changed_forces(platform, change, precision=None):
+    """Pair forces of a live Context before and after ``change(force)`` +
+    updateParametersInContext, and those of a fresh Context of the changed System."""
+    extra = {} if precision is None else {"precision": precision}
+    model, simulation = _native_simulation(_mixture, platform=platform, **extra)
+    force = model.pair.force
+    v = _velocities(model)
+    before = _pair_forces(simulation, model, v)
+    change(force)
+    stale = _pair_forces(simulation, model, v)
+    force.updateParametersInContext(simulation.context)
+    after = _pair_forces(simulation, model, v)
+    system = copy.deepcopy(model.system)
+    properties = {} if precision is None else {"Precision": precision}
+    context = openmm.Context(
+        system,
+        dpd.DPDVerletIntegrator(system, dt=0.01),
+        openmm.Platform.getPlatformByName(platform),
+        properties,
+    )
+    fresh = _pair_forces(types.SimpleNamespace(context=context), model, v)
+    return before, stale, after, fresh
+
+
+def _double_gamma(force):
+    n = force.getNumTypes()
+    force.setPairTables(n, [2 * g for g in force.getGamma()], force.getA(), force.getRCut())
+
+
+def _fuse(force):
+    force.setConservative(True)
+
+
+@needs_plugin
+@pytest.mark.parametrize("change", [_double_gamma, _fuse])
+def test_update_parameters_in_context_reaches_a_live_reference_context(change):
+    before, stale, after, fresh = _changed_forces("Reference", change)
+    np.testing.assert_array_equal(stale, before)  # a change alone leaves the Context as it was
+    assert np.abs(after - before).max() > 1.0
+    np.testing.assert_array_equal(after, fresh)
+
+
+@needs_opencl
+@pytest.mark.parametrize("change", [_double_gamma, _fuse])
+def test_update_parameters_in_context_reaches_a_live_opencl_context(change):
+    before, stale, after, fresh = _changed_forces("OpenCL", change, precision="double")
+    np.testing.assert_array_equal(stale, before)
+    assert np.abs(after - before).max() > 1.0
+    assert np.abs(after - fresh).max() <= 1e-9 * np.abs(fresh).max()
+
+
+@needs_plugin
+def test_update_parameters_in_context_refuses_what_a_live_context_cannot_take():
+    model, simulation = _native_simulation(_mixture)
+    force = model.pair.force
+    n = force.getNumTypes()
+    force.setPairTables(n, force.getGamma(), force.getA(), [1.5] * (n * n))
+    with pytest.raises(openmm.OpenMMException, match="cannot raise the largest cutoff"):
+        force.updateParametersInContext(simulation.context)
+    force.setPairTables(n, force.getGamma(), force.getA(), [1.0] * (n * n))
+    force.setParticles([0], [-1], [0])
+    with pytest.raises(openmm.OpenMMException, match="particle count differs"):
+        force.updateParametersInContext(simulation.context)
