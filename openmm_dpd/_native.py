@@ -217,9 +217,10 @@ def platform_properties(platform: str, precision: str | None) -> dict[str, str]:
 def native_force_in(system: openmm.System):
     """The plugin's typed ``DPDPairForce`` objects in ``system`` (e.g. one that came from
     ``XmlSerializer``), as (index, force) pairs; none where the plugin is not built."""
-    if not load():
+    try:
+        plugin = _load()
+    except SetupError:
         return []
-    plugin = _load()
     return [
         (k, plugin.DPDPairForce.cast(force))
         for k, force in enumerate(system.getForces())

@@ -257,7 +257,8 @@ def test_deepcopy_and_pickle_of_the_force_and_of_its_system():
 @needs_plugin
 def test_a_fresh_process_deserializes_after_import_openmm_dpd_alone(tmp_path):
     """The proxy is registered when the plugin library loads: XmlSerializer needs no Context
-    and no route chosen, only ``import openmm_dpd``."""
+    and no route chosen, only ``import openmm_dpd`` (which registers the kernels too, so a
+    Context of the deserialized System can be made at once)."""
     model, _ = _native_simulation(_fluid)
     path = tmp_path / "system.xml"
     path.write_text(openmm.XmlSerializer.serialize(model.system))
@@ -267,11 +268,14 @@ def test_a_fresh_process_deserializes_after_import_openmm_dpd_alone(tmp_path):
         "system = openmm.XmlSerializer.deserialize(open(sys.argv[1]).read())\n"
         "(index, force), = _native.native_force_in(system)\n"
         "print(type(force).__name__, force.getNumParticles())\n"
+        "reference = openmm.Platform.getPlatformByName('Reference')\n"
+        "context = openmm.Context(system, openmm.VerletIntegrator(0.01), reference)\n"
+        "print(force.getLast(context)[0])\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", script, str(path)], capture_output=True, text=True, check=True
     )
-    assert out.stdout.split() == ["DPDPairForce", str(model.n_particles)]
+    assert out.stdout.split() == ["DPDPairForce", str(model.n_particles), "False"]
     bare = subprocess.run(
         [sys.executable, "-c", "import sys, openmm; openmm.XmlSerializer.deserialize("
          "open(sys.argv[1]).read())", str(path)],
