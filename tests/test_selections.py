@@ -72,7 +72,9 @@ def no_unclosed_files():
         warnings.simplefilter("always")
         yield
         gc.collect()
-    leaked = [w for w in caught if "Unclosed" in w.category.__name__ or w.category is ResourceWarning]
+    leaked = [
+        w for w in caught if "Unclosed" in w.category.__name__ or w.category is ResourceWarning
+    ]
     assert not leaked, [str(w.message) for w in leaked]
 
 
@@ -80,7 +82,7 @@ def test_a_solvent_free_sheared_scene_refuses_the_profile_and_closes_what_it_ope
     tmp_path, no_unclosed_files
 ):
     scene = _scene(tmp_path, solvent=False, shear=True, observables=["kT", "stress", "profile"])
-    with pytest.raises(InputError, match="velocity profile .* free beads .* has 0"):
+    with pytest.raises(InputError, match=r"velocity profile .* free beads .* has 0"):
         run_scene(scene, output_dir=tmp_path / "out", progress=False)
     assert not (tmp_path / "out" / "traj.h5").exists()
 
