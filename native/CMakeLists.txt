@@ -68,10 +68,11 @@ add_compile_options(-ffp-contract=off)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/kernels/preamble.cc" DPD_SOURCE_PREAMBLE)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/dpd_noise.h" DPD_SOURCE_NOISE)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/dpd_rigid.h" DPD_SOURCE_RIGID)
+file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/dpd_pair.h" DPD_SOURCE_PAIR)
 file(READ "${CMAKE_CURRENT_SOURCE_DIR}/common/kernels/dpdPairs.cc" DPD_SOURCE_PAIRS)
 configure_file(common/DPDKernelSources.cpp.in "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp" @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
-    common/kernels/preamble.cc common/dpd_noise.h common/dpd_rigid.h common/kernels/dpdPairs.cc)
+    common/kernels/preamble.cc common/dpd_noise.h common/dpd_rigid.h common/dpd_pair.h common/kernels/dpdPairs.cc)
 
 # the API, the C interface for Python and the Reference/CPU kernel
 add_library(OpenMMDPD SHARED src/DPDPairForce.cpp src/capi.cpp reference/ReferenceDPDKernels.cpp)

@@ -133,6 +133,7 @@ def _declare(lib: ctypes.CDLL) -> None:
     lib.dpd_force_add_to_system.argtypes = [p, p, ip]
     lib.dpd_force_delete.argtypes = [p]
     lib.dpd_force_set_compute_virial.argtypes = [p, i]
+    lib.dpd_force_set_shearing.argtypes = [p, i, d]
     lib.dpd_force_last.argtypes = [p, p, ip, ctypes.POINTER(ctypes.c_longlong), dp, dp]
     lib.dpd_gaussian_many.argtypes = [
         ctypes.c_uint64,
@@ -170,8 +171,7 @@ def availability(platform: str) -> str | None:
         fix = {
             "OpenCL": "install an OpenCL driver (e.g. Debian's pocl-opencl-icd for the CPU, "
             "or the GPU vendor's)",
-            "CUDA": "on a machine with an NVIDIA driver, install "
-            + _WHAT_TO_INSTALL["CUDA"],
+            "CUDA": "on a machine with an NVIDIA driver, install " + _WHAT_TO_INSTALL["CUDA"],
         }.get(platform, f"use one of {NUMBA_PLATFORMS + NATIVE_PLATFORMS}")
         return (
             f"OpenMM has no {platform} platform here (it has {', '.join(_openmm_platforms())}); "
@@ -260,8 +260,17 @@ class NativePairForce:
         )
         self.pointer = handle.value
         self.n_particles = n
+        self.shear_rate: float | None = None
         self.index = index.value
         self.force = system.getForce(index.value)  # a SWIG view of it, for groups and names
+
+    def set_shearing(self, rate: float) -> None:
+        """Lees–Edwards shear: the force declares the context parameter ``dpd_shear_rate``
+        (default ``rate``) and adds the image velocity γ̇ L_y across the sliding y face.
+        Before a Context is made."""
+        lib = _load()
+        _check(lib, lib.dpd_force_set_shearing(ctypes.c_void_p(self.pointer), 1, float(rate)))
+        self.shear_rate = float(rate)
 
     def set_compute_virial(self, compute: bool) -> None:
         _load().dpd_force_set_compute_virial(ctypes.c_void_p(self.pointer), int(compute))

@@ -199,7 +199,7 @@ class _PairComputation:
         self.last_step: int | None = None
         self._context_ref = None
         self._integrator_this: int | None = None
-        self._cache: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
+        self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self.native: _native.NativePairForce | None = None  # the native route, when chosen
 
     def __getstate__(self):
@@ -246,7 +246,9 @@ class _PairComputation:
     def __call__(self, state: openmm.State):
         values = state.getParameters()
         step = int(values[STEP_PARAMETER])
-        key = (step, int(values[ITERATION_PARAMETER]))
+        box = state.getPeriodicBoxVectors(asNumpy=True)._value
+        # every input but the velocities: a query between steps gets the step's own forces
+        key = (tuple(sorted(values.items())), box.tobytes())
         positions = state.getPositions(asNumpy=True)._value
         cache = self._cache
         if cache is not None and cache[0] == key and np.array_equal(cache[1], positions):
@@ -266,7 +268,6 @@ class _PairComputation:
             velocities = live.getVelocities(asNumpy=True)._value
         else:
             velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
-        box = state.getPeriodicBoxVectors(asNumpy=True)._value
         box_lengths = np.diag(box).copy()
         tilt = float(box[1, 0])
         if np.count_nonzero(box - np.diag(box_lengths)) > (tilt != 0.0):
@@ -447,12 +448,6 @@ class PairForce:
         this is refused once a Context has run the force."""
         if route == self.route:
             return
-        if route == "native" and self._shear_rate is not None:
-            raise InputError(
-                "a sheared (Lees–Edwards) model runs on the numba route only, on the "
-                "Reference and CPU platforms: the native plugin's pair force has no leaning "
-                "box or image velocity yet; use platform='CPU'"
-            )
         if self._computation._context_ref is not None and self._computation._context_ref():
             raise RuntimeError(
                 f"the DPD pair force of this System already runs on the {self.route} route in "
@@ -469,6 +464,8 @@ class PairForce:
                 system, self._native_tables, self._frames, self.conservative, self._seed, self._kT
             )
             native.set_compute_virial(self._computation.compute_virial)
+            if self._shear_rate is not None:
+                native.set_shearing(self._shear_rate)
             self._computation.native = native
             self.force = native.force
             self._label(self.force)
@@ -504,6 +501,8 @@ class PairForce:
         Context holds the current one as its parameter ``dpd_shear_rate``."""
         if not self._computation.shears:
             return None
+        if self._computation.native is not None:
+            return self._computation.native.shear_rate
         return float(dict(self.force.getGlobalParameters())[SHEAR_RATE_PARAMETER])
 
     @property

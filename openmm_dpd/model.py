@@ -29,7 +29,7 @@ from .rigid import (
     minimum_image,
     place_bodies,
 )
-from .shear import check_shear
+from .shear import START_TILT, check_shear
 from .units import kelvin, particle_masses, to_reduced, to_reduced_array
 
 BODY_RESIDUE = "BDY"
@@ -201,7 +201,10 @@ def build_system(
     system = openmm.System()
     for name in bead_types:
         system.addParticle(params.mass(name))
-    system.setDefaultPeriodicBoxVectors(*(np.diag(box) * openmm.unit.nanometer))
+    vectors = np.diag(box)
+    if shear_rate:  # triclinic from the start, as OpenCL/CUDA need (see shear.START_TILT)
+        vectors[1, 0] = START_TILT * box[0]
+    system.setDefaultPeriodicBoxVectors(*(vectors * openmm.unit.nanometer))
     everything = (
         np.zeros((n_free, 3))
         if positions is None

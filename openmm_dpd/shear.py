@@ -30,6 +30,7 @@ __all__ = [
     "MAX_STRAIN_PER_STEP",
     "OFFSET_VARIABLE",
     "SHEAR_RATE_PARAMETER",
+    "START_TILT",
     "WRAP_INTERVAL",
     "LeesEdwards",
     "box_vectors",
@@ -47,6 +48,10 @@ OFFSET_VARIABLE = "shear_offset"
 # particles are wrapped back into the box every this many steps (a fixed schedule, so that a
 # resumed run wraps where the uninterrupted one did); forces do not depend on it
 WRAP_INTERVAL = 10
+# a sheared System's default box leans by this fraction of L_x: OpenCL and CUDA fix a Context's
+# box as rectangular or triclinic when it is made (a leaning box must be triclinic from the
+# start), and the integrator's first box update, before the first step, replaces it
+START_TILT = 1e-12
 # the flow must be resolved by the time step: neighbours one cutoff apart slide by at most this
 # fraction of r_c per step
 MAX_STRAIN_PER_STEP = 0.05

@@ -297,9 +297,6 @@ def test_a_platform_or_precision_the_build_lacks_says_what_to_install(monkeypatc
         dpd.create_simulation(_fluid(), platform="OpenCL", route="numba")
     with pytest.raises(ValueError, match="applies to OpenCL and CUDA"):
         dpd.create_simulation(_fluid(), platform="CPU", precision="double")
-    sheared = dpd.standard_fluid(box=5.0, seed=2, shear_rate=0.2)
-    with pytest.raises(ValueError, match=r"sheared .* numba route only.*platform='CPU'"):
-        dpd.create_simulation(sheared, platform="Reference", route="native")
     note = "OpenCL plugin not built: no OpenCL headers/loader (apt-get install ocl-icd-opencl-dev)"
     lacking = dict(openmm_version="", plugins=["Reference"], notes=[note])
     monkeypatch.setattr(_native, "build_info", lambda: lacking)

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <map>
+#include <string>
 
 #include "dpd_host.h"
 
@@ -17,9 +18,39 @@ using namespace OpenMM;
 using namespace OpenMMDPD;
 using namespace std;
 
+namespace {
+
+/* Before every force evaluation of a sheared Context: when the box has changed since the last
+   one, the neighbour list is rebuilt.  OpenMM rebuilds it only when a particle has moved by
+   half its padding (0.1 r_c), but a leaning box slides the images across the y face by
+   gammaDot L_y dt every step, and so the pairs across it (for OpenMM's own forces too). */
+class DPDBoxWatch : public ComputeContext::ForcePreComputation {
+public:
+    DPDBoxWatch(ComputeContext& cc, DPDRebuildNeighbourList rebuild) : cc(cc), rebuild(rebuild) {}
+    void computeForceAndEnergy(bool includeForces, bool includeEnergy, int groups) override {
+        Vec3 box[3];
+        cc.getPeriodicBoxVectors(box[0], box[1], box[2]);
+        if (box[0] != last[0] || box[1] != last[1] || box[2] != last[2]) {
+            rebuild(cc);
+            last = {box[0], box[1], box[2]};
+        }
+    }
+
+private:
+    ComputeContext& cc;
+    DPDRebuildNeighbourList rebuild;
+    array<Vec3, 3> last;
+};
+
+}  // namespace
+
 void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
     ContextSelector selector(cc);
+    if (cc.getAllContexts().size() > 1)
+        throw OpenMMException("the DPD pair force runs on one device per Context: give the platform a single "
+                              "DeviceIndex (e.g. '0'), not a comma-separated list");
     read(force);
+    shearing = force.getShearing();
     int n = system.getNumParticles();
     // the neighbour list only: an interaction without source, as OpenMM's DPDIntegrator does
     cc.getNonbondedUtilities().addInteraction(true, true, false, force.getMaxCutoff(), vector<vector<int> >(), "",
@@ -42,6 +73,15 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
     zigXArray.upload(zigX, true);
     zigFArray.upload(zigF, true);
     pairForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdPairForce");
+    lastForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdLastForce");
+    errorFlag.initialize<int>(cc, 1, "dpdErrorFlag");
+    imageY.initialize<int>(cc, cc.getPaddedNumAtoms(), "dpdImageY");
+    hostImageY.assign(cc.getPaddedNumAtoms(), 0);
+    imageY.upload(hostImageY);
+    int zero = 0;
+    errorFlag.upload(&zero);
+    if (shearing)
+        cc.addPreComputation(new DPDBoxWatch(cc, rebuild));
     virialBuffer.initialize<long long>(cc, 12, "dpdVirial");
     siteVelocity.initialize(cc, max(n, 1), 4 * mixedSize, "dpdSiteVelocity");
     numSites = (int) siteVec.size();
@@ -73,13 +113,16 @@ void CommonCalcDPDPairForceKernel::compile() {
     defines["TILE_SIZE"] = cc.intToString(ComputeContext::TileSize);
     if (conservative)
         defines["CONSERVATIVE"] = "1";
+    if (shearing)
+        defines["SHEARING"] = "1";
     ComputeProgram program = cc.compileProgram(DPDKernelSources::preamble + DPDKernelSources::noise + DPDKernelSources::rigid +
-                                                 DPDKernelSources::pairs, defines);
+                                                 DPDKernelSources::pair + DPDKernelSources::pairs, defines);
     invertKernel = program->createKernel("dpdInvertIndex");
     bodyKernel = program->createKernel("dpdBodyMotion");
     siteKernel = program->createKernel("dpdSiteVelocities");
     pairKernel = program->createKernel("dpdPairs");
     addKernel = program->createKernel("dpdAddForces");
+    addLastKernel = program->createKernel("dpdAddLastForces");
     compareKernel = program->createKernel("dpdComparePositions");
     if (numSites > 0) {
         invertKernel->addArg(cc.getAtomIndexArray());
@@ -92,8 +135,8 @@ void CommonCalcDPDPairForceKernel::compile() {
         bodyKernel->addArg(bodyCentre);
         bodyKernel->addArg(bodyVelocity);
         bodyKernel->addArg(bodyOmega);
-        bodyKernel->addArg();
-        bodyKernel->addArg();
+        for (int k = 0; k < 5; k++)
+            bodyKernel->addArg();  // the box
         siteKernel->addArg(numSites);
         siteKernel->addArg(sites);
         siteKernel->addArg(internalIndex);
@@ -102,8 +145,8 @@ void CommonCalcDPDPairForceKernel::compile() {
         siteKernel->addArg(bodyVelocity);
         siteKernel->addArg(bodyOmega);
         siteKernel->addArg(siteVelocity);
-        siteKernel->addArg();
-        siteKernel->addArg();
+        for (int k = 0; k < 5; k++)
+            siteKernel->addArg();  // the box
     }
     pairKernel->addArg(cc.getPosq());
     pairKernel->addArg(cc.getVelm());
@@ -124,36 +167,56 @@ void CommonCalcDPDPairForceKernel::compile() {
     pairKernel->addArg(nb.getInteractionCount());
     pairKernel->addArg(nb.getInteractingAtoms());
     pairKernel->addArg();  // the list's capacity
+    pairKernel->addArg();  // the shear velocity
+    pairKernel->addArg(imageY);
+    pairKernel->addArg(errorFlag);
     for (int k = 0; k < 5; k++)
-        pairKernel->addArg();
+        pairKernel->addArg();  // the box
     addKernel->addArg(pairForce);
     addKernel->addArg(cc.getLongForceBuffer());
+    addKernel->addArg(cc.getAtomIndexArray());
+    addKernel->addArg(lastForce);
+    addKernel->addArg(cc.getPosq());
+    addKernel->addArg(savedPosq);
+    addLastKernel->addArg(lastForce);
+    addLastKernel->addArg(cc.getLongForceBuffer());
+    addLastKernel->addArg(cc.getAtomIndexArray());
     compareKernel->addArg(cc.getPosq());
     compareKernel->addArg(savedPosq);
+    compareKernel->addArg(cc.getAtomIndexArray());
     compareKernel->addArg(differs);
     blockSize = max(ComputeContext::TileSize, nb.getForceThreadBlockSize());
     threads = max(2 * nb.getNumForceThreadBlocks() * blockSize, blockSize);
     compiled = true;
 }
 
-void CommonCalcDPDPairForceKernel::setBoxArgs(ComputeKernel& kernel, int index, bool full) {
-    Vec3 a, b, c;
-    cc.getPeriodicBoxVectors(a, b, c);
-    if (a[1] != 0 || a[2] != 0 || b[0] != 0 || b[2] != 0 || c[0] != 0 || c[1] != 0)
-        throw OpenMMException("the DPD pair force needs a rectangular periodic box");
-    int count = full ? 5 : 2;
-    if (cc.getUseDoublePrecision()) {
-        mm_double4 values[5] = {mm_double4(a[0], b[1], c[2], 0), mm_double4(1 / a[0], 1 / b[1], 1 / c[2], 0),
-                                mm_double4(a[0], a[1], a[2], 0), mm_double4(b[0], b[1], b[2], 0), mm_double4(c[0], c[1], c[2], 0)};
-        for (int k = 0; k < count; k++)
-            kernel->setArg(index + k, values[k]);
+void CommonCalcDPDPairForceKernel::setBoxArgs(ComputeKernel& kernel, int index, const DPDBox& box) {
+    // the size, its inverse and the box vectors a, b, c (b.x the tilt)
+    double values[5][3] = {{box.lx, box.ly, box.lz},
+                           {1 / box.lx, 1 / box.ly, 1 / box.lz},
+                           {box.lx, 0, 0},
+                           {box.tilt, box.ly, 0},
+                           {0, 0, box.lz}};
+    for (int k = 0; k < 5; k++) {
+        if (cc.getUseDoublePrecision())
+            kernel->setArg(index + k, mm_double4(values[k][0], values[k][1], values[k][2], 0));
+        else
+            kernel->setArg(index + k, mm_float4((float) values[k][0], (float) values[k][1], (float) values[k][2], 0));
     }
-    else {
-        mm_float4 values[5] = {mm_float4(a[0], b[1], c[2], 0), mm_float4(1 / (float) a[0], 1 / (float) b[1], 1 / (float) c[2], 0),
-                               mm_float4(a[0], a[1], a[2], 0), mm_float4(b[0], b[1], b[2], 0), mm_float4(c[0], c[1], c[2], 0)};
-        for (int k = 0; k < count; k++)
-            kernel->setArg(index + k, values[k]);
-    }
+}
+
+/* The y parts of OpenMM's posCellOffsets (how many boxes up from the integrator's position
+   a particle's copy at posq is), onto the device where they have changed. */
+void CommonCalcDPDPairForceKernel::uploadImages() {
+    const vector<mm_int4>& offsets = cc.getPosCellOffsets();
+    bool changed = false;
+    for (int i = 0; i < cc.getNumAtoms(); i++)
+        if (offsets[i].y != hostImageY[i]) {
+            hostImageY[i] = offsets[i].y;
+            changed = true;
+        }
+    if (changed)
+        imageY.upload(hostImageY);
 }
 
 void CommonCalcDPDPairForceKernel::uploadTable(double kT, bool noisy) {
@@ -178,19 +241,22 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     ContextSelector selector(cc);
     if (!compiled)
         compile();
-    DPDStepValues values = DPDStepValues::read(context);
-    int addThreads = 3 * cc.getPaddedNumAtoms();
-    if (hasLast && values.step == lastStep && values.iteration == lastIteration) {
+    DPDStepValues values = DPDStepValues::read(context, force);
+    Vec3 boxA, boxB, boxC;
+    cc.getPeriodicBoxVectors(boxA, boxB, boxC);
+    if (hasLast && values.same(lastValues) && boxA == lastBox[0] && boxB == lastBox[1] && boxC == lastBox[2]) {
         // a query between steps gets the forces of the step itself, if nothing has moved
         int flag = 0;
         differs.upload(&flag);
         compareKernel->execute(cc.getNumAtoms());
         differs.download(&flag);
         if (flag == 0) {
-            addKernel->execute(addThreads);
+            addLastKernel->execute(cc.getNumAtoms());
             return 0.0;
         }
     }
+    DPDBox box = DPDBox::of(boxA, boxB, boxC);
+    hasLast = false;
     bool doubles = cc.getUseDoublePrecision() || cc.getUseMixedPrecision();
     cc.clearBuffer(pairForce);
     bool computeVirial = force.getComputeVirial();
@@ -199,28 +265,45 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         if (numSites > 0) {
             // the sites are where the step's ConstrainPositions put them; give them V + omega x d
             invertKernel->execute(cc.getNumAtoms());
-            setBoxArgs(bodyKernel, 8, false);
+            setBoxArgs(bodyKernel, 8, box);
             bodyKernel->execute(numBodies);
-            setBoxArgs(siteKernel, 8, false);
+            setBoxArgs(siteKernel, 8, box);
             siteKernel->execute(numSites);
         }
         uploadTable(values.kT, values.noisy());
+        if (shearing)
+            uploadImages();
         unsigned long long stepKey = dpdStepKey(values.seed, (dpd_u64) values.step);
+        double shearVelocity = values.shearRate * box.ly;
         pairKernel->setArg(8, (unsigned long long) stepKey);
-        if (doubles)
+        if (doubles) {
             pairKernel->setArg(9, values.invSqrtDt());
-        else
+            pairKernel->setArg(19, shearVelocity);
+        }
+        else {
             pairKernel->setArg(9, (float) values.invSqrtDt());
+            pairKernel->setArg(19, (float) shearVelocity);
+        }
         pairKernel->setArg(12, (int) computeVirial);
         pairKernel->setArg(18, (unsigned int) cc.getNonbondedUtilities().getInteractingTiles().getSize());
-        setBoxArgs(pairKernel, 19, true);
+        setBoxArgs(pairKernel, 22, box);
         pairKernel->execute(threads, blockSize);
+        int error = 0;
+        errorFlag.download(&error);
+        if (error != 0) {
+            int zero = 0;
+            errorFlag.upload(&zero);
+            if (error == 2)
+                throw OpenMMException("the DPD pair force is beyond the range of OpenMM's fixed-point force buffers (|F| > "
+                                      "1e9) at step " + to_string(values.step) +
+                                      " (dpd_step): the run blew up; use a smaller dt");
+            throw notFinite(values.step);
+        }
     }
-    addKernel->execute(addThreads);
-    cc.getPosq().copyTo(savedPosq);
+    addKernel->execute(cc.getNumAtoms());
     hasLast = true;
-    lastStep = values.step;
-    lastIteration = values.iteration;
+    lastValues = values;
+    lastBox = {boxA, boxB, boxC};
     return 0.0;
 }
 
@@ -229,20 +312,18 @@ bool CommonCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step
         return false;
     ContextSelector selector(cc);
     const double scale = 1.0 / (double) 0x100000000LL;
-    step = lastStep;
+    step = lastValues.step;
     vector<long long> v(12);
     virialBuffer.download(v);
     for (int q = 0; q < 12; q++)
         virial[q] = scale * v[q];
     if (forces != nullptr) {
         vector<long long> f;
-        pairForce.download(f);
-        vector<int> order;
-        cc.getAtomIndexArray().download(order);
+        lastForce.download(f);  // by original index: whatever reordering happened since
         int padded = cc.getPaddedNumAtoms();
         forces->assign(cc.getNumAtoms(), Vec3());
         for (int i = 0; i < cc.getNumAtoms(); i++)
-            (*forces)[order[i]] = Vec3(scale * f[i], scale * f[i + padded], scale * f[i + 2 * padded]);
+            (*forces)[i] = Vec3(scale * f[i], scale * f[i + padded], scale * f[i + 2 * padded]);
     }
     return true;
 }

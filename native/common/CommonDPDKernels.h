@@ -13,49 +13,65 @@
 
 namespace OpenMMDPD {
 
+/* Makes the platform's neighbour list rebuild at the next force evaluation (a platform hook:
+   the common NonbondedUtilities has no such call). */
+typedef void (*DPDRebuildNeighbourList)(OpenMM::ComputeContext& cc);
+
 class CommonCalcDPDPairForceKernel : public CalcDPDPairForceKernel, private DPDTables {
 public:
-    CommonCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc)
-        : CalcDPDPairForceKernel(name, platform), cc(cc) {}
+    CommonCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc,
+                                 DPDRebuildNeighbourList rebuild)
+        : CalcDPDPairForceKernel(name, platform), cc(cc), rebuild(rebuild) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
 
 private:
     void compile();
-    void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, bool full);
+    void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, const DPDBox& box);
     void uploadTable(double kT, bool noisy);
+    void uploadImages();
     OpenMM::ComputeContext& cc;
+    DPDRebuildNeighbourList rebuild;
     int numBodies = 0, numSites = 0, threads = 0, blockSize = 0;
-    bool compiled = false;
+    bool compiled = false, shearing = false;
     double tableKT = -1.0;
     bool tableNoisy = false;
-    OpenMM::ComputeArray info, table, pairForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
+    OpenMM::ComputeArray info, table, pairForce, lastForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
     OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
-    OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, compareKernel;
+    OpenMM::ComputeArray imageY, errorFlag;
+    OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, addLastKernel, compareKernel;
+    std::vector<int> hostImageY;  // the y parts of OpenMM's posCellOffsets that imageY holds
+    // the last evaluation: whether there is one, its parameters and box
     bool hasLast = false;
-    long long lastStep = 0, lastIteration = 0;
+    DPDStepValues lastValues{};
+    std::array<OpenMM::Vec3, 3> lastBox;
 };
 
-/* A platform plugin's kernel factory: the common kernel on the platform's first context. */
+/* A platform plugin's kernel factory: the common kernel on the platform's first context
+   (initialize refuses a Context of several devices). */
 template <class PlatformData>
 class CommonDPDKernelFactory : public OpenMM::KernelFactory {
 public:
+    explicit CommonDPDKernelFactory(DPDRebuildNeighbourList rebuild) : rebuild(rebuild) {}
     OpenMM::KernelImpl* createKernelImpl(std::string name, const OpenMM::Platform& platform,
                                          OpenMM::ContextImpl& context) const override {
         PlatformData& data = *static_cast<PlatformData*>(context.getPlatformData());
         if (name == CalcDPDPairForceKernel::Name())
-            return new CommonCalcDPDPairForceKernel(name, platform, *data.contexts[0]);
+            return new CommonCalcDPDPairForceKernel(name, platform, *data.contexts[0], rebuild);
         throw OpenMM::OpenMMException("the DPD plugin has no kernel " + name);
     }
+
+private:
+    DPDRebuildNeighbourList rebuild;
 };
 
 /* Registers the factory with the platform `name`, where this OpenMM has it. */
 template <class PlatformData>
-void registerCommonDPDKernels(const char* name) {
+void registerCommonDPDKernels(const char* name, DPDRebuildNeighbourList rebuild) {
     try {
         OpenMM::Platform::getPlatformByName(name).registerKernelFactory(CalcDPDPairForceKernel::Name(),
-                                                                      new CommonDPDKernelFactory<PlatformData>());
+                                                                      new CommonDPDKernelFactory<PlatformData>(rebuild));
     }
     catch (const std::exception&) {
         // no such platform in this OpenMM: nothing to register

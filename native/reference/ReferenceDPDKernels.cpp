@@ -17,8 +17,10 @@ static ReferencePlatform::PlatformData& platformData(ContextImpl& context) {
     return *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
 }
 
-static inline double minimumImage(double d, double length) {
-    return d - length * std::round(d / length);
+/* The Lees–Edwards minimum image of d (dpd_pair.h); returns n_y. */
+static inline double image(Vec3& d, const DPDBox& box) {
+    return dpdShearedImage(&d[0], &d[1], &d[2], box.lx, box.ly, box.lz, 1.0 / box.lx, 1.0 / box.ly, 1.0 / box.lz,
+                           box.tilt);
 }
 
 void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
@@ -38,7 +40,7 @@ void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPD
     }
 }
 
-void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vector<Vec3>& v, const Vec3& box) const {
+void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vector<Vec3>& v, const DPDBox& box) const {
     // V and omega: the rigid motion carrying the frame's momentum and angular momentum
     vector<Vec3> centre(frames.size()), velocity(frames.size()), omega(frames.size());
     for (size_t b = 0; b < frames.size(); b++) {
@@ -48,8 +50,7 @@ void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vect
         Vec3 mean, vmean;
         for (int p = 0; p < k; p++) {
             Vec3 diff = x[frame[p]] - x[frame[0]];
-            for (int q = 0; q < 3; q++)
-                diff[q] = minimumImage(diff[q], box[q]);
+            image(diff, box);
             d[p] = diff;
             mean += diff;
             vmean += v[frame[p]];
@@ -73,29 +74,34 @@ void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vect
     }
     for (int i : sites) {
         Vec3 d = x[i] - centre[body[i]];
-        for (int q = 0; q < 3; q++)
-            d[q] = minimumImage(d[q], box[q]);
+        image(d, box);
         v[i] = velocity[body[i]] + omega[body[i]].cross(d);
     }
 }
 
-void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<Vec3>& v, const Vec3& box,
+void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<Vec3>& v, const DPDBox& box,
                                             const DPDStepValues& values, bool computeVirial) {
+    // cells of the fractional coordinates (a leaning box's cells are parallelograms), at
+    // least r_c across: the width of the lattice planes across x is L_x L_y / |b|
     double rcMax = *max_element(rCut.begin(), rCut.end());
+    double widths[3] = {box.lx * box.ly / std::hypot(box.ly, box.tilt), box.ly, box.lz};
     int grid[3];
     for (int q = 0; q < 3; q++) {
-        grid[q] = (int) std::floor(box[q] / rcMax);
+        grid[q] = (int) std::floor(widths[q] / rcMax);
         if (grid[q] < 3)
-            grid[q] = 1;  // searched as one layer with minimum image
+            grid[q] = 1;  // searched as one layer: the pair's minimum image does the rest
     }
     int numCells = grid[0] * grid[1] * grid[2];
     vector<int> cellStart(numCells + 1, 0), cellOf(beads.size()), order(beads.size());
     for (size_t n = 0; n < beads.size(); n++) {
+        const Vec3& p = x[beads[n]];
+        double y = p[1] - box.ly * std::floor(p[1] / box.ly);
+        double up = std::floor(p[1] / box.ly);
+        double s[3] = {(p[0] - up * box.tilt - box.tilt * y / box.ly) / box.lx, y / box.ly, p[2] / box.lz};
         int cell = 0;
         for (int q = 0; q < 3; q++) {
-            double w = x[beads[n]][q] - box[q] * std::floor(x[beads[n]][q] / box[q]);
-            int c = (int) (w * grid[q] / box[q]);
-            cell = cell * grid[q] + max(0, min(c, grid[q] - 1));
+            double f = s[q] - std::floor(s[q]);
+            cell = cell * grid[q] + max(0, min((int) (f * grid[q]), grid[q] - 1));
         }
         cellOf[n] = cell;
         cellStart[cell + 1]++;
@@ -117,34 +123,32 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
     dpd_u64 stepKey = dpdStepKey((dpd_u64) values.seed, (dpd_u64) values.step);
     vector<double> sigma = sigmaTable(gamma, values.kT, values.noisy());
     double invSqrtDt = values.invSqrtDt();
+    double shearVelocity = values.shearRate * box.ly;
     lastVirial.fill(0.0);
     auto pair = [&](int i, int j) {
-        double d[3];
-        for (int q = 0; q < 3; q++)
-            d[q] = minimumImage(x[i][q] - x[j][q], box[q]);
+        if (body[i] >= 0 && body[i] == body[j])
+            return;
+        Vec3 d = x[i] - x[j];
+        double up = image(d, box);
         double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
         int t = type[i] * numTypes + type[j];
         double rc = rCut[t];
-        if (r2 >= rc * rc || r2 == 0.0 || (body[i] >= 0 && body[i] == body[j]))
+        if (r2 >= rc * rc || r2 == 0.0)
             return;
-        double r = std::sqrt(r2);
-        double invR = 1.0 / r;
-        double e[3] = {d[0] * invR, d[1] * invR, d[2] * invR};
-        double w = 1.0 - r / rc;
-        double eDotV = e[0] * (v[i][0] - v[j][0]) + e[1] * (v[i][1] - v[j][1]) + e[2] * (v[i][2] - v[j][2]);
         int lo = min(key[i], key[j]), hi = max(key[i], key[j]);
         double theta = dpdGaussian(stepKey, (dpd_u64) lo, (dpd_u64) hi, zigX.data(), zigF.data());
-        double fDR = (-gamma[t] * w * eDotV + sigma[t] * theta * invSqrtDt) * w;
-        double fC = a[t] * w;
-        double f = conservative ? fDR + fC : fDR;
-        Vec3 force(f * e[0], f * e[1], f * e[2]);
+        DPDPair p = dpdPairForce(d[0], d[1], d[2], r2, v[i][0] - up * shearVelocity - v[j][0], v[i][1] - v[j][1],
+                                 v[i][2] - v[j][2], gamma[t], sigma[t], a[t], rc, theta, invSqrtDt);
+        double f = dpdPairTotal(p, conservative);
+        Vec3 force(f * p.ex, f * p.ey, f * p.ez);
         lastForces[i] += force;
         lastForces[j] -= force;
         if (computeVirial) {
-            double ee[6] = {e[0] * e[0], e[1] * e[1], e[2] * e[2], e[0] * e[1], e[0] * e[2], e[1] * e[2]};
+            double wC[6], wDR[6];
+            dpdPairVirial(p, wC, wDR);
             for (int q = 0; q < 6; q++) {
-                lastVirial[q] += fC * r * ee[q];
-                lastVirial[6 + q] += fDR * r * ee[q];
+                lastVirial[q] += wC[q];
+                lastVirial[6 + q] += wDR[q];
             }
         }
     };
@@ -173,8 +177,11 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     ReferencePlatform::PlatformData& data = platformData(context);
     vector<Vec3>& positions = *data.positions;
     vector<Vec3>& contextForces = *data.forces;
-    DPDStepValues values = DPDStepValues::read(context);
-    if (hasLast && values.step == lastStep && values.iteration == lastIteration && positions == lastPositions) {
+    DPDStepValues values = DPDStepValues::read(context, force);
+    Vec3 boxA, boxB, boxC;
+    context.getPeriodicBoxVectors(boxA, boxB, boxC);
+    if (hasLast && values.same(lastValues) && positions == lastPositions && boxA == lastBox[0] && boxB == lastBox[1] &&
+        boxC == lastBox[2]) {
         // a query between steps: the forces of the step itself, not those at other velocities
         for (size_t i = 0; i < positions.size(); i++)
             contextForces[i] += lastForces[i];
@@ -182,11 +189,11 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     }
     if (!frames.empty())
         context.computeVirtualSites();  // OpenMM's CustomIntegrator places sites only at the step's end
-    Vec3 boxA, boxB, boxC;
-    context.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (boxA[1] != 0 || boxA[2] != 0 || boxB[0] != 0 || boxB[2] != 0 || boxC[0] != 0 || boxC[1] != 0)
-        throw OpenMMException("the DPD pair force needs a rectangular periodic box");
-    Vec3 box(boxA[0], boxB[1], boxC[2]);
+    DPDBox box = DPDBox::of(boxA, boxB, boxC);
+    double rcMax = force.getMaxCutoff();
+    if (box.lx < 2 * rcMax || box.ly < 2 * rcMax || box.lz < 2 * rcMax)
+        throw OpenMMException("the DPD pair force needs a periodic box at least twice its largest cutoff along each axis");
+    hasLast = false;
     lastForces.assign(positions.size(), Vec3());
     lastVirial.fill(0.0);
     if (thermostat || conservative) {
@@ -195,19 +202,23 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
             siteVelocities(positions, velocities, box);
         pairs(positions, velocities, box, values, force.getComputeVirial());
     }
+    // a non-finite pair force leaves its beads' sums non-finite (NaN and inf propagate)
+    for (const Vec3& f : lastForces)
+        if (!(std::isfinite(f[0]) && std::isfinite(f[1]) && std::isfinite(f[2])))
+            throw notFinite(values.step);
     for (size_t i = 0; i < positions.size(); i++)
         contextForces[i] += lastForces[i];
     hasLast = true;
-    lastStep = values.step;
-    lastIteration = values.iteration;
+    lastValues = values;
     lastPositions = positions;
+    lastBox = {boxA, boxB, boxC};
     return 0.0;
 }
 
 bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {
     if (!hasLast)
         return false;
-    step = lastStep;
+    step = lastValues.step;
     for (int q = 0; q < 12; q++)
         virial[q] = lastVirial[q];
     if (forces != nullptr)

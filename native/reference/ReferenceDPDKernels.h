@@ -19,15 +19,16 @@ public:
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
 
 private:
-    void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const OpenMM::Vec3& box) const;
-    void pairs(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const OpenMM::Vec3& box,
+    void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const DPDBox& box) const;
+    void pairs(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box,
                const DPDStepValues& values, bool computeVirial);
     std::vector<int> beads, type, body, key, sites;
     std::vector<std::vector<int> > frames;
-    // the last evaluation: its key (step, iteration), positions, forces and virial
+    // the last evaluation: its key (parameters, positions, box), forces and virial
     bool hasLast = false;
-    long long lastStep = 0, lastIteration = 0;
+    DPDStepValues lastValues{};
     std::vector<OpenMM::Vec3> lastPositions, lastForces;
+    std::array<OpenMM::Vec3, 3> lastBox;
     std::array<double, 12> lastVirial{};
 };
 

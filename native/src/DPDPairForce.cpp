@@ -5,6 +5,7 @@
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/ContextImpl.h"
 #include <algorithm>
+#include <cmath>
 
 using namespace OpenMM;
 using namespace OpenMMDPD;
@@ -36,6 +37,13 @@ int DPDPairForce::addBodyFrame(const vector<int>& frameParticles) {
         throw OpenMMException("DPDPairForce: a body frame has 3 or 4 particles");
     frames.push_back(frameParticles);
     return (int) frames.size() - 1;
+}
+
+void DPDPairForce::setShearing(bool shearing, double defaultRate) {
+    if (!std::isfinite(defaultRate))
+        throw OpenMMException("DPDPairForce: the shear rate must be a finite number");
+    this->shearing = shearing;
+    shearRate = shearing ? defaultRate : 0.0;
 }
 
 bool DPDPairForce::getThermostat() const {
@@ -70,9 +78,12 @@ double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeF
 }
 
 map<string, double> DPDPairForceImpl::getDefaultParameters() {
-    return {{DPDPairForce::stepParameter(), 0.0},
-            {DPDPairForce::seedParameter(), owner.getDefaultSeed()},
-            {DPDPairForce::kTParameter(), owner.getDefaultKT()},
-            {DPDPairForce::dtParameter(), 0.0},
-            {DPDPairForce::iterationParameter(), 0.0}};
+    map<string, double> parameters = {{DPDPairForce::stepParameter(), 0.0},
+                                      {DPDPairForce::seedParameter(), owner.getDefaultSeed()},
+                                      {DPDPairForce::kTParameter(), owner.getDefaultKT()},
+                                      {DPDPairForce::dtParameter(), 0.0},
+                                      {DPDPairForce::iterationParameter(), 0.0}};
+    if (owner.getShearing())
+        parameters[DPDPairForce::shearRateParameter()] = owner.getDefaultShearRate();
+    return parameters;
 }

@@ -72,6 +72,11 @@ void dpd_force_set_compute_virial(void* force, int compute) {
     static_cast<DPDPairForce*>(force)->setComputeVirial(compute != 0);
 }
 
+/* Lees–Edwards shear with the default rate `rate` (the context parameter dpd_shear_rate). */
+int dpd_force_set_shearing(void* force, int shearing, double rate) {
+    return guarded([&]() { static_cast<DPDPairForce*>(force)->setShearing(shearing != 0, rate); });
+}
+
 /* *found = 0 when the Context has not evaluated the force yet; forces (3 N) may be null. */
 int dpd_force_last(void* force, void* context, int* found, long long* step, double* virial, double* forces) {
     return guarded([&]() {

@@ -1,25 +1,47 @@
 /*
  * Device kernels of DPDPairForce (OpenMM common compute: compiled as OpenCL or CUDA).
- * Prepended by the host: the defines (NUM_TYPES, NUM_ATOMS, NUM_BLOCKS, TILE_SIZE,
- * CONSERVATIVE) and the shared sources common/dpd_noise.h and common/dpd_rigid.h.
+ * Prepended by the host: the defines (NUM_TYPES, NUM_ATOMS, PADDED_NUM_ATOMS, NUM_BLOCKS,
+ * TILE_SIZE, CONSERVATIVE, SHEARING) and the shared sources common/dpd_noise.h,
+ * common/dpd_rigid.h and common/dpd_pair.h (the pair maths, shared with the Reference kernel).
  *
  * The pair walk follows OpenMM's neighbour list: the fixed tiles (the diagonal blocks and
  * those holding exclusions of other forces), then the interacting tiles of the list, each
  * pair once; where the list overflowed (it is enlarged for the next step), every block pair.
  * Tiles are dealt to warps statically and forces and virial are summed in 64-bit fixed
- * point, so every evaluation of one state gives the same numbers on a device.
+ * point, so every evaluation of one state gives the same numbers on a device.  A pair force
+ * that is not finite (or too large for the fixed point) is not added: it raises errorFlag,
+ * which the host reads after the kernel.
+ *
+ * What the force keeps between evaluations (its last forces, the positions they belong to)
+ * is stored by original atom index, so that OpenMM's reordering of atoms never scrambles it.
+ * Sheared boxes: every image is the Lees-Edwards one of dpd_pair.h; OpenMM may have folded a
+ * particle into the box by whole box vectors (posCellOffsets, kept on the host: imageY holds
+ * their y parts), and the particle's copy at posq, imageY boxes up from where the integrator
+ * has it, moves with imageY gammaDot L_y more in x.
  */
+
+#ifdef CONSERVATIVE
+#define DPD_CONSERVATIVE 1
+#else
+#define DPD_CONSERVATIVE 0
+#endif
+/* the fixed-point buffers hold |F| < 2^31; a pair force beyond 2^30 is a blown-up run */
+#define DPD_FORCE_LIMIT ((real) 1073741824)
 
 DEVICE int dpdInternal(int original, GLOBAL const int* RESTRICT internalIndex) {
     return internalIndex[original];
 }
 
-DEVICE mixed3 dpdMinimumImage(mixed3 d, real4 periodicBoxSize, real4 invPeriodicBoxSize) {
-    d.x -= floor(d.x * invPeriodicBoxSize.x + (mixed) 0.5) * periodicBoxSize.x;
-    d.y -= floor(d.y * invPeriodicBoxSize.y + (mixed) 0.5) * periodicBoxSize.y;
-    d.z -= floor(d.z * invPeriodicBoxSize.z + (mixed) 0.5) * periodicBoxSize.z;
-    return d;
+/* The Lees-Edwards minimum image of d (dpd_pair.h) in the box of the kernel's arguments. */
+DEVICE mixed3 dpdImage(mixed3 d, real4 periodicBoxSize, real4 invPeriodicBoxSize, real4 periodicBoxVecY) {
+    real dx = (real) d.x, dy = (real) d.y, dz = (real) d.z;
+    dpdShearedImage(&dx, &dy, &dz, periodicBoxSize.x, periodicBoxSize.y, periodicBoxSize.z, invPeriodicBoxSize.x,
+                    invPeriodicBoxSize.y, invPeriodicBoxSize.z, periodicBoxVecY.x);
+    return make_mixed3(dx, dy, dz);
 }
+
+#define DPD_BOX_ARGS real4 periodicBoxSize, real4 invPeriodicBoxSize, real4 periodicBoxVecX, real4 periodicBoxVecY, \
+        real4 periodicBoxVecZ
 
 KERNEL void dpdInvertIndex(GLOBAL const int* RESTRICT atomIndex, GLOBAL int* RESTRICT internalIndex) {
     for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE)
@@ -29,7 +51,7 @@ KERNEL void dpdInvertIndex(GLOBAL const int* RESTRICT atomIndex, GLOBAL int* RES
 /* Per body: centre, V and omega = I^-1 L of its frame (3 or 4 equal masses; frames.w < 0 for 3). */
 KERNEL void dpdBodyMotion(int numBodies, GLOBAL const int4* RESTRICT frames, GLOBAL const int* RESTRICT internalIndex,
         GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm, GLOBAL mixed4* RESTRICT bodyCentre,
-        GLOBAL mixed4* RESTRICT bodyVelocity, GLOBAL mixed4* RESTRICT bodyOmega, real4 periodicBoxSize, real4 invPeriodicBoxSize) {
+        GLOBAL mixed4* RESTRICT bodyVelocity, GLOBAL mixed4* RESTRICT bodyOmega, DPD_BOX_ARGS) {
     for (int b = GLOBAL_ID; b < numBodies; b += GLOBAL_SIZE) {
         int4 f = frames[b];
         int count = (f.w < 0 ? 3 : 4);
@@ -42,7 +64,8 @@ KERNEL void dpdBodyMotion(int numBodies, GLOBAL const int4* RESTRICT frames, GLO
         for (int p = 0; p < count; p++) {
             int atom = dpdInternal(members[p], internalIndex);
             real4 x = posq[atom];
-            d[p] = dpdMinimumImage(make_mixed3(x.x - first.x, x.y - first.y, x.z - first.z), periodicBoxSize, invPeriodicBoxSize);
+            d[p] = dpdImage(make_mixed3(x.x - first.x, x.y - first.y, x.z - first.z), periodicBoxSize, invPeriodicBoxSize,
+                            periodicBoxVecY);
             mixed4 vel = velm[atom];
             v[p] = make_mixed3(vel.x, vel.y, vel.z);
             mean.x += d[p].x; mean.y += d[p].y; mean.z += d[p].z;
@@ -75,12 +98,12 @@ KERNEL void dpdBodyMotion(int numBodies, GLOBAL const int4* RESTRICT frames, GLO
 /* v = V + omega x d for every site (sites.x: the particle, sites.y: its body), by original index. */
 KERNEL void dpdSiteVelocities(int numSites, GLOBAL const int2* RESTRICT sites, GLOBAL const int* RESTRICT internalIndex,
         GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT bodyCentre, GLOBAL const mixed4* RESTRICT bodyVelocity,
-        GLOBAL const mixed4* RESTRICT bodyOmega, GLOBAL mixed4* RESTRICT siteVelocity, real4 periodicBoxSize, real4 invPeriodicBoxSize) {
+        GLOBAL const mixed4* RESTRICT bodyOmega, GLOBAL mixed4* RESTRICT siteVelocity, DPD_BOX_ARGS) {
     for (int k = GLOBAL_ID; k < numSites; k += GLOBAL_SIZE) {
         int2 site = sites[k];
         real4 x = posq[dpdInternal(site.x, internalIndex)];
         mixed4 c = bodyCentre[site.y];
-        mixed3 d = dpdMinimumImage(make_mixed3(x.x - c.x, x.y - c.y, x.z - c.z), periodicBoxSize, invPeriodicBoxSize);
+        mixed3 d = dpdImage(make_mixed3(x.x - c.x, x.y - c.y, x.z - c.z), periodicBoxSize, invPeriodicBoxSize, periodicBoxVecY);
         mixed4 V = bodyVelocity[site.y];
         mixed4 w = bodyOmega[site.y];
         siteVelocity[site.x] = make_mixed4(V.x + w.y * d.z - w.z * d.y, V.y + w.z * d.x - w.x * d.z, V.z + w.x * d.y - w.y * d.x, 0);
@@ -88,12 +111,11 @@ KERNEL void dpdSiteVelocities(int numSites, GLOBAL const int2* RESTRICT sites, G
 }
 
 /* One pair: its force on atom1 summed into f1, on atom2 added at once; the virial into vir. */
-DEVICE void dpdPair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm,
+DEVICE void dpdOnePair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm,
         GLOBAL const int* RESTRICT atomIndex, GLOBAL const int4* RESTRICT info, GLOBAL const mixed4* RESTRICT siteVelocity,
         GLOBAL const real4* RESTRICT table, GLOBAL mm_ulong* RESTRICT pairForce, mm_ulong stepKey, mixed invSqrtDt,
         GLOBAL const dpd_real* RESTRICT zigX, GLOBAL const dpd_real* RESTRICT zigF, int computeVirial, mm_long* f1,
-        mm_long* vir, real4 periodicBoxSize, real4 invPeriodicBoxSize, real4 periodicBoxVecX, real4 periodicBoxVecY,
-        real4 periodicBoxVecZ) {
+        mm_long* vir, mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS) {
     int orig1 = atomIndex[atom1];
     int orig2 = atomIndex[atom2];
     int4 p1 = info[orig1];
@@ -102,30 +124,37 @@ DEVICE void dpdPair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, GLO
         return;  // an inert particle, or a pair inside one body
     real4 q1 = posq[atom1];
     real4 q2 = posq[atom2];
-    real3 delta = make_real3(q1.x - q2.x, q1.y - q2.y, q1.z - q2.z);
-    APPLY_PERIODIC_TO_DELTA(delta)
-    real r2 = delta.x * delta.x + delta.y * delta.y + delta.z * delta.z;
+    real dx = q1.x - q2.x, dy = q1.y - q2.y, dz = q1.z - q2.z;
+    real up = dpdShearedImage(&dx, &dy, &dz, periodicBoxSize.x, periodicBoxSize.y, periodicBoxSize.z,
+                              invPeriodicBoxSize.x, invPeriodicBoxSize.y, invPeriodicBoxSize.z, periodicBoxVecY.x);
+    real r2 = dx * dx + dy * dy + dz * dz;
     real4 t = table[p1.x * NUM_TYPES + p2.x];  // gamma, sigma, a, r_cut
     if (r2 >= t.w * t.w || r2 == 0)
         return;
-    real r = SQRT(r2);
-    real invR = (real) 1 / r;
-    real ex = delta.x * invR, ey = delta.y * invR, ez = delta.z * invR;
-    real w = (real) 1 - r / t.w;
     mixed4 v1 = (p1.y >= 0 ? siteVelocity[orig1] : velm[atom1]);
     mixed4 v2 = (p2.y >= 0 ? siteVelocity[orig2] : velm[atom2]);
-    real eDotV = ex * (real) (v1.x - v2.x) + ey * (real) (v1.y - v2.y) + ez * (real) (v1.z - v2.z);
+#ifdef SHEARING
+    // j's image is `up` boxes up from i; OpenMM's folds moved each copy imageY boxes up
+    mixed images = (mixed) up - (mixed) imageY[atom1] + (mixed) imageY[atom2];
+    mixed dvx = v1.x - images * shearVelocity - v2.x;
+#else
+    mixed dvx = v1.x - v2.x;
+#endif
     mm_ulong lo = (mm_ulong) min(p1.z, p2.z);
     mm_ulong hi = (mm_ulong) max(p1.z, p2.z);
     real theta = (real) dpdGaussian(stepKey, lo, hi, zigX, zigF);
-    real fDR = (-t.x * w * eDotV + t.y * theta * (real) invSqrtDt) * w;
-    real fC = t.z * w;
-#ifdef CONSERVATIVE
-    real f = fDR + fC;
-#else
-    real f = fDR;
-#endif
-    real fx = f * ex, fy = f * ey, fz = f * ez;
+    DPDPair p = dpdPairForce(dx, dy, dz, r2, (real) dvx, (real) (v1.y - v2.y), (real) (v1.z - v2.z), t.x, t.y, t.z, t.w,
+                             theta, (real) invSqrtDt);
+    real f = dpdPairTotal(p, DPD_CONSERVATIVE);
+    if (!dpdPairFinite(p, f)) {
+        errorFlag[0] = 1;
+        return;
+    }
+    if (fabs(p.fC) + fabs(p.fDR) >= DPD_FORCE_LIMIT) {
+        errorFlag[0] = 2;
+        return;
+    }
+    real fx = f * p.ex, fy = f * p.ey, fz = f * p.ez;
     f1[0] += realToFixedPoint(fx);
     f1[1] += realToFixedPoint(fy);
     f1[2] += realToFixedPoint(fz);
@@ -133,11 +162,11 @@ DEVICE void dpdPair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, GLO
     ATOMIC_ADD(&pairForce[atom2 + PADDED_NUM_ATOMS], (mm_ulong) realToFixedPoint(-fy));
     ATOMIC_ADD(&pairForce[atom2 + 2 * PADDED_NUM_ATOMS], (mm_ulong) realToFixedPoint(-fz));
     if (computeVirial) {
-        real ee[6] = {ex * ex, ey * ey, ez * ez, ex * ey, ex * ez, ey * ez};
-        real cr = fC * r, dr = fDR * r;
+        real wC[6], wDR[6];
+        dpdPairVirial(p, wC, wDR);
         for (int q = 0; q < 6; q++) {
-            vir[q] += realToFixedPoint(cr * ee[q]);
-            vir[6 + q] += realToFixedPoint(dr * ee[q]);
+            vir[q] += realToFixedPoint(wC[q]);
+            vir[6 + q] += realToFixedPoint(wDR[q]);
         }
     }
 }
@@ -152,7 +181,8 @@ DEVICE void dpdFlush(int atom1, mm_long* f1, GLOBAL mm_ulong* RESTRICT pairForce
 }
 
 #define DPD_PAIR_ARGS posq, velm, atomIndex, info, siteVelocity, table, pairForce, stepKey, invSqrtDt, zigX, zigF, \
-        computeVirial, f1, vir, periodicBoxSize, invPeriodicBoxSize, periodicBoxVecX, periodicBoxVecY, periodicBoxVecZ
+        computeVirial, f1, vir, shearVelocity, imageY, errorFlag, periodicBoxSize, invPeriodicBoxSize, periodicBoxVecX, \
+        periodicBoxVecY, periodicBoxVecZ
 
 KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm, GLOBAL const int* RESTRICT atomIndex,
         GLOBAL const int4* RESTRICT info, GLOBAL const mixed4* RESTRICT siteVelocity, GLOBAL const real4* RESTRICT table,
@@ -160,7 +190,7 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
         GLOBAL const dpd_real* RESTRICT zigX, GLOBAL const dpd_real* RESTRICT zigF, int computeVirial,
         GLOBAL const int2* RESTRICT exclusionTiles, int numExclusionTiles, GLOBAL const int* RESTRICT tiles,
         GLOBAL const unsigned int* RESTRICT interactionCount, GLOBAL const int* RESTRICT interactingAtoms, unsigned int maxTiles,
-        real4 periodicBoxSize, real4 invPeriodicBoxSize, real4 periodicBoxVecX, real4 periodicBoxVecY, real4 periodicBoxVecZ) {
+        mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS) {
     const int totalWarps = GLOBAL_SIZE / TILE_SIZE;
     const int warp = GLOBAL_ID / TILE_SIZE;
     const int tgx = GLOBAL_ID & (TILE_SIZE - 1);
@@ -176,7 +206,7 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
             for (int i = 0; i < TILE_SIZE; i++) {
                 int atom2 = xy.y * TILE_SIZE + ((tgx + i) & (TILE_SIZE - 1));
                 if (atom2 < NUM_ATOMS && (xy.x != xy.y || atom1 < atom2))
-                    dpdPair(atom1, atom2, DPD_PAIR_ARGS);
+                    dpdOnePair(atom1, atom2, DPD_PAIR_ARGS);
             }
             dpdFlush(atom1, f1, pairForce);
         }
@@ -187,7 +217,7 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
             for (int i = 0; i < TILE_SIZE; i++) {
                 int atom2 = interactingAtoms[tile * TILE_SIZE + ((tgx + i) & (TILE_SIZE - 1))];
                 if (atom2 < NUM_ATOMS)
-                    dpdPair(atom1, atom2, DPD_PAIR_ARGS);
+                    dpdOnePair(atom1, atom2, DPD_PAIR_ARGS);
             }
             dpdFlush(atom1, f1, pairForce);
         }
@@ -208,7 +238,7 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
             for (int i = 0; i < TILE_SIZE; i++) {
                 int atom2 = y * TILE_SIZE + ((tgx + i) & (TILE_SIZE - 1));
                 if (atom2 < NUM_ATOMS && (x != y || atom1 < atom2))
-                    dpdPair(atom1, atom2, DPD_PAIR_ARGS);
+                    dpdOnePair(atom1, atom2, DPD_PAIR_ARGS);
             }
             dpdFlush(atom1, f1, pairForce);
         }
@@ -219,14 +249,36 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
                 ATOMIC_ADD(&virialBuffer[q], (mm_ulong) vir[q]);
 }
 
-KERNEL void dpdAddForces(GLOBAL const mm_long* RESTRICT pairForce, GLOBAL mm_long* RESTRICT forceBuffer) {
-    for (int i = GLOBAL_ID; i < 3 * PADDED_NUM_ATOMS; i += GLOBAL_SIZE)
-        forceBuffer[i] += pairForce[i];
+/* The evaluation's forces into OpenMM's buffer, and kept by original index with the positions
+   they belong to (for a query between steps and for getLast). */
+KERNEL void dpdAddForces(GLOBAL const mm_long* RESTRICT pairForce, GLOBAL mm_long* RESTRICT forceBuffer,
+        GLOBAL const int* RESTRICT atomIndex, GLOBAL mm_long* RESTRICT lastForce, GLOBAL const real4* RESTRICT posq,
+        GLOBAL real4* RESTRICT savedPosq) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        int orig = atomIndex[i];
+        for (int k = 0; k < 3; k++) {
+            mm_long f = pairForce[i + k * PADDED_NUM_ATOMS];
+            forceBuffer[i + k * PADDED_NUM_ATOMS] += f;
+            lastForce[orig + k * PADDED_NUM_ATOMS] = f;
+        }
+        savedPosq[orig] = posq[i];
+    }
 }
 
-KERNEL void dpdComparePositions(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT saved, GLOBAL int* RESTRICT differs) {
+/* The kept forces of the last evaluation into OpenMM's buffer, in the order of the moment. */
+KERNEL void dpdAddLastForces(GLOBAL const mm_long* RESTRICT lastForce, GLOBAL mm_long* RESTRICT forceBuffer,
+        GLOBAL const int* RESTRICT atomIndex) {
     for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
-        real4 a = posq[i], b = saved[i];
+        int orig = atomIndex[i];
+        for (int k = 0; k < 3; k++)
+            forceBuffer[i + k * PADDED_NUM_ATOMS] += lastForce[orig + k * PADDED_NUM_ATOMS];
+    }
+}
+
+KERNEL void dpdComparePositions(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT saved,
+        GLOBAL const int* RESTRICT atomIndex, GLOBAL int* RESTRICT differs) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        real4 a = posq[i], b = saved[atomIndex[i]];
         if (a.x != b.x || a.y != b.y || a.z != b.z)
             differs[0] = 1;
     }

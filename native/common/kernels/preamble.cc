@@ -1,4 +1,4 @@
-/* Definitions that let common/dpd_noise.h compile as device code (OpenCL or CUDA). */
+/* Definitions that let common/dpd_noise.h, dpd_rigid.h and dpd_pair.h compile as device code (OpenCL or CUDA). */
 #ifdef __OPENCL_VERSION__
 #define DPD_U64(x) x##UL
 #pragma OPENCL FP_CONTRACT OFF
@@ -11,3 +11,7 @@
 #define DPD_EXP exp
 typedef mm_ulong dpd_u64;
 typedef mixed dpd_real;
+#define DPD_SQRT SQRT
+#define DPD_FLOOR floor
+#define DPD_FINITE(x) isfinite(x)
+typedef real dpd_preal;

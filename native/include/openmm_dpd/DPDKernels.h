@@ -5,6 +5,7 @@
 
 #include "openmm_dpd/DPDPairForce.h"
 #include "openmm/KernelImpl.h"
+#include "openmm/OpenMMException.h"
 #include "openmm/Platform.h"
 #include "openmm/System.h"
 #include "openmm/internal/ContextImpl.h"
@@ -18,15 +19,21 @@ namespace OpenMMDPD {
 struct DPDStepValues {
     long long step, iteration;
     unsigned long long seed;
-    double kT, dt;
-    static DPDStepValues read(OpenMM::ContextImpl& context) {
+    double kT, dt, shearRate;
+    static DPDStepValues read(OpenMM::ContextImpl& context, const DPDPairForce& force) {
         DPDStepValues v;
         v.step = (long long) context.getParameter(DPDPairForce::stepParameter());
         v.iteration = (long long) context.getParameter(DPDPairForce::iterationParameter());
         v.seed = (unsigned long long) context.getParameter(DPDPairForce::seedParameter());
         v.kT = context.getParameter(DPDPairForce::kTParameter());
         v.dt = context.getParameter(DPDPairForce::dtParameter());
+        v.shearRate = force.getShearing() ? context.getParameter(DPDPairForce::shearRateParameter()) : 0.0;
         return v;
+    }
+    /* Whether an evaluation with `other` computes the same forces at the same state. */
+    bool same(const DPDStepValues& other) const {
+        return step == other.step && iteration == other.iteration && seed == other.seed && kT == other.kT &&
+               dt == other.dt && shearRate == other.shearRate;
     }
     /* Before the first step there is no step length, hence no noise (as the Python route). */
     bool noisy() const { return dt > 0.0; }
@@ -59,6 +66,27 @@ public:
     /* See DPDPairForce::getLast. */
     virtual bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) = 0;
 };
+
+/*
+ * The periodic box as the pair maths takes it (a = (lx, 0, 0), b = (tilt, ly, 0),
+ * c = (0, 0, lz)), or an exception naming what else the box is.
+ */
+struct DPDBox {
+    double lx, ly, lz, tilt;
+    static DPDBox of(const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c) {
+        if (a[1] != 0 || a[2] != 0 || b[2] != 0 || c[0] != 0 || c[1] != 0)
+            throw OpenMM::OpenMMException(
+                "the DPD pair force takes a periodic box that is rectangular or leans along x only "
+                "(b = (tilt, L_y, 0), as shear makes it); c must be (0, 0, L_z)");
+        return DPDBox{a[0], b[1], c[2], b[0]};
+    }
+};
+
+/* The exception of a pair force that is not finite. */
+inline OpenMM::OpenMMException notFinite(long long step) {
+    return OpenMM::OpenMMException("the DPD pair force is not finite at step " + std::to_string(step) +
+                                   " (dpd_step): the run blew up; use a smaller dt");
+}
 
 /* sigma_ij = sqrt(2 gamma_ij kT), computed as numpy does in the Python route. */
 inline std::vector<double> sigmaTable(const std::vector<double>& gamma, double kT, bool noisy) {

@@ -11,7 +11,10 @@
  * and the 1/sqrt(dt) scaling on dpd_dt.  Rigid bodies: the beads of a body are virtual sites
  * on a frame of 3 or 4 massive particles; a site moves with v = V + omega x d of its frame,
  * frame particles take no part, and pairs inside one body are skipped.  The pair virial
- * (conservative and dissipative + random) is accumulated when asked for.
+ * (conservative and dissipative + random) is accumulated when asked for.  The box may lean
+ * along x (b = (tilt, L_y, 0), c = (0, 0, L_z)); with setShearing the force also adds the
+ * Lees–Edwards image velocity γ̇ L_y (γ̇ the global parameter dpd_shear_rate) to the pairs
+ * across the sliding y face.  A pair force that is not finite (a run that blew up) throws.
  */
 
 #include "openmm/Context.h"
@@ -29,6 +32,7 @@ public:
     static const char* kTParameter() { return "dpd_kT"; }
     static const char* dtParameter() { return "dpd_dt"; }
     static const char* iterationParameter() { return "dpd_iteration"; }
+    static const char* shearRateParameter() { return "dpd_shear_rate"; }
 
     /*
      * pairKey[i]: the index of particle i in the noise's bead numbering (-1: inert, e.g. a
@@ -65,6 +69,17 @@ public:
     bool getComputeVirial() const { return computeVirial; }
 
     /*
+     * Lees–Edwards shear (flow x, gradient y): the force declares the global parameter
+     * dpd_shear_rate (γ̇, default `defaultRate`) and the image of a particle one box up in y
+     * moves with γ̇ L_y more in x.  Set before a Context is created.  On OpenCL/CUDA the
+     * System's default box must already lean (a non-zero tilt): those platforms refuse a
+     * change from a rectangular to a triclinic box.
+     */
+    void setShearing(bool shearing, double defaultRate = 0.0);
+    bool getShearing() const { return shearing; }
+    double getDefaultShearRate() const { return shearRate; }
+
+    /*
      * What the last evaluation in `context` computed: whether there was one, its dpd_step,
      * the virial W_ab = sum r_a F_b in Voigt order (xx yy zz xy xz yz), conservative then
      * dissipative + random (12 numbers), and, if forces is not null, the pair forces on every
@@ -82,8 +97,8 @@ private:
     int numTypes;
     std::vector<double> gamma, a, rCut, zigX, zigF;
     std::vector<std::vector<int> > frames;
-    bool conservative, computeVirial;
-    double seed, kT;
+    bool conservative, computeVirial, shearing = false;
+    double seed, kT, shearRate = 0.0;
 };
 
 } // namespace OpenMMDPD
