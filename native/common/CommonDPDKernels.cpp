@@ -44,6 +44,57 @@ private:
 
 }  // namespace
 
+namespace OpenMMDPD {
+
+/* After OpenMM reorders the atoms: the last evaluation's positions, re-read in the new order
+   (see keepPositionsThroughReorder). */
+class DPDReorderWatch : public ComputeContext::ReorderListener {
+public:
+    explicit DPDReorderWatch(CommonCalcDPDPairForceKernel& owner) : owner(owner) {}
+    void execute() override {
+        if (owner.cc.getUseDoublePrecision())
+            owner.keepPositionsThroughReorder<mm_double4>();
+        else
+            owner.keepPositionsThroughReorder<mm_float4>();
+    }
+
+private:
+    CommonCalcDPDPairForceKernel& owner;
+};
+
+}  // namespace OpenMMDPD
+
+/*
+ * A reorder permutes the atoms and folds molecules into the box by whole box vectors: the
+ * state is the same, so a query after it should get the last evaluation's forces as a query
+ * before it would.  Where every atom's position differs from the saved one by a lattice
+ * vector (to the rounding of the fold), the saved positions are replaced by the folded ones;
+ * otherwise (the positions had changed before) they stay, and the next query recomputes.
+ */
+template <class Real4>
+void CommonCalcDPDPairForceKernel::keepPositionsThroughReorder() {
+    if (!hasLast)
+        return;
+    int n = cc.getNumAtoms();
+    vector<Real4> now(cc.getPaddedNumAtoms()), saved(cc.getPaddedNumAtoms());
+    cc.getPosq().download(now);
+    savedPosq.download(saved);
+    const vector<int>& order = cc.getAtomIndex();
+    DPDBox box = DPDBox::of(lastBox[0], lastBox[1], lastBox[2]);
+    double epsilon = cc.getUseDoublePrecision() ? 2.3e-16 : 1.2e-7;
+    double tolerance = 64 * epsilon * max(box.lx, max(box.ly, box.lz));
+    vector<Real4> refolded(saved);
+    for (int i = 0; i < n; i++) {
+        const Real4& p = saved[order[i]];
+        double d[3] = {(double) now[i].x - p.x, (double) now[i].y - p.y, (double) now[i].z - p.z};
+        dpdShearedImage(&d[0], &d[1], &d[2], box.lx, box.ly, box.lz, 1 / box.lx, 1 / box.ly, 1 / box.lz, box.tilt);
+        if (std::abs(d[0]) > tolerance || std::abs(d[1]) > tolerance || std::abs(d[2]) > tolerance)
+            return;
+        refolded[order[i]] = now[i];
+    }
+    savedPosq.upload(refolded);
+}
+
 void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
     ContextSelector selector(cc);
     if (cc.getAllContexts().size() > 1)
@@ -82,6 +133,7 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
     errorFlag.upload(&zero);
     if (shearing)
         cc.addPreComputation(new DPDBoxWatch(cc, rebuild));
+    cc.addReorderListener(new DPDReorderWatch(*this));
     virialBuffer.initialize<long long>(cc, 12, "dpdVirial");
     siteVelocity.initialize(cc, max(n, 1), 4 * mixedSize, "dpdSiteVelocity");
     numSites = (int) siteVec.size();

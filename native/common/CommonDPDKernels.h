@@ -31,6 +31,9 @@ private:
     void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, const DPDBox& box);
     void uploadTable(double kT, bool noisy);
     void uploadImages();
+    template <class Real4>
+    void keepPositionsThroughReorder();
+    friend class DPDReorderWatch;
     OpenMM::ComputeContext& cc;
     DPDRebuildNeighbourList rebuild;
     int numBodies = 0, numSites = 0, threads = 0, blockSize = 0;
