@@ -127,6 +127,32 @@ def test_sheared_forces_on_opencl_double_equal_numba(scene):
     _assert_close(native, _numba_sheared_forces(make, v), 1e-9)
 
 
+@needs_opencl
+@pytest.mark.parametrize("scene", ["fluid", "suspension"])
+def test_openmms_own_folds_keep_the_image_velocity(scene):
+    """A common platform folds molecules into the box when it reorders the atoms (here at a
+    Context's first setPositions) and keeps the fold in posCellOffsets: a bead folded one box
+    down then moves γ̇ L_y slower than the copy the integrator has, which the kernel adds
+    back (numba sees the unfolded positions)."""
+    make = SHEARED[scene]
+    model = make()
+    v = _velocities(model)
+    positions, box = _leaning_state(model)
+    model.pair.use_route(model.system, "native")
+    model.system.setDefaultPeriodicBoxVectors(*box)
+    integrator = dpd.DPDVerletIntegrator(model.system, dt=0.01)
+    platform = openmm.Platform.getPlatformByName("OpenCL")
+    context = openmm.Context(model.system, integrator, platform, {"Precision": "double"})
+    context.setPositions(positions)
+    assert np.any(_common_state(context)[2][:, 1] != 0)  # beads were folded along b
+    context.setVelocities(v)
+    context.computeVirtualSites()
+    context.setParameter("dpd_step", 17)
+    context.setParameter("dpd_dt", 0.01)
+    native = context.getState(getForces=True, groups={31}).getForces(asNumpy=True)._value
+    _assert_close(native, _numba_sheared_forces(make, v), 1e-9)
+
+
 def _forces_after_leaning(simulation, model, velocities, tilts, groups):
     """Forces (of ``groups``) at the model's positions in a box leaned by each of ``tilts``
     in turn, nothing else moving; the last one's, at dpd_step 20."""
@@ -270,10 +296,12 @@ def test_a_force_beyond_the_fixed_point_range_raises_on_opencl():
 
 
 # ------------------------------------------------------- per-particle outputs, reorders
-def _atom_order(context) -> tuple[int, np.ndarray]:
-    """(steps since OpenMM last reordered the atoms, the atom index array: original index of
-    each internal position) of a common-platform Context, read from its checkpoint (OpenMM
-    8.6: ContextImpl's header, then CommonUpdateStateDataKernel::createCheckpoint)."""
+def _common_state(context) -> tuple[int, np.ndarray, np.ndarray]:
+    """What a common-platform Context keeps of OpenMM's atom order, read from its checkpoint
+    (OpenMM 8.6: ContextImpl's header, then CommonUpdateStateDataKernel::createCheckpoint):
+    the steps since it last reordered the atoms, the atom index array (the original index of
+    each internal one) and posCellOffsets (N, 3), the box vectors each internal copy was
+    folded by."""
     data = context.createCheckpoint()
     at = len(b"OpenMM Binary Checkpoint\n") + 1
     (length,) = struct.unpack_from("i", data, at)
@@ -290,9 +318,11 @@ def _atom_order(context) -> tuple[int, np.ndarray]:
     padded = 32 * ((n + 31) // 32)
     real, mixed = (8 if precision == 2 else 4), (8 if precision >= 1 else 4)
     at += padded * 4 * real + (padded * 16 if precision == 1 else 0) + padded * 4 * mixed
-    order = np.frombuffer(data, np.int32, padded, at)[:n]
+    order = np.frombuffer(data, np.int32, padded, at)[:n].copy()
     assert sorted(order) == list(range(n))  # the parse found a permutation
-    return since, order.copy()
+    at += 4 * padded
+    offsets = np.frombuffer(data, np.int32, 4 * padded, at).reshape(padded, 4)[:n, :3].copy()
+    return since, order, offsets
 
 
 def _suspension():
@@ -308,10 +338,10 @@ def test_last_forces_after_a_reorder_equal_a_recomputation_of_the_same_state():
     dt = 0.01
     model = _suspension()
     simulation = _opencl(model, "double", lambda_=0.5, record_constraint_forces=True)
-    first = _atom_order(simulation.context)[1]
+    first = _common_state(simulation.context)[1]
     for _ in range(150):
         simulation.step(1)
-        since, order = _atom_order(simulation.context)
+        since, order, _ = _common_state(simulation.context)
         if since == 0:  # reordered at the end of this step, after its force evaluation
             break
     assert since == 0 and np.any(order != first), "no reorder in 150 steps"
