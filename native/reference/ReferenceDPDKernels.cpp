@@ -94,14 +94,16 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
     int numCells = grid[0] * grid[1] * grid[2];
     vector<int> cellStart(numCells + 1, 0), cellOf(beads.size()), order(beads.size());
     for (size_t n = 0; n < beads.size(); n++) {
+        // fractional coordinates, folded along b first (which shifts x by the tilt)
         const Vec3& p = x[beads[n]];
-        double y = p[1] - box.ly * std::floor(p[1] / box.ly);
         double up = std::floor(p[1] / box.ly);
+        double y = p[1] - up * box.ly;
         double s[3] = {(p[0] - up * box.tilt - box.tilt * y / box.ly) / box.lx, y / box.ly, p[2] / box.lz};
         int cell = 0;
         for (int q = 0; q < 3; q++) {
             double f = s[q] - std::floor(s[q]);
-            cell = cell * grid[q] + max(0, min((int) (f * grid[q]), grid[q] - 1));
+            int c = std::isfinite(f) ? (int) (f * grid[q]) : 0;  // a NaN bead: its pairs report it
+            cell = cell * grid[q] + max(0, min(c, grid[q] - 1));
         }
         cellOf[n] = cell;
         cellStart[cell + 1]++;
