@@ -198,14 +198,17 @@ def _lattice_gap(a, b, box):
 
 
 @needs_opencl
-def test_a_200_step_sheared_run_on_opencl_double_follows_the_cpu():
-    """The fused sheared fluid at Δt = 0.01 (through 20 wraps and the box leaning by γ̇ L_y
-    Δt more each step): OpenCL's positions follow the CPU numba run's to 1e-6 of the box, as
-    the unsheared runs of tests/test_native.py do (the fluid is chaotic: rounding-level gaps
-    grow, but stay below 1e-6 over 200 steps at this Δt)."""
-    model = _sheared_fluid()
+@pytest.mark.parametrize("scene", ["fluid", "suspension"])
+def test_a_200_step_sheared_run_on_opencl_double_follows_the_cpu(scene):
+    """The fused sheared fluid (and suspension) at Δt = 0.01, through 20 wraps, a flip of the
+    tilt and the box leaning by γ̇ L_y Δt more each step: OpenCL's positions follow the CPU
+    numba run's to 1e-6 of the box, as the unsheared runs of tests/test_native.py do (the
+    fluid is chaotic: rounding-level gaps grow, to 7e-8 here, but stay below 1e-6 over 200
+    steps at this Δt)."""
+    make = SHEARED[scene]
+    model = make()
     simulation = _opencl(model, "double")
-    cpu = dpd.create_simulation(_sheared_fluid(), dt=0.01, platform="CPU")
+    cpu = dpd.create_simulation(make(), dt=0.01, platform="CPU")
     np.testing.assert_allclose(state_arrays(cpu)[1], state_arrays(simulation)[1], atol=1e-13)
     simulation.step(200)
     cpu.step(200)
@@ -213,7 +216,8 @@ def test_a_200_step_sheared_run_on_opencl_double_follows_the_cpu():
     np.testing.assert_allclose(
         box, cpu.context.getState().getPeriodicBoxVectors(asNumpy=True)._value, atol=1e-12
     )
-    assert abs(box[1, 0]) > 0.1  # the box leans
+    offset = simulation.integrator.getGlobalVariableByName(shear.OFFSET_VARIABLE)
+    assert offset > 0.5 * box[0, 0]  # the tilt has flipped on the way
     gap = _lattice_gap(state_arrays(simulation)[0], state_arrays(cpu)[0], box)
     assert gap < 1e-6, gap
 
