@@ -73,17 +73,19 @@ set(CMAKE_BUILD_WITH_INSTALL_RPATH ON)
 # the host's noise must round as numba does: no fused multiply-adds
 add_compile_options(-ffp-contract=off)
 
-# the device sources, embedded as strings (the noise and rigid-body motion are shared with the
-# host: one definition, in openmmapi)
+# the device sources, embedded as strings (the noise, rigid-body motion and pair maths are
+# shared with the host: one definition, in openmmapi)
 set(DPD_SHARED "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmm_dpd/internal")
 set(DPD_KERNELS "${CMAKE_CURRENT_SOURCE_DIR}/platforms/common/src/kernels")
 file(READ "${DPD_KERNELS}/preamble.cc" DPD_SOURCE_PREAMBLE)
 file(READ "${DPD_SHARED}/dpd_noise.h" DPD_SOURCE_NOISE)
 file(READ "${DPD_SHARED}/dpd_rigid.h" DPD_SOURCE_RIGID)
+file(READ "${DPD_SHARED}/dpd_pair.h" DPD_SOURCE_PAIR)
 file(READ "${DPD_KERNELS}/dpdPairs.cc" DPD_SOURCE_PAIRS)
 configure_file(platforms/common/src/DPDKernelSources.cpp.in "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp" @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
-    "${DPD_KERNELS}/preamble.cc" "${DPD_SHARED}/dpd_noise.h" "${DPD_SHARED}/dpd_rigid.h" "${DPD_KERNELS}/dpdPairs.cc")
+    "${DPD_KERNELS}/preamble.cc" "${DPD_SHARED}/dpd_noise.h" "${DPD_SHARED}/dpd_rigid.h" "${DPD_SHARED}/dpd_pair.h"
+    "${DPD_KERNELS}/dpdPairs.cc")
 
 # the API, its serialization proxy and the Reference/CPU kernel
 add_library(OpenMMDPD SHARED

@@ -258,6 +258,17 @@ class NativePairForce:
         self.force = force
         self.n_particles = force.getNumParticles()
 
+    def set_shearing(self, rate: float) -> None:
+        """Lees–Edwards shear: the force declares the context parameter ``dpd_shear_rate``
+        (default ``rate``) and adds the image velocity γ̇ L_y across the sliding y face.
+        Before a Context is made."""
+        self.force.setShearing(True, float(rate))
+
+    @property
+    def shear_rate(self) -> float | None:
+        """The default of ``dpd_shear_rate`` where the force shears, else None."""
+        return self.force.getDefaultShearRate() if self.force.getShearing() else None
+
     def set_compute_virial(self, compute: bool) -> None:
         self.force.setComputeVirial(bool(compute))
 

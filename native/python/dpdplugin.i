@@ -183,9 +183,10 @@ for a free bead) and its index in the noise's bead numbering (pairKey, -1 for an
 particle).  Tables gamma, a, rCut: numTypes x numTypes, flat row-major, symmetric.  Frames: the
 3 or 4 massive particles of each rigid body.  zigX, zigF: the ziggurat tables of
 openmm_dpd._kernels.  Changes of particles, tables, frames, the ziggurat or the conservative
-flag reach an existing Context through updateParametersInContext(context); the default seed
-and kT are the defaults of the Context parameters dpd_seed and dpd_kT (change a live Context
-with Context.setParameter); computeVirial acts at once.";
+flag reach an existing Context through updateParametersInContext(context); the default seed,
+kT and shear rate are the defaults of the Context parameters dpd_seed, dpd_kT and
+dpd_shear_rate (change a live Context with Context.setParameter); computeVirial acts at once;
+shearing (setShearing) is fixed when a Context is created.";
 
 class DPDPairForce : public OpenMM::Force {
 public:
@@ -194,6 +195,7 @@ public:
     static const char* kTParameter();
     static const char* dtParameter();
     static const char* iterationParameter();
+    static const char* shearRateParameter();
     static int zigguratSize();
 
     DPDPairForce(const std::vector<int>& type, const std::vector<int>& body, const std::vector<int>& pairKey,
@@ -235,6 +237,13 @@ public:
     void setDefaultKT(double kT);
     void setComputeVirial(bool compute);
     bool getComputeVirial() const;
+    %feature("docstring") setShearing "Lees-Edwards shear (flow x, gradient y): the force declares the Context parameter
+dpd_shear_rate (default defaultRate) and adds the image velocity dpd_shear_rate * L_y to the
+pairs across the sliding y face.  Set before a Context is created (updateParametersInContext
+refuses a change of it); setShearing(False) forgets the rate.";
+    void setShearing(bool shearing, double defaultRate = 0.0);
+    bool getShearing() const;
+    double getDefaultShearRate() const;
     void check(int numParticles) const;
     void updateParametersInContext(OpenMM::Context& context);
     bool usesPeriodicBoundaryConditions() const;

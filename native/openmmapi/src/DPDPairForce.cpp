@@ -119,6 +119,13 @@ void DPDPairForce::setDefaultKT(double kT) {
     this->kT = kT;
 }
 
+void DPDPairForce::setShearing(bool shearing, double defaultRate) {
+    if (!std::isfinite(defaultRate))
+        throw OpenMMException("DPDPairForce: the shear rate must be a finite number");
+    this->shearing = shearing;
+    shearRate = shearing ? defaultRate : 0.0;
+}
+
 bool DPDPairForce::getThermostat() const {
     return any_of(gamma.begin(), gamma.end(), [](double g) { return g > 0; });
 }
@@ -155,12 +162,21 @@ ForceImpl* DPDPairForce::createImpl() const {
     return new DPDPairForceImpl(*this);
 }
 
+/* Why a Context cannot take a change of the force's shearing. */
+static string shearingChanged(bool initialShearing) {
+    return string("DPDPairForce: setShearing turned shearing ") +
+           (initialShearing ? "off in a Context created with it" : "on in a Context created without it") +
+           "; a live Context keeps the shearing it was created with (its parameters, dpd_shear_rate among them, "
+           "and its kernels are made for it), and updateParametersInContext cannot change it: create a new Context";
+}
+
 void DPDPairForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     owner.check(system.getNumParticles());
     kernel_ = context.getPlatform().createKernel(CalcDPDPairForceKernel::Name(), context);
     kernel().initialize(system, owner);
     initialCutoff = owner.getMaxCutoff();
+    initialShearing = owner.getShearing();
 }
 
 void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
@@ -168,22 +184,30 @@ void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
     if (owner.getMaxCutoff() > initialCutoff)
         throw OpenMMException("DPDPairForce: updateParametersInContext cannot raise the largest cutoff above the one the "
                               "Context was created with; create a new Context");
+    if (owner.getShearing() != initialShearing)
+        throw OpenMMException(shearingChanged(initialShearing));
     kernel().copyParametersToContext(context, owner);
     context.systemChanged();
 }
 
 double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeForces, bool includeEnergy, int groups) {
-    if ((groups & (1 << owner.getForceGroup())) != 0)
+    if ((groups & (1 << owner.getForceGroup())) != 0) {
+        if (owner.getShearing() != initialShearing)  // DPDStepValues::read reads dpd_shear_rate by it
+            throw OpenMMException(shearingChanged(initialShearing));
         return kernel().execute(context, owner, includeForces, includeEnergy);
+    }
     return 0.0;
 }
 
 map<string, double> DPDPairForceImpl::getDefaultParameters() {
-    return {{DPDPairForce::stepParameter(), 0.0},
-            {DPDPairForce::seedParameter(), owner.getDefaultSeed()},
-            {DPDPairForce::kTParameter(), owner.getDefaultKT()},
-            {DPDPairForce::dtParameter(), 0.0},
-            {DPDPairForce::iterationParameter(), 0.0}};
+    map<string, double> parameters = {{DPDPairForce::stepParameter(), 0.0},
+                                      {DPDPairForce::seedParameter(), owner.getDefaultSeed()},
+                                      {DPDPairForce::kTParameter(), owner.getDefaultKT()},
+                                      {DPDPairForce::dtParameter(), 0.0},
+                                      {DPDPairForce::iterationParameter(), 0.0}};
+    if (owner.getShearing())
+        parameters[DPDPairForce::shearRateParameter()] = owner.getDefaultShearRate();
+    return parameters;
 }
 
 vector<double> OpenMMDPD::pairGaussians(uint64_t seed, uint64_t step, const vector<long long>& i, const vector<long long>& j,

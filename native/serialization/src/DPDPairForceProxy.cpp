@@ -22,6 +22,8 @@ void DPDPairForceProxy::serialize(const void* object, SerializationNode& node) c
     node.setBoolProperty("computeVirial", force.getComputeVirial());
     node.setDoubleProperty("seed", force.getDefaultSeed());
     node.setDoubleProperty("kT", force.getDefaultKT());
+    node.setBoolProperty("shearing", force.getShearing());
+    node.setDoubleProperty("shearRate", force.getDefaultShearRate());
     node.setIntProperty("numTypes", force.getNumTypes());
     SerializationNode& particles = node.createChildNode("Particles");
     for (int i = 0; i < force.getNumParticles(); i++)
@@ -96,6 +98,9 @@ void* DPDPairForceProxy::deserialize(const SerializationNode& node) const {
                 frame.push_back(p.getIntProperty("index"));
             force->addBodyFrame(frame);
         }
+        // version 1 predates shear: such a force does not shear
+        if (stored >= 2)
+            force->setShearing(node.getBoolProperty("shearing"), node.getDoubleProperty("shearRate"));
         force->setComputeVirial(node.getBoolProperty("computeVirial", false));
         force->setForceGroup(node.getIntProperty("forceGroup", 0));
         force->setName(node.getStringProperty("name", force->getName()));

@@ -11,12 +11,16 @@
  * and the 1/sqrt(dt) scaling on dpd_dt.  Rigid bodies: the beads of a body are virtual sites
  * on a frame of 3 or 4 massive particles; a site moves with v = V + omega x d of its frame,
  * frame particles take no part, and pairs inside one body are skipped.  The pair virial
- * (conservative and dissipative + random) is accumulated when asked for.
+ * (conservative and dissipative + random) is accumulated when asked for.  The box may lean
+ * along x (b = (tilt, L_y, 0), c = (0, 0, L_z)); with setShearing the force also adds the
+ * Lees–Edwards image velocity γ̇ L_y (γ̇ the global parameter dpd_shear_rate) to the pairs
+ * across the sliding y face.  A pair force that is not finite (a run that blew up) throws.
  *
  * Like OpenMM's own forces, changing the particles, tables, frames or the conservative flag
  * has no effect on a Context that already exists until updateParametersInContext() is called;
- * the default seed and kT are the defaults of the Context parameters dpd_seed and dpd_kT (a
- * live Context changes them with Context::setParameter); computeVirial acts at once.
+ * the default seed, kT and shear rate are the defaults of the Context parameters dpd_seed,
+ * dpd_kT and dpd_shear_rate (a live Context changes them with Context::setParameter);
+ * computeVirial acts at once; shearing is fixed when the Context is created.
  */
 
 #include "openmm/Context.h"
@@ -35,6 +39,7 @@ public:
     static const char* kTParameter() { return "dpd_kT"; }
     static const char* dtParameter() { return "dpd_dt"; }
     static const char* iterationParameter() { return "dpd_iteration"; }
+    static const char* shearRateParameter() { return "dpd_shear_rate"; }
     /* The number of strip edges of the ziggurat tables (128 strips). */
     static int zigguratSize() { return 129; }
 
@@ -93,6 +98,18 @@ public:
     bool getComputeVirial() const { return computeVirial; }
 
     /*
+     * Lees–Edwards shear (flow x, gradient y): the force declares the global parameter
+     * dpd_shear_rate (γ̇, default `defaultRate`) and the image of a particle one box up in y
+     * moves with γ̇ L_y more in x.  Set before a Context is created (a live Context keeps the
+     * shearing it was created with; updateParametersInContext refuses a change of it).  On
+     * OpenCL/CUDA the System's default box must already lean (a non-zero tilt): those
+     * platforms refuse a change from a rectangular to a triclinic box.
+     */
+    void setShearing(bool shearing, double defaultRate = 0.0);
+    bool getShearing() const { return shearing; }
+    double getDefaultShearRate() const { return shearRate; }
+
+    /*
      * Checks the force against a System of numParticles particles: one entry per particle,
      * types inside the tables, sites naming existing frames, frames of particles of the
      * System.  Throws OpenMMException with what is wrong.
@@ -102,7 +119,8 @@ public:
     /*
      * Pushes the current particles, tables, frames, ziggurat and conservative flag into the
      * live `context`.  The particle count must not change, nor may the largest cutoff grow
-     * (the neighbour list of the common platforms was built for it).
+     * (the neighbour list of the common platforms was built for it), nor the shearing flag
+     * (the Context's parameters and kernels were made for it): those need a new Context.
      */
     void updateParametersInContext(OpenMM::Context& context);
 
@@ -124,8 +142,8 @@ private:
     int numTypes;
     std::vector<double> gamma, a, rCut, zigX, zigF;
     std::vector<std::vector<int> > frames;
-    bool conservative, computeVirial;
-    double seed, kT;
+    bool conservative, computeVirial, shearing = false;
+    double seed, kT, shearRate = 0.0;
 };
 
 /*

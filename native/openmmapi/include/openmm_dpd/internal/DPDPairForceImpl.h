@@ -26,6 +26,7 @@ private:
     const DPDPairForce& owner;
     OpenMM::Kernel kernel_;
     double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
+    bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'
 };
 
 } // namespace OpenMMDPD
