@@ -562,8 +562,11 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
     """The :class:`PairForce` whose force (PythonForce or native) is in ``system``, or None.
 
     A native ``DPDPairForce`` this process did not make (a System from ``XmlSerializer``) is
-    recognised by its type and given a computation of its own tables (unsheared, no
-    :class:`RigidBodies`: enough to drive and read it)."""
+    recognised by its type and given a computation of its own tables and shear
+    (``getShearing``, ``getDefaultShearRate``) but no :class:`RigidBodies`: enough to drive
+    and read it, except a sheared System with rigid bodies, which DPDVerletIntegrator refuses
+    (the Lees–Edwards wrap moves each body whole, and the XML does not say which particles
+    make one)."""
     found = []
     for force in system.getForces():
         computation = _COMPUTATIONS.get(int(force.this))
@@ -597,7 +600,7 @@ def _native_computation(force) -> _PairComputation:
         gamma, a, r_cut,
         np.asarray(force.getTypes(), dtype=np.int64)[is_bead],
         np.asarray(force.getBodies(), dtype=np.int64)[is_bead],
-        beads, None, force.getConservative(), False,
+        beads, None, force.getConservative(), force.getShearing(),
     )  # fmt: skip
     computation.compute_virial = force.getComputeVirial()
     computation.native = _native.NativePairForce.of(force)

@@ -171,6 +171,18 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"per step, more than {MAX_STRAIN_PER_STEP:g}: the time step does not resolve "
                 f"the flow; use dt <= {MAX_STRAIN_PER_STEP / abs(rate):.3g}"
             )
+        if self._pair.rigid is None and self._pair.route == "native":
+            frames = self._pair._computation.native.force.getNumBodyFrames()
+            if frames:
+                raise InputError(
+                    f"this sheared System's DPD pair force has {frames} rigid bodies but no "
+                    "RigidBodies description (a System from XmlSerializer carries the force's "
+                    "body frames, not which particles make each body, which the Lees–Edwards "
+                    "wrap moves whole): a deserialized sheared System with rigid bodies cannot "
+                    "be driven yet; build the model in this process (e.g. "
+                    "openmm_dpd.suspension(..., shear_rate=...)), or deserialize an unsheared "
+                    "one"
+                )
         box = system.getDefaultPeriodicBoxVectors()
         lengths = [box[k][k].value_in_unit(openmm.unit.nanometer) for k in range(3)]
         return LeesEdwards.of(lengths, particle_masses(system), self._pair.rigid)

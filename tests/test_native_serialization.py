@@ -33,6 +33,7 @@ from test_native import (
 
 import openmm_dpd as dpd
 from openmm_dpd import _kernels, _native
+from openmm_dpd.errors import InputError
 from openmm_dpd.forces import PAIR_FORCE_GROUP, pair_force_of
 from openmm_dpd.model import _platform_properties
 
@@ -63,7 +64,8 @@ GETTERS = (
     "getNumParticles", "getTypes", "getBodies", "getPairKeys", "getNumTypes", "getGamma",
     "getA", "getRCut", "getNumBodyFrames", "getBodyFrames", "getZigguratX", "getZigguratF",
     "getConservative", "getThermostat", "getMaxCutoff", "getDefaultSeed", "getDefaultKT",
-    "getComputeVirial", "getName", "getForceGroup", "usesPeriodicBoundaryConditions",
+    "getComputeVirial", "getShearing", "getDefaultShearRate", "getName", "getForceGroup",
+    "usesPeriodicBoundaryConditions",
 )  # fmt: skip
 
 
@@ -117,6 +119,14 @@ def test_getters_return_what_was_given_and_setters_change_it():
     assert force.getNumBodyFrames() == 0 and force.getBodyFrames() == []
     assert plugin.DPDPairForce.zigguratSize() == 129
     assert plugin.DPDPairForce.seedParameter() == "dpd_seed"
+    assert plugin.DPDPairForce.shearRateParameter() == "dpd_shear_rate"
+    assert not force.getShearing() and force.getDefaultShearRate() == 0.0
+    force.setShearing(True, 0.25)
+    assert force.getShearing() and force.getDefaultShearRate() == 0.25
+    force.setShearing(False)  # forgets the rate
+    assert not force.getShearing() and force.getDefaultShearRate() == 0.0
+    force.setShearing(True)
+    assert force.getShearing() and force.getDefaultShearRate() == 0.0
 
     # NumPy arrays are taken as they are
     force.setParticles(np.array([1, 1, 0, 0, 0, 0]), np.array([0, 0, 0, -1, -1, -1]),
@@ -164,6 +174,7 @@ def test_getters_return_what_was_given_and_setters_change_it():
         (lambda f: f.setDefaultSeed(2.0**53), "0 <= seed < 2\\^53"),
         (lambda f: f.setDefaultKT(-1.0), "kT must be >= 0"),
         (lambda f: f.setParticles([0.5], [0], [0]), "integers"),
+        (lambda f: f.setShearing(True, float("nan")), "shear rate must be a finite number"),
     ],
 )
 def test_setters_refuse_what_the_kernels_cannot_run(change, message):
@@ -343,6 +354,99 @@ def test_a_deserialized_system_runs_the_same_trajectory_on_opencl(scene):
     assert gap < 1e-6, gap
 
 
+# ------------------------------------------------------------------------ a sheared System
+def _sheared_fluid():
+    return dpd.standard_fluid(box=5.0, seed=2, fused=True, shear_rate=0.3)
+
+
+def _sheared_suspension():
+    return dpd.suspension(dpd.sphere(1.0, "W"), 2, box=6.5, seed=9, fused=True, shear_rate=0.5)
+
+
+@needs_plugin
+def test_xml_serializer_keeps_a_sheared_forces_shearing_and_rate():
+    model, _ = _native_simulation(_sheared_fluid)
+    original = _native_force(model.system)
+    assert original.getShearing() and original.getDefaultShearRate() == 0.3
+    xml = openmm.XmlSerializer.serialize(model.system)
+    assert 'shearing="1"' in xml and 'shearRate=".3"' in xml
+    system = openmm.XmlSerializer.deserialize(xml)  # kept: it owns the force
+    restored = _native_force(system)
+    assert restored.getShearing() and restored.getDefaultShearRate() == 0.3
+    assert _everything(restored) == _everything(original)
+    for twin in (copy.deepcopy(original), pickle.loads(pickle.dumps(original))):
+        assert twin.getShearing() and twin.getDefaultShearRate() == 0.3
+
+
+@needs_plugin
+def test_an_older_version_without_shear_reads_back_as_not_shearing():
+    assert _plugin().serializationVersion() == 2
+    model, _ = _native_simulation(_fluid)
+    xml = openmm.XmlSerializer.serialize(_native_force(model.system))
+    assert 'version="2"' in xml and 'shearing="0"' in xml
+    old = xml.replace('version="2"', 'version="1"').replace(' shearing="0"', "")
+    old = old.replace(' shearRate="0"', "")
+    assert "shear" not in old
+    force = openmm.XmlSerializer.deserialize(old)
+    force = _plugin().DPDPairForce.cast(force)
+    assert not force.getShearing() and force.getDefaultShearRate() == 0.0
+    assert force.getNumParticles() == model.n_particles
+    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 3"):
+        openmm.XmlSerializer.deserialize(xml.replace('version="2"', 'version="3"'))
+
+
+@needs_plugin
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_a_deserialized_sheared_fluid_runs_the_same_trajectory_bit_for_bit(platform):
+    """XmlSerializer keeps the force's shear, pair_force_of reads it back (getShearing,
+    getDefaultShearRate), so DPDVerletIntegrator of the deserialized System has the original's
+    script and leans the box as the original does, step for step."""
+    model, simulation = _native_simulation(_sheared_fluid, platform=platform)
+    assert model.pair.route == "native" and model.pair.shear_rate == 0.3
+    system = _round_trip(model.system)
+    restored = _restored_simulation(model, simulation, system, platform, dt=0.01)
+    pair = pair_force_of(system)
+    assert pair.route == "native" and pair.conservative and pair.shear_rate == 0.3
+    assert pair.rigid is None
+    assert _integrator_script(restored.integrator) == _integrator_script(simulation.integrator)
+    assert restored.integrator.shear is not None
+    np.testing.assert_array_equal(
+        restored.integrator.shear.lengths, simulation.integrator.shear.lengths
+    )
+    for _ in range(5):  # 50 steps, the box compared every 10 (the wraps' interval)
+        simulation.step(10)
+        restored.step(10)
+        for got, want in zip(state_arrays(restored), state_arrays(simulation), strict=True):
+            np.testing.assert_array_equal(got, want)
+        boxes = [
+            s.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+            for s in (restored, simulation)
+        ]
+        np.testing.assert_array_equal(boxes[0], boxes[1])
+        assert boxes[0][1, 0] != 0.0  # it leans
+        offsets = [
+            s.integrator.getGlobalVariableByName("shear_offset") for s in (restored, simulation)
+        ]
+        assert offsets[0] == offsets[1] != 0.0
+    assert restored.integrator._pair.last_step == 50
+    model.pair.compute_virial = pair.compute_virial = True
+    simulation.step(1)
+    restored.step(1)
+    np.testing.assert_array_equal(pair.last_virial, model.pair.last_virial)
+    np.testing.assert_array_equal(pair.last_forces, model.pair.last_forces)
+
+
+@needs_plugin
+def test_a_deserialized_sheared_system_with_rigid_bodies_is_refused_by_name():
+    model, _ = _native_simulation(_sheared_suspension)
+    system = _round_trip(model.system)
+    assert pair_force_of(system).shear_rate == 0.5  # readable; only driving it is refused
+    with pytest.raises(InputError, match=r"2 rigid bodies but no RigidBodies.*XmlSerializer"):
+        dpd.DPDVerletIntegrator(system, dt=0.01)
+    unsheared = _round_trip(_native_simulation(_suspension)[0].system)
+    dpd.DPDVerletIntegrator(unsheared, dt=0.01)  # unsheared bodies from XML still run
+
+
 # -------------------------------------------------------------- updateParametersInContext
 def _changed_forces(platform, change, precision=None):
     """Pair forces of a live Context before and after ``change(force)`` +
@@ -407,3 +511,30 @@ def test_update_parameters_in_context_refuses_what_a_live_context_cannot_take():
     force.setParticles([0], [-1], [0])
     with pytest.raises(openmm.OpenMMException, match="particle count differs"):
         force.updateParametersInContext(simulation.context)
+
+
+@needs_plugin
+@pytest.mark.parametrize("sheared", [False, True])
+def test_a_live_context_refuses_a_change_of_shearing(sheared):
+    """A Context keeps the shearing it was made with (its dpd_shear_rate parameter and
+    kernels are made for it): updateParametersInContext, and an evaluation before it, say so;
+    a new Context takes the change."""
+    model, simulation = _native_simulation(_sheared_fluid if sheared else _fluid)
+    force = model.pair.force
+    simulation.step(2)
+    force.setShearing(not sheared, 0.2)
+    wording = "off in a Context created with it" if sheared else "on in a Context created without"
+    with pytest.raises(openmm.OpenMMException, match=f"shearing {wording}.*create a new Context"):
+        force.updateParametersInContext(simulation.context)
+    with pytest.raises(openmm.OpenMMException, match=f"shearing {wording}"):
+        simulation.context.getState(getForces=True)
+    force.setShearing(sheared, 0.3)  # back as it was: the Context runs on
+    force.updateParametersInContext(simulation.context)
+    simulation.step(1)
+    force.setShearing(not sheared, 0.2)
+    context = openmm.Context(
+        model.system, openmm.VerletIntegrator(0.01), openmm.Platform.getPlatformByName("Reference")
+    )
+    context.setPositions(model.positions)
+    assert ("dpd_shear_rate" in context.getParameters()) != sheared
+    assert np.isfinite(context.getState(getForces=True).getForces(asNumpy=True)._value).all()
