@@ -15,7 +15,7 @@
 
 from __future__ import annotations
 
-import gc
+import itertools
 import weakref
 from collections.abc import Iterable, Sequence
 
@@ -198,13 +198,14 @@ class _PairComputation:
         self.last_virial: np.ndarray | None = None
         self.last_step: int | None = None
         self._context_ref = None
-        self._integrator_this: int | None = None
         self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self.native: _native.NativePairForce | None = None  # the native route, when chosen
+        self.number = next(_NUMBERS)
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state.update(_context_ref=None, _integrator_this=None, _cache=None, native=None)
+        state.update(_context_ref=None, _cache=None, native=None)
+        state.pop("number", None)  # which computation this is: a label, not its physics
         return state
 
     # -- binding to a Context ---------------------------------------------------------------
@@ -223,24 +224,15 @@ class _PairComputation:
 
     def last_native(self, forces: bool = False):
         """(step, virial, forces) of the native force's last evaluation, or None."""
-        if self._context_ref is None and self._integrator_this is None:
+        if self._context_ref is None:
             return None
         return self.native.last(self._context(), forces)
 
     def _context(self) -> openmm.Context:
         context = self._context_ref() if self._context_ref is not None else None
         if context is None:
-            context = self._discover_context()
-            self.bind(context)
+            raise RuntimeError(UNBOUND)
         return context
-
-    def _discover_context(self) -> openmm.Context:
-        if self._integrator_this is None:
-            raise RuntimeError(
-                "the DPD pair force has no DPDVerletIntegrator: create the integrator with "
-                "DPDVerletIntegrator(system, ...) for the System that holds this force"
-            )
-        return context_of_integrator(self._integrator_this)
 
     # -- the force evaluation ---------------------------------------------------------------
     def __call__(self, state: openmm.State):
@@ -318,32 +310,21 @@ class _PairComputation:
         return 0.0, forces
 
 
-def context_of_integrator(integrator_this: int) -> openmm.Context:
-    """The live Context that runs the integrator whose SWIG pointer is ``integrator_this``.
-
-    A Context made by ``openmm.app.Simulation`` (or by hand) is found through its integrator,
-    which an integrator may serve only once: the match is unique."""
-    for obj in gc.get_objects():
-        if isinstance(obj, openmm.Context):
-            if int(obj.getIntegrator().this) == integrator_this:
-                return obj
-    raise RuntimeError(
-        "no live Context found for this DPD integrator; call "
-        "integrator.bind(context) after creating the Context"
-    )
+UNBOUND = (
+    "the DPD integrator and pair force are not bound to their Context: "
+    "openmm_dpd.create_simulation binds them; with a Simulation or Context of your own, call "
+    "integrator.bind(simulation.context) (or integrator.bind(context)) once after creating it"
+)
 
 
-_COMPUTATIONS: weakref.WeakValueDictionary[int, _PairComputation] = weakref.WeakValueDictionary()
-# a native force (owned by its System) holds no Python object: its computation is kept here
-_KEEP_ALIVE: dict[int, _PairComputation] = {}
-
-
-def _forget(pointer: int, computation: _PairComputation) -> None:
-    """Drop the entries of a native force that no longer exists (its System was freed)."""
-    if _KEEP_ALIVE.get(pointer) is computation:
-        del _KEEP_ALIVE[pointer]
-    if _COMPUTATIONS.get(pointer) is computation:
-        del _COMPUTATIONS[pointer]
+# The System object (the Python proxy the model and the Simulation hold) carries its pair
+# force's computation as an attribute: a copy or a deserialized System is a new object and
+# starts without one, so nothing is looked up by memory address and nothing goes stale.
+_SYSTEM_LINK = "_openmm_dpd_pair_computation"
+PAIR_FORCE_NAME = "DPD dissipative+random"
+# each computation's number, in its force's name ("DPD dissipative+random #3"): the System's
+# link is trusted only for the force it was made for, not for one put in its place later
+_NUMBERS = itertools.count(1)
 
 
 class PairForce:
@@ -441,9 +422,21 @@ class PairForce:
         return force
 
     def _label(self, force: openmm.Force) -> None:
-        force.setName("DPD dissipative+random")
+        force.setName(f"{PAIR_FORCE_NAME} #{self._computation.number}")
         force.setForceGroup(PAIR_FORCE_GROUP)
-        _COMPUTATIONS[int(force.this)] = self._computation
+
+    def add_to(self, system: openmm.System) -> int:
+        """Add ``self.force`` to ``system`` and tie this force's computation to that System
+        object, so that :func:`pair_force_of` (and so DPDVerletIntegrator) finds it; returns
+        the force's index.  Use it instead of ``system.addForce(pair.force)``."""
+        index = system.addForce(self.force)
+        self.attach(system)
+        return index
+
+    def attach(self, system: openmm.System) -> None:
+        """Tie this force's computation to ``system``, the System object that holds
+        ``self.force`` (:meth:`add_to` and ``build_system`` do it)."""
+        setattr(system, _SYSTEM_LINK, self._computation)
 
     @property
     def route(self) -> str:
@@ -462,11 +455,8 @@ class PairForce:
                 "a Context; build a fresh model (e.g. openmm_dpd.build_system) for another "
                 "platform"
             )
-        pointer = int(self.force.this)
-        index = next(k for k, f in enumerate(system.getForces()) if int(f.this) == pointer)
+        index = _pair_force_index(system)
         system.removeForce(index)
-        _COMPUTATIONS.pop(pointer, None)
-        _KEEP_ALIVE.pop(pointer, None)
         if route == "native":
             native = _native.NativePairForce(
                 system, self._native_tables, self._frames, self.conservative, self._seed, self._kT
@@ -477,16 +467,11 @@ class PairForce:
             self._computation.native = native
             self.force = native.force
             self._label(self.force)
-            pointer = int(self.force.this)
-            _KEEP_ALIVE[pointer] = self._computation
-            if system.thisown:
-                # the force dies with this System, and its address may then be reused by
-                # another force (a deserialized one): forget it with the System
-                weakref.finalize(system, _forget, pointer, self._computation)
         else:
             self._computation.native = None
             self.force = self._python_force()
             system.addForce(self.force)
+        self.attach(system)
 
     @property
     def compute_virial(self) -> bool:
@@ -553,41 +538,62 @@ class PairForce:
         """Tie the force to its Context explicitly (otherwise found on first evaluation)."""
         self._computation.bind(context)
 
-    def _driven_by(self, integrator: openmm.Integrator) -> None:
-        """Record the integrator, through which the Context is found on first evaluation."""
-        self._computation._integrator_this = int(integrator.this)
+
+def _is_pair_force(force: openmm.Force) -> bool:
+    return isinstance(force, openmm.PythonForce) and force.getName().startswith(PAIR_FORCE_NAME)
+
+
+def _made_for(computation: _PairComputation | None, force: openmm.Force) -> bool:
+    return computation is not None and force.getName() == (
+        f"{PAIR_FORCE_NAME} #{computation.number}"
+    )
+
+
+def _pair_force_index(system: openmm.System) -> int:
+    """The index of the DPD pair force (either route's) in ``system``; refuses two."""
+    natives = [k for k, _ in _native.native_force_in(system)]
+    found = natives + [k for k, f in enumerate(system.getForces()) if _is_pair_force(f)]
+    if len(found) > 1:
+        raise InputError("a System may hold one DPD PairForce; merge the type tables into one")
+    return found[0] if found else -1
 
 
 def pair_force_of(system: openmm.System) -> PairForce | None:
-    """The :class:`PairForce` whose force (PythonForce or native) is in ``system``, or None.
+    """The :class:`PairForce` of ``system`` (either route's force), or None.
 
-    A native ``DPDPairForce`` this process did not make (a System from ``XmlSerializer``) is
-    recognised by its type and given a computation of its own tables and shear
-    (``getShearing``, ``getDefaultShearRate``) but no :class:`RigidBodies`: enough to drive
-    and read it, except a sheared System with rigid bodies, which DPDVerletIntegrator refuses
-    (the Lees–Edwards wrap moves each body whole, and the XML does not say which particles
-    make one)."""
-    found = []
-    for force in system.getForces():
-        computation = _COMPUTATIONS.get(int(force.this))
-        if computation is not None:
-            found.append((force, computation))
-    known = {int(force.this) for force, _ in found}
-    for _, native in _native.native_force_in(system):
-        if int(native.this) not in known:
-            found.append((native, _native_computation(native)))
-    if len(found) > 1:
-        raise InputError("a System may hold one DPD PairForce; merge the type tables into one")
-    if not found:
+    The computation is the one :meth:`PairForce.attach` tied to this System object.  A
+    native ``DPDPairForce`` without one (a System from ``XmlSerializer``, a copy) is given a
+    computation of its own tables and shear (``getShearing``, ``getDefaultShearRate``) but
+    no :class:`RigidBodies`: enough to drive and read it, except a sheared System with rigid
+    bodies, which DPDVerletIntegrator refuses (the Lees–Edwards wrap moves each body whole,
+    and the XML does not say which particles make one).  The numba route's force cannot be
+    restored that way (its Python callable is a copy, tied to no Context): refused by name."""
+    index = _pair_force_index(system)
+    if index < 0:
         return None
+    natives = dict(_native.native_force_in(system))
+    force = natives.get(index, system.getForce(index))
+    computation = getattr(system, _SYSTEM_LINK, None)
+    if not _made_for(computation, force):
+        if index not in natives:
+            raise InputError(
+                "this System object holds a DPD pair force of the numba route but not its "
+                "computation: add a PairForce with pair.add_to(system), not "
+                "system.addForce(pair.force); a copy or an XmlSerializer round trip of a "
+                "numba-route System cannot run either (its Python computation is tied to no "
+                "Context): build the model again (openmm_dpd.build_system), or install a C++ "
+                "compiler and reinstall, so that the native plugin's DPDPairForce, which "
+                "serializes, is used"
+            )
+        computation = _native_computation(force)
+        setattr(system, _SYSTEM_LINK, computation)
     view = PairForce.__new__(PairForce)
-    view.force, view._computation = found[0]
+    view.force, view._computation = force, computation
     return view
 
 
 def _native_computation(force) -> _PairComputation:
-    """A computation for a native ``DPDPairForce`` made elsewhere, from its own tables; kept
-    (weakly, as every computation) under the force's pointer while something holds it."""
+    """A computation for a native ``DPDPairForce`` made elsewhere, from its own tables."""
     n = force.getNumTypes()
     gamma, a, r_cut = (
         np.asarray(values, dtype=np.float64).reshape(n, n)
@@ -604,5 +610,5 @@ def _native_computation(force) -> _PairComputation:
     )  # fmt: skip
     computation.compute_virial = force.getComputeVirial()
     computation.native = _native.NativePairForce.of(force)
-    _COMPUTATIONS[int(force.this)] = computation
+    force.setName(f"{PAIR_FORCE_NAME} #{computation.number}")
     return computation

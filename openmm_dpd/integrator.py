@@ -30,7 +30,8 @@ from .forces import (
     ITERATION_PARAMETER,
     PAIR_FORCE_GROUP,
     STEP_PARAMETER,
-    context_of_integrator,
+    UNBOUND,
+    _pair_force_index,
     pair_force_of,
 )
 from .shear import (
@@ -118,8 +119,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             else {f.getForceGroup() for f in system.getForces()}
         )
         if self._pair is not None and any(
-            f.getForceGroup() == PAIR_FORCE_GROUP and int(f.this) != int(self._pair.force.this)
-            for f in system.getForces()
+            f.getForceGroup() == PAIR_FORCE_GROUP and k != _pair_force_index(system)
+            for k, f in enumerate(system.getForces())
         ):
             raise InputError(
                 f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
@@ -156,8 +157,6 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             for name in ("dx_constraint", "dv_constraint", "v_unconstrained"):
                 self.addPerDofVariable(name, 0.0)
         self._build_script()
-        if self._pair is not None:
-            self._pair._driven_by(self)
 
     def _lees_edwards(self, system: openmm.System, dt: float) -> LeesEdwards | None:
         """The shear of a System whose pair force shears (None otherwise), checked against
@@ -314,8 +313,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         return self.getGlobalVariableByName("lambda_")
 
     def bind(self, context: openmm.Context) -> None:
-        """Tie the integrator and the DPD pair force to ``context`` (done automatically on
-        first use)."""
+        """Tie the integrator and the DPD pair force to ``context``, once, after creating it:
+        ``create_simulation`` does; a Simulation or Context of your own needs
+        ``integrator.bind(simulation.context)`` before its first step."""
         self._context_ref = weakref.ref(context)
         if self._pair is not None:
             self._pair.bind(context)
@@ -323,8 +323,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
     def _context(self) -> openmm.Context:
         context = self._context_ref() if self._context_ref is not None else None
         if context is None:
-            context = context_of_integrator(int(self.this))
-            self._context_ref = weakref.ref(context)
+            raise RuntimeError(UNBOUND)
         return context
 
     def step(self, steps: int) -> None:

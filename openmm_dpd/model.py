@@ -247,7 +247,7 @@ def build_system(
         pair = PairForce(
             params, bead_types, seed, rigid=rigid, conservative=fused, shear_rate=shear_rate or None
         )
-        system.addForce(pair.force)
+        pair.add_to(system)
     return DPDModel(
         system=system,
         topology=_topology(bead_types, n_free, bonds, rigid, box, polymers),

@@ -88,11 +88,13 @@ def _run_positions(integrator_factory, dt, steps, with_pair_force):
     model = build_system(params, ["W"] * 375, 5.0, seed=3)
     if with_pair_force:  # gamma = 0 through the whole predictor path: F^D = F^R = 0
         model.pair = PairForce(params, model.bead_types, seed=3)
-        model.system.addForce(model.pair.force)
+        model.pair.add_to(model.system)
     integrator = integrator_factory(model.system, dt)
     context = openmm.Context(
         model.system, integrator, openmm.Platform.getPlatformByName("Reference")
     )
+    if isinstance(integrator, DPDVerletIntegrator):
+        integrator.bind(context)
     positions, velocities = _thermalised_state()
     context.setPositions(positions)
     context.setVelocities(velocities)
@@ -237,7 +239,11 @@ def test_runs_inside_a_plain_openmm_simulation_without_binding():
         model.topology, model.system, integrator, openmm.Platform.getPlatformByName("Reference")
     )
     simulation.context.setPositions(rng.random((300, 3)) * [5.0, 5.0, 4.0])
-    simulation.step(20)  # the pair force finds its Context through the integrator
+    with pytest.raises(RuntimeError, match=r"integrator.bind\(simulation.context\)"):
+        simulation.step(1)  # unbound: said by name, and nothing stepped
+    assert simulation.currentStep == 0
+    integrator.bind(simulation.context)
+    simulation.step(20)
     _, velocities = state_arrays(simulation)
     assert np.all(np.isfinite(velocities))
     assert np.max(np.abs(velocities)) > 0  # the thermostat heated the resting beads

@@ -117,6 +117,8 @@ NOT_BUILDERS = {
     "PairForce.use_route": "a route name",
     "PairForce.compute_virial": "a switch",
     "PairForce.bind": "ties to a Context",
+    "PairForce.add_to": "puts the force into a System",
+    "PairForce.attach": "ties the force to a System",
     "PairParameters": "the checked pair record DPDParameters returns (output)",
     "PlacedBody.bead_positions": "a query",
     "RigidBodies": "filled by build_system from PlacedBody (no user input)",
@@ -196,7 +198,7 @@ def params_summary(params: DPDParameters):
 
 def model_summary(model):
     return (
-        openmm.XmlSerializer.serialize(model.system),
+        xml(model.system),
         plain(model.positions),
         plain(model.box_lengths),
         model.bead_types,
@@ -215,7 +217,8 @@ def placed_summary(bodies):
 
 
 def xml(obj):
-    return openmm.XmlSerializer.serialize(obj)
+    # the pair force's name carries the number of its computation (a label, no physics)
+    return re.sub(r"(DPD dissipative\+random) #\d+", r"\1", openmm.XmlSerializer.serialize(obj))
 
 
 TRIANGLE = [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]

@@ -47,6 +47,7 @@ import openmm
 
 from .. import _native
 from ..errors import InputError
+from ..integrator import DPDVerletIntegrator
 from ..model import DPDModel, build_system, create_simulation, standard_fluid, suspension
 from ..rigid import sphere
 from ..units import kelvin
@@ -89,6 +90,8 @@ def _peer_context(model: DPDModel, integrator: openmm.Integrator, positions, vel
         system, integrator, openmm.Platform.getPlatformByName(platform),
         _native.platform_properties(platform, precision),
     )  # fmt: skip
+    if isinstance(integrator, DPDVerletIntegrator):
+        integrator.bind(context)
     context.setPositions(positions)
     context.setVelocities(velocities)
     return context

@@ -23,6 +23,7 @@ import numpy as np
 import openmm
 
 from ..errors import InputError
+from ..integrator import DPDVerletIntegrator
 from ..model import _platform_properties, create_simulation, particle_masses
 from ..observables import ObservableReporter, degrees_of_freedom, estimate, kinetic_temperature
 from ..reporters import RDFCollector
@@ -85,6 +86,8 @@ def _peer_run(scene: Scene, start, steps: int, settle: int, interval: int, make_
     platform = openmm.Platform.getPlatformByName(spec.platform)
     properties = _platform_properties(model.system, spec.platform, spec.threads, spec.deterministic)
     context = openmm.Context(model.system, integrator, platform, properties)
+    if isinstance(integrator, DPDVerletIntegrator):
+        integrator.bind(context)
     context.setPositions(start[0])
     context.setVelocities(start[1])
     masses = particle_masses(model.system)
