@@ -127,6 +127,10 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 "move the other forces to groups 0-30"
             )
         self._shear = self._lees_edwards(system, dt)
+        self._updates, self._moves = self._context_state_forces(system)
+        # the integration groups: what f means, and what a minimiser minimises (the
+        # conservative energy, not the pair force's dissipative and random parts)
+        self.setIntegrationForceGroups(set(self._groups) if self._groups else set())
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
         if self._shear is not None:
@@ -153,6 +157,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 self.addGlobalVariable(name, 0.0)
         if self._constrained:
             self.addPerDofVariable("x1", 0.0)
+        if self._moves:
+            self.addGlobalVariable("moved_by_update", 0.0)
         if self._record:
             for name in ("dx_constraint", "dv_constraint", "v_unconstrained"):
                 self.addPerDofVariable(name, 0.0)
@@ -205,11 +211,42 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
     def _total(pair: str, rest: str) -> str:
         return pair if rest == "0" else f"{pair} + {rest}"
 
+    def _context_state_forces(self, system: openmm.System) -> tuple[list[str], bool]:
+        """The forces that act between steps through ``updateContextState`` (barostats,
+        ``CMMotionRemover``): their names, and whether one of them moves particles (then
+        a(t) is recomputed after a move).  What cannot act with DPD is refused by name."""
+        names = [type(f).__name__ for f in system.getForces()]
+        if "AndersenThermostat" in names:
+            raise InputError(
+                "an AndersenThermostat would thermostat a DPD fluid twice: the DPD pair force "
+                "is the thermostat; remove the AndersenThermostat"
+            )
+        barostats = [n for n in names if "Barostat" in n]
+        if barostats and self._shear is not None:
+            raise InputError(
+                f"{barostats[0]} with Lees–Edwards shear: the shear sets the box every step; "
+                "run the barostat without [shear] (or shear at a fixed volume)"
+            )
+        if barostats and self._pair is not None and self._pair.conservative:
+            raise InputError(
+                f"{barostats[0]} on the fused pair path: its Monte Carlo moves need the "
+                "conservative energy, which the fused kernel does not report; build with "
+                "fused=False (scene: fused_pairs = false)"
+            )
+        return [n for n in names if "Barostat" in n or n == "CMMotionRemover"], bool(barostats)
+
     def _build_script(self) -> None:
         has_pair = self._pair is not None
         pair = f"f{PAIR_FORCE_GROUP}/m"
         if has_pair:
             self.addComputeGlobal(DT_PARAMETER, "dt")
+        if self._updates:
+            # barostats and CMMotionRemover act here; a Monte Carlo move that was accepted
+            # moved the particles, and then a(t) belongs to the old positions
+            self.addUpdateContextState()
+            if self._moves:
+                self.addComputeSum("moved_by_update", "(x - xlast)^2")
+                self.addComputeGlobal("moved", "max(moved, 1 - step(-moved_by_update))")
         self.beginIfBlock("moved > 0")
         self.addComputeGlobal("moved", "0")
         if has_pair and self._keeps_pair_acceleration:
@@ -262,6 +299,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addConstrainVelocities()
             if self._record:
                 self.addComputePerDof("dv_constraint", "v - v_unconstrained")
+        if self._moves:
+            self.addComputePerDof("xlast", "x")
 
     def _self_consistent_velocity(self, pair: str, rest: str) -> None:
         """v(t+Δt) = v(t+Δt/2) + Δt/2 a(x(t+Δt), v(t+Δt)) solved by fixed-point iteration:
@@ -332,12 +371,13 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         a(t) is carried from step to step; it is recomputed first only where the positions
         differ from where the last step left them (first step, ``setPositions``, a
         minimiser, a State from elsewhere).  That check runs here, once per call, instead of
-        a per-DOF pass in every step: nothing but a call between steps can move the
-        particles, as the script has no step that lets a barostat act.  The end positions are
+        a per-DOF pass in every step; where the System has a barostat, the script itself
+        also checks after its update step (a Monte Carlo move).  The end positions are
         kept in the per-DOF ``xlast`` too, so that a checkpoint carries them (a restored a
         then stays valid, and the continuation is bit for bit).
         """
         context = self._context()
+        self._check_forces(context.getSystem())
         positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
         if self._last_positions is None or not np.array_equal(positions, self._last_positions):
             # moved from outside, or a checkpoint restored the positions, a and xlast
@@ -351,6 +391,30 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
         self.setPerDofVariableByName("xlast", positions)
         self._last_positions = positions
+
+    def _check_forces(self, system: openmm.System) -> None:
+        """Refuse a force the script would ignore: one in a force group it does not
+        integrate, or one that acts between steps where the script has no update, as a
+        force added after the integrator was made (and the Context reinitialised) is."""
+        integrated = set(self._groups) | ({PAIR_FORCE_GROUP} if self._pair is not None else set())
+        for force in system.getForces():
+            name = type(force).__name__
+            group = force.getForceGroup()
+            late_update = ("Barostat" in name or name == "CMMotionRemover") and (
+                name not in self._updates
+            )
+            if group not in integrated or late_update:
+                what = (
+                    "acts between steps, which this integrator's script has no step for"
+                    if late_update
+                    else f"is in force group {group}, which this integrator's script does not "
+                    f"integrate (it integrates {sorted(integrated)})"
+                )
+                raise InputError(
+                    f"the System's {name} {what}: it was added after the integrator was made; "
+                    "add every force before making the DPDVerletIntegrator (or before "
+                    "create_simulation), then make the simulation again"
+                )
 
     def _sheared_steps(self, context: openmm.Context, steps: int) -> None:
         """Lees–Edwards steps: before each, the box leans by the offset δ(t + Δt) (its force

@@ -1,0 +1,135 @@
+"""OpenMM's own machinery with the DPD integrator (issue 19): what the script acts on works,
+what it would ignore is refused by name.
+
+Tolerances: densities and pressures are time averages with standard errors from pymbar's
+statistical inefficiency (``openmm_dpd.estimate``); a target pressure measured with error s
+moves the equilibrium density by s / (dP/dρ), with Groot & Warren's equation of state
+dP/dρ = kT + 2 α a ρ (α = 0.101: 16.2 at ρ = 3, a = 25), and that is added in quadrature.
+"""
+
+import numpy as np
+import openmm
+import pytest
+from openmm import unit
+
+import openmm_dpd as dpd
+from openmm_dpd.errors import InputError
+
+BAR_PER_REDUCED = (
+    1.0 * unit.kilojoule_per_mole / unit.nanometer**3 / unit.AVOGADRO_CONSTANT_NA
+).value_in_unit(unit.bar)
+DP_DRHO = 1.0 + 2 * 0.101 * 25.0 * 3.0
+
+
+def _fluid_pressure(box=5.0, steps=1500):
+    model = dpd.standard_fluid(box=box, seed=5)
+    simulation = dpd.create_simulation(model, platform="CPU")
+    simulation.step(300)
+    recorder = dpd.ObservableReporter(model, reportInterval=5, pressure=True)
+    simulation.reporters.append(recorder)
+    simulation.step(steps)
+    return recorder.summary()["pressure"]
+
+
+def _npt_density(pressure: float, box=5.0, steps=3000):
+    model = dpd.standard_fluid(box=box, seed=6)
+    model.system.addForce(
+        openmm.MonteCarloBarostat(pressure * BAR_PER_REDUCED * unit.bar, dpd.kelvin(1.0), 10)
+    )
+    simulation = dpd.create_simulation(model, platform="CPU")
+    n = model.n_particles
+    simulation.step(500)
+    densities = []
+    for _ in range(steps // 10):
+        simulation.step(10)
+        box_vectors = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+        densities.append(n / np.prod(np.diag(box_vectors)))
+    return dpd.estimate(densities)
+
+
+def test_a_barostat_at_the_fluids_own_pressure_keeps_its_density():
+    own = _fluid_pressure()
+    density = _npt_density(own.mean)
+    allowed = 3.0 * np.hypot(density.stderr, own.stderr / DP_DRHO)
+    assert abs(density.mean - 3.0) < allowed, (density, own)
+    assert density.stderr > 0  # the box did move
+
+
+def test_a_lower_target_pressure_expands_the_box():
+    density = _npt_density(20.0, steps=1500)  # 3.75 below the fluid's own: rho about 2.77
+    assert density.mean < 3.0 - 0.1
+    assert abs(density.mean - (3.0 - 3.75 / DP_DRHO)) < 0.05  # the equation of state's slope
+
+
+def test_the_cm_motion_remover_acts():
+    model = dpd.standard_fluid(box=4.0, seed=2)
+    model.system.addForce(openmm.CMMotionRemover(1))
+    simulation = dpd.create_simulation(model, platform="CPU")
+    state = simulation.context.getState(getVelocities=True)
+    drift = np.array([0.5, 0.0, 0.0])
+    simulation.context.setVelocities(state.getVelocities(asNumpy=True)._value + drift)
+    simulation.step(2)
+    velocities = simulation.context.getState(getVelocities=True).getVelocities(asNumpy=True)
+    assert np.abs(velocities._value.mean(axis=0)).max() < 1e-6
+
+
+def test_a_force_added_after_the_integrator_is_refused_by_name():
+    model = dpd.standard_fluid(box=4.0, seed=2)
+    simulation = dpd.create_simulation(model, platform="CPU")
+    push = openmm.CustomExternalForce("-0.5*x")
+    for i in range(model.n_particles):
+        push.addParticle(i, [])
+    push.setForceGroup(5)
+    model.system.addForce(push)
+    simulation.context.reinitialize(preserveState=True)
+    with pytest.raises(InputError, match=r"CustomExternalForce is in force group 5, which .* not"):
+        simulation.step(1)
+    late = dpd.standard_fluid(box=4.0, seed=2)
+    simulation = dpd.create_simulation(late, platform="CPU")
+    late.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
+    simulation.context.reinitialize(preserveState=True)
+    with pytest.raises(InputError, match="MonteCarloBarostat acts between steps"):
+        simulation.step(1)
+
+
+def test_a_body_force_added_before_the_integrator_drifts_the_fluid_as_g_t():
+    model = dpd.standard_fluid(box=4.0, seed=2)
+    g = 0.5
+    push = openmm.CustomExternalForce(f"-{g}*x")
+    for i in range(model.n_particles):
+        push.addParticle(i, [])
+    push.setForceGroup(5)
+    model.system.addForce(push)
+    simulation = dpd.create_simulation(model, platform="Reference", dt=0.02)
+    masses = dpd.particle_masses(model.system)
+
+    def momentum():
+        v = simulation.context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+        return masses @ v
+
+    before = momentum()
+    simulation.step(100)
+    # pair forces cancel in pairs: the total momentum grows by N g t exactly (to rounding)
+    expected = before + np.array([masses.size * g * 100 * 0.02, 0.0, 0.0])
+    np.testing.assert_allclose(momentum(), expected, atol=1e-9 * masses.size)
+
+
+def test_minimize_energy_minimizes_the_conservative_energy_only():
+    model = dpd.standard_fluid(box=4.0, seed=3)
+    simulation = dpd.create_simulation(model, platform="Reference")
+    simulation.minimizeEnergy(tolerance=1e-3)
+    ours = simulation.context.getState(getEnergy=True).getPotentialEnergy()._value
+    # a conservative-only System from the same start, minimised by OpenMM alone
+    plain = openmm.System()
+    for _ in range(model.n_particles):
+        plain.addParticle(1.0)
+    plain.setDefaultPeriodicBoxVectors(*model.system.getDefaultPeriodicBoxVectors())
+    plain.addForce(openmm.XmlSerializer.clone(model.conservative))
+    context = openmm.Context(plain, openmm.VerletIntegrator(0.01),
+                             openmm.Platform.getPlatformByName("Reference"))  # fmt: skip
+    context.setPositions(model.positions)
+    openmm.LocalEnergyMinimizer.minimize(context, 1e-3)
+    theirs = context.getState(getEnergy=True).getPotentialEnergy()._value
+    assert ours == pytest.approx(theirs, rel=1e-6)
+    forces = simulation.context.getState(getForces=True, groups={0}).getForces(asNumpy=True)
+    assert np.sqrt(np.mean(forces._value**2)) < 1.0  # at a minimum of the conservative energy
