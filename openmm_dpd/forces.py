@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import itertools
 import weakref
 from collections.abc import Iterable, Sequence
 
@@ -200,12 +199,10 @@ class _PairComputation:
         self._context_ref = None
         self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self.native: _native.NativePairForce | None = None  # the native route, when chosen
-        self.number = next(_NUMBERS)
 
     def __getstate__(self):
         state = dict(self.__dict__)
         state.update(_context_ref=None, _cache=None, native=None)
-        state.pop("number", None)  # which computation this is: a label, not its physics
         return state
 
     # -- binding to a Context ---------------------------------------------------------------
@@ -322,9 +319,6 @@ UNBOUND = (
 # starts without one, so nothing is looked up by memory address and nothing goes stale.
 _SYSTEM_LINK = "_openmm_dpd_pair_computation"
 PAIR_FORCE_NAME = "DPD dissipative+random"
-# each computation's number, in its force's name ("DPD dissipative+random #3"): the System's
-# link is trusted only for the force it was made for, not for one put in its place later
-_NUMBERS = itertools.count(1)
 
 
 class PairForce:
@@ -422,7 +416,7 @@ class PairForce:
         return force
 
     def _label(self, force: openmm.Force) -> None:
-        force.setName(f"{PAIR_FORCE_NAME} #{self._computation.number}")
+        force.setName(PAIR_FORCE_NAME)
         force.setForceGroup(PAIR_FORCE_GROUP)
 
     def add_to(self, system: openmm.System) -> int:
@@ -540,13 +534,7 @@ class PairForce:
 
 
 def _is_pair_force(force: openmm.Force) -> bool:
-    return isinstance(force, openmm.PythonForce) and force.getName().startswith(PAIR_FORCE_NAME)
-
-
-def _made_for(computation: _PairComputation | None, force: openmm.Force) -> bool:
-    return computation is not None and force.getName() == (
-        f"{PAIR_FORCE_NAME} #{computation.number}"
-    )
+    return isinstance(force, openmm.PythonForce) and force.getName() == PAIR_FORCE_NAME
 
 
 def _pair_force_index(system: openmm.System) -> int:
@@ -574,7 +562,11 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
     natives = dict(_native.native_force_in(system))
     force = natives.get(index, system.getForce(index))
     computation = getattr(system, _SYSTEM_LINK, None)
-    if not _made_for(computation, force):
+    if computation is not None and index in natives:
+        # the typed force of this System as it is now (the link may outlive a force replaced
+        # by add_to's of another PairForce: never keep a handle of a freed one)
+        computation.native = _native.NativePairForce.of(force)
+    if computation is None:
         if index not in natives:
             raise InputError(
                 "this System object holds a DPD pair force of the numba route but not its "
@@ -610,5 +602,4 @@ def _native_computation(force) -> _PairComputation:
     )  # fmt: skip
     computation.compute_virial = force.getComputeVirial()
     computation.native = _native.NativePairForce.of(force)
-    force.setName(f"{PAIR_FORCE_NAME} #{computation.number}")
     return computation

@@ -130,7 +130,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._updates, self._moves = self._context_state_forces(system)
         # the integration groups: what f means, and what a minimiser minimises (the
         # conservative energy, not the pair force's dissipative and random parts)
-        self.setIntegrationForceGroups(set(self._groups) if self._groups else set())
+        self.setIntegrationForceGroups(set(self._groups) if self._groups else 0)
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
         if self._shear is not None:

@@ -244,7 +244,7 @@ def test_xml_serializer_keeps_every_table_of_the_force(scene):
     copy_ = openmm.XmlSerializer.deserialize(xml)
     original, restored = _native_force(model.system), _native_force(copy_)
     assert _everything(restored) == _everything(original)
-    assert restored.getComputeVirial() and restored.getName().startswith("DPD dissipative+random #")
+    assert restored.getComputeVirial() and restored.getName() == "DPD dissipative+random"
     assert openmm.XmlSerializer.serialize(copy_) == xml
     # the force alone, too
     alone = openmm.XmlSerializer.deserialize(openmm.XmlSerializer.serialize(original))

@@ -64,11 +64,6 @@ def test_a_pair_force_added_by_hand_is_found_through_add_to():
     added = PairForce(model.params, model.bead_types, seed=1)
     added.add_to(system)
     assert pair_force_of(system)._computation is added._computation
-    # the System's link is trusted for its own force only, not for one put in its place
-    system.removeForce(system.getNumForces() - 1)
-    system.addForce(PairForce(model.params, model.bead_types, seed=1).force)
-    with pytest.raises(InputError, match=r"pair.add_to\(system\)"):
-        pair_force_of(system)
 
 
 def test_the_package_finds_nothing_by_address_or_by_scanning_the_heap():

@@ -217,8 +217,7 @@ def placed_summary(bodies):
 
 
 def xml(obj):
-    # the pair force's name carries the number of its computation (a label, no physics)
-    return re.sub(r"(DPD dissipative\+random) #\d+", r"\1", openmm.XmlSerializer.serialize(obj))
+    return openmm.XmlSerializer.serialize(obj)
 
 
 TRIANGLE = [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]
