@@ -117,6 +117,8 @@ NOT_BUILDERS = {
     "PairForce.use_route": "a route name",
     "PairForce.compute_virial": "a switch",
     "PairForce.bind": "ties to a Context",
+    "PairForce.add_to": "puts the force into a System",
+    "PairForce.attach": "ties the force to a System",
     "PairParameters": "the checked pair record DPDParameters returns (output)",
     "PlacedBody.bead_positions": "a query",
     "RigidBodies": "filled by build_system from PlacedBody (no user input)",
@@ -196,7 +198,7 @@ def params_summary(params: DPDParameters):
 
 def model_summary(model):
     return (
-        openmm.XmlSerializer.serialize(model.system),
+        xml(model.system),
         plain(model.positions),
         plain(model.box_lengths),
         model.bead_types,
