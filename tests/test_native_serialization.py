@@ -312,6 +312,16 @@ def _restored_simulation(model, simulation, system, platform, dt, **properties):
     return restored
 
 
+def _assert_the_same_next_evaluation(simulation, restored, original, copy):
+    """After 50 steps each, one more step of each gives the same virial and pair forces."""
+    assert restored.integrator._pair.last_step == 50
+    original.compute_virial = copy.compute_virial = True
+    simulation.step(1)
+    restored.step(1)
+    np.testing.assert_array_equal(copy.last_virial, original.last_virial)
+    np.testing.assert_array_equal(copy.last_forces, original.last_forces)
+
+
 @needs_plugin
 @pytest.mark.parametrize("platform", ["Reference", "CPU"])
 @pytest.mark.parametrize("scene", list(SCENES))
@@ -332,12 +342,7 @@ def test_a_deserialized_system_runs_the_same_trajectory_bit_for_bit(scene, platf
     restored.step(50)
     for got, want in zip(state_arrays(restored), state_arrays(simulation), strict=True):
         np.testing.assert_array_equal(got, want)
-    assert restored.integrator._pair.last_step == 50
-    model.pair.compute_virial = pair.compute_virial = True
-    simulation.step(1)
-    restored.step(1)
-    np.testing.assert_array_equal(pair.last_virial, model.pair.last_virial)
-    np.testing.assert_array_equal(pair.last_forces, model.pair.last_forces)
+    _assert_the_same_next_evaluation(simulation, restored, model.pair, pair)
 
 
 @needs_opencl
@@ -428,12 +433,7 @@ def test_a_deserialized_sheared_fluid_runs_the_same_trajectory_bit_for_bit(platf
             s.integrator.getGlobalVariableByName("shear_offset") for s in (restored, simulation)
         ]
         assert offsets[0] == offsets[1] != 0.0
-    assert restored.integrator._pair.last_step == 50
-    model.pair.compute_virial = pair.compute_virial = True
-    simulation.step(1)
-    restored.step(1)
-    np.testing.assert_array_equal(pair.last_virial, model.pair.last_virial)
-    np.testing.assert_array_equal(pair.last_forces, model.pair.last_forces)
+    _assert_the_same_next_evaluation(simulation, restored, model.pair, pair)
 
 
 @needs_plugin
