@@ -8,6 +8,7 @@ construction only: no test here runs more than a handful of steps.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import openmm
@@ -25,6 +26,7 @@ from openmm_dpd import (
     standard_fluid,
     to_reduced,
 )
+from openmm_dpd.errors import UnitsWarning
 
 R_KJ_PER_MOL_K = 8.31446261815324e-3  # CODATA 2018 molar gas constant, kJ/(mol K)
 
@@ -377,7 +379,9 @@ def test_zero_gamma_and_zero_a_allowed():
 )
 def test_sigma_from_fluctuation_dissipation(gamma, kT):
     params = two_types(a=25.0, gamma=gamma)
-    params.kT = kT
+    with warnings.catch_warnings():  # kT = 1e3 is far outside DPD's range on purpose
+        warnings.simplefilter("ignore", UnitsWarning)  # (test_units tests the warning)
+        params.kT = kT
     assert params.sigma("A", "A") == pytest.approx(math.sqrt(2.0 * gamma * kT), rel=1e-15)
 
 
