@@ -82,6 +82,22 @@ target_link_libraries(OpenMMDPD PUBLIC "${OPENMM_LIBRARY}")
 install(TARGETS OpenMMDPD LIBRARY DESTINATION ${DPD_INSTALL_DIR})
 set(DPD_BUILT "\"Reference\"")
 
+# the CPU platform's threaded kernel (platforms/cpu/src): in the same library, on the CPU
+# platform's ThreadPool (libOpenMMCPU, a plugin of the wheel); without it the Reference kernel
+# serves the CPU platform too
+find_library(OPENMM_CPU_LIBRARY OpenMMCPU PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
+if(OPENMM_CPU_LIBRARY)
+    target_sources(OpenMMDPD PRIVATE platforms/cpu/src/CpuDPDKernels.cpp platforms/cpu/src/CpuDPDKernelFactory.cpp)
+    target_include_directories(OpenMMDPD PRIVATE platforms/cpu/src "${OPENMM_INCLUDE}/openmm/cpu"
+        "${OPENMM_INCLUDE}/openmm/reference")
+    target_compile_definitions(OpenMMDPD PRIVATE DPD_CPU_KERNEL)
+    target_link_libraries(OpenMMDPD PRIVATE "${OPENMM_CPU_LIBRARY}")
+    string(APPEND DPD_BUILT ", \"CPU\"")
+    dpd_note("CPU kernel built")
+else()
+    dpd_note("CPU kernel not built: this OpenMM has no CPU platform library (the Reference kernel serves CPU)")
+endif()
+
 set(DPD_COMMON_SOURCES common/CommonDPDKernels.cpp "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp")
 
 # OpenCL

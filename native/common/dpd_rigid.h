@@ -22,3 +22,51 @@ DPD_FN void dpdAngularVelocity(dpd_real s[3][3], const dpd_real L[3], dpd_real w
     for (int r = 0; r < 3; r++)
         w[r] = (inv[r][0] * L[0] + inv[r][1] * L[1] + inv[r][2] * L[2]) / det;
 }
+
+/*
+ * A frame's rigid motion: `count` (3 or 4) equal masses with offsets d[p] from member 0 (the
+ * minimum images; replaced in place by the offsets from the frame's centre) and velocities
+ * v[p].  Gives the centre's offset from member 0 (mean), the frame's velocity V (vmean) and
+ * omega = I^-1 L (see dpdAngularVelocity), in the operations and order of the Reference
+ * kernel's siteVelocities.
+ */
+DPD_FN void dpdFrameMotion(int count, dpd_real d[4][3], dpd_real v[4][3], dpd_real mean[3], dpd_real vmean[3],
+                           dpd_real w[3]) {
+    for (int q = 0; q < 3; q++) {
+        mean[q] = (dpd_real) 0;
+        vmean[q] = (dpd_real) 0;
+    }
+    for (int p = 0; p < count; p++)
+        for (int q = 0; q < 3; q++) {
+            mean[q] += d[p][q];
+            vmean[q] += v[p][q];
+        }
+    dpd_real scale = (dpd_real) 1 / (dpd_real) count;
+    for (int q = 0; q < 3; q++) {
+        mean[q] *= scale;
+        vmean[q] *= scale;
+    }
+    dpd_real s[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+    dpd_real L[3] = {0, 0, 0};
+    for (int p = 0; p < count; p++) {
+        dpd_real u[3];
+        for (int q = 0; q < 3; q++) {
+            d[p][q] -= mean[q];
+            u[q] = v[p][q] - vmean[q];
+        }
+        L[0] += d[p][1] * u[2] - d[p][2] * u[1];
+        L[1] += d[p][2] * u[0] - d[p][0] * u[2];
+        L[2] += d[p][0] * u[1] - d[p][1] * u[0];
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++)
+                s[r][c] += d[p][r] * d[p][c];
+    }
+    dpdAngularVelocity(s, L, w);
+}
+
+/* A site's velocity V + omega x d, d its offset from the frame's centre (minimum image). */
+DPD_FN void dpdSiteVelocity(const dpd_real V[3], const dpd_real w[3], const dpd_real d[3], dpd_real out[3]) {
+    out[0] = V[0] + (w[1] * d[2] - w[2] * d[1]);
+    out[1] = V[1] + (w[2] * d[0] - w[0] * d[2]);
+    out[2] = V[2] + (w[0] * d[1] - w[1] * d[0]);
+}

@@ -236,9 +236,19 @@ KernelImpl* ReferenceDPDKernelFactory::createKernelImpl(string name, const Platf
 
 extern "C" void registerPlatforms() {}
 
+#ifdef DPD_CPU_KERNEL
+namespace OpenMMDPD {
+bool registerCpuDPDKernels(Platform& platform);  // platforms/cpu/src: the CPU platform's threaded kernel
+}
+#endif
+
 extern "C" void registerKernelFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
+#ifdef DPD_CPU_KERNEL
+        if (registerCpuDPDKernels(platform))
+            continue;
+#endif
         if (dynamic_cast<ReferencePlatform*>(&platform) != nullptr)
             platform.registerKernelFactory(CalcDPDPairForceKernel::Name(), new ReferenceDPDKernelFactory());
     }
