@@ -91,6 +91,8 @@ if(OPENMM_CPU_LIBRARY)
     target_include_directories(OpenMMDPD PRIVATE platforms/cpu/src "${OPENMM_INCLUDE}/openmm/cpu"
         "${OPENMM_INCLUDE}/openmm/reference")
     target_compile_definitions(OpenMMDPD PRIVATE DPD_CPU_KERNEL)
+    # sqrt without errno (the same numbers): inlined, and vectorised with the pair loop
+    set_source_files_properties(platforms/cpu/src/CpuDPDKernels.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno")
     target_link_libraries(OpenMMDPD PRIVATE "${OPENMM_CPU_LIBRARY}")
     string(APPEND DPD_BUILT ", \"CPU\"")
     dpd_note("CPU kernel built")

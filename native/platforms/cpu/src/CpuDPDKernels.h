@@ -5,21 +5,34 @@
  * The CPU-platform kernel of DPDPairForce: the physics of the Reference kernel (forces,
  * virial, noise, rigid sites, Lees–Edwards shear, NaN check, the between-step cache) on the
  * CPU platform's own ThreadPool (its Threads property), the same forces bit for bit whatever
- * the thread count.
+ * the thread count, and the same as the numba kernel's (openmm_dpd/_kernels.py) wherever the
+ * beads' velocities are the same (everywhere but rigid sites, whose V + omega x d is rounded
+ * as the Reference kernel rounds it).
  *
- * Layout: the beads are binned into cells of their fractional coordinates (a stable counting
- * sort, so a cell's beads keep particle order) and copied, folded into the box, into arrays
- * in cell order, one per component; the pairs are walked half-shell over x-slabs of cells
- * coloured so that no two slabs running at once write the same beads (slab k writes slabs k
- * and k + 1), neighbour cells across a periodic face by their image shift.  Every bead's sum
- * thus has one order, the numba kernel's (openmm_dpd/_kernels.py), whatever thread runs which
- * slab.  Buffers are kept between calls.
+ * One evaluation is one parallel region of the pool, its phases separated by barriers:
+ *  1. each thread's share of the beads (in particle order, read sequentially) folded into the
+ *     box by the lattice and written as one 64-byte record each; counted per cell;
+ *  2. a stable counting sort into cells (so a cell's beads keep particle order);
+ *  3. the records gathered into arrays in cell order, one per component (one cache line read
+ *     per bead);
+ *  4. the pairs, half-shell over x-slabs of cells, coloured so that no two slabs running at once
+ *     write the same beads (slab k writes slabs k and k + 1): even slabs, then odd, then (for an
+ *     odd count) the last; a thread takes the next slab of the colour.  A neighbour cell across
+ *     a periodic face is searched with its image shift (no minimum image per pair), and z
+ *     neighbours of equal shift are one run of slots.  Per cell: the candidates within the
+ *     largest cutoff are kept branch-free, then their noise, their forces (dpd_pair.h) and
+ *     the sums, in the visit order of the numba kernel.  Every bead's sum thus has one order
+ *     whatever thread runs which slab;
+ *  5. the sums checked for NaN/inf, then added to the Context's forces through the inverse of
+ *     the sort (sequential writes).
+ * Every buffer is kept between calls.
  */
 
 #include "openmm_dpd/DPDKernels.h"
 #include "openmm/KernelFactory.h"
 #include "openmm/internal/ThreadPool.h"
 #include <array>
+#include <atomic>
 #include <vector>
 
 namespace OpenMMDPD {
@@ -32,38 +45,55 @@ public:
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
 
-    /* The cell geometry and the constants of one evaluation. */
+    /* The box, its cells and the constants of one evaluation. */
     struct Geometry {
         double lx, ly, lz, tilt, shearVelocity;
         int grid[3];
         bool shifted;  // every dimension has >= 3 cells: neighbours by image shifts
+        unsigned long long stepKey;
+        double invSqrtDt;
     };
-    /* One pair-table entry, packed. */
+    /* One bead of an evaluation: folded position, velocity (with the fold's image velocity). */
+    struct alignas(64) Bead {
+        double x, y, z, vx, vy, vz;
+        int type, body, key, pad;
+    };
+    /* A run of neighbour slots and its image: shift (sx, sy, sz), x velocity vx. */
+    struct Range {
+        int first, last;
+        double sx, sy, sz, vx;
+    };
+    /* One pair-table entry. */
     struct Entry {
         double gamma, sigma, a, rc, rc2;
     };
 
 private:
-    void bodyMotion(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box, int begin,
-                    int end);
-    void bin(OpenMM::ThreadPool& threads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
-             const DPDBox& box);
+    class Barrier;
+    void bodyMotion(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box);
+    void evaluate(int thread, int numThreads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
+                  std::vector<OpenMM::Vec3>& contextForces, const DPDBox& box, bool computeVirial, Barrier& barrier);
     template <bool SHIFTED, bool VIRIAL>
-    void slabPairs(int slab, unsigned long long stepKey, double invSqrtDt);
-    void pairs(OpenMM::ThreadPool& threads, const DPDStepValues& values, bool computeVirial);
+    void slabPairs(int slab);
+
     // of the force: the beads (particles that take part), per particle its type, body, noise
     // key and site index (-1: not a site); the frames (4 members, -1 for a 3-particle frame)
-    std::vector<int> beads, type, body, key, siteIndex, sites;
+    std::vector<int> beads, type, body, key, siteIndex;
     std::vector<std::array<int, 4> > frames;
     std::vector<Entry> table;
     double rcMax = 0;
     // of one evaluation, kept between calls
     Geometry geometry{};
-    std::vector<int> cellOf, cellStart, counts, order;
     std::vector<std::array<int, 3> > offsets;  // the half shell: neighbour cells after (0, 0, 0)
-    std::vector<double> px, py, pz, vx, vy, vz, fx, fy, fz, slabVirial, motion;  // motion: per body centre, V, omega
-    std::vector<int> typ, bod, nkey, particle;  // by slot (cell order): type, body, noise key, particle
-    // the last evaluation: its key (parameters, positions, box), forces (by slot) and virial
+    std::vector<std::vector<int> > colours;    // the slabs of each colour
+    std::atomic<int> nextSlab[3];
+    std::vector<Bead> records;                 // by bead
+    std::vector<int> cellOf, slotOf;           // by bead
+    std::vector<int> cellStart, counts, order; // order: slot -> bead
+    std::vector<double> px, py, pz, vx, vy, vz, forces, slabVirial, motion;  // by slot; motion: per body
+    std::vector<int> typ, bod, nkey;           // by slot
+    std::atomic<bool> finite;
+    // the last evaluation: its key (parameters, positions, box) and virial; its forces by slot
     bool hasLast = false;
     DPDStepValues lastValues{};
     std::vector<OpenMM::Vec3> lastPositions;
