@@ -147,164 +147,192 @@ void CpuCalcDPDPairForceKernel::bodyMotion(const vector<Vec3>& x, const vector<V
     }
 }
 
-template <bool SHIFTED, bool VIRIAL>
-void CpuCalcDPDPairForceKernel::slabPairs(int cx) {
-    const Geometry& g = geometry;
-    const int gy = g.grid[1], gz = g.grid[2];
-    const int grid[3] = {g.grid[0], gy, gz};
-    const double lengths[3] = {g.lx, g.ly, g.lz};
-    const double invL[3] = {1.0 / g.lx, 1.0 / g.ly, 1.0 / g.lz};
-    const double tilt = g.tilt, shearVelocity = g.shearVelocity, invSqrtDt = g.invSqrtDt;
-    const unsigned long long stepKey = g.stepKey;
-    const double rc2Max = rcMax * rcMax;
-    const int nt = numTypes;
-    const bool fused = conservative;
-    const int numOffsets = (int) offsets.size();
-    const Entry* __restrict tab = table.data();
-    const double* zx = zigX.data();
-    const double* zf = zigF.data();
-    const int* __restrict start = cellStart.data();
-    const double* __restrict X = px.data();
-    const double* __restrict Y = py.data();
-    const double* __restrict Z = pz.data();
-    const double* __restrict VX = vx.data();
-    const double* __restrict VY = vy.data();
-    const double* __restrict VZ = vz.data();
-    const int* __restrict T = typ.data();
-    const int* __restrict B = bod.data();
-    const int* __restrict K = nkey.data();
-    double* __restrict F = forces.data();
+namespace {
+
+/* What the pair walk of one slab reads: the box and its cells, the tables, the beads by slot. */
+struct Walk {
+    int grid[3];
+    double lengths[3], invL[3];
+    double tilt, shearVelocity, invSqrtDt, rc2Max;
+    unsigned long long stepKey;
+    int numTypes, numOffsets;
+    bool shifted, virial, fused;
+    const array<int, 3>* offsets;
+    const CpuCalcDPDPairForceKernel::Entry* tab;
+    const double *zigX, *zigF;
+    const int* start;
+    const double *X, *Y, *Z, *VX, *VY, *VZ;
+    const int *T, *B, *K;
+    double* F;
+};
+
+typedef CpuCalcDPDPairForceKernel::Range Range;
+
+/*
+ * A batch of one cell's candidates (slot j and tag = i << 4 | run), then of its pairs in
+ * range, one array per quantity; the open sum of bead `current`, and the slab's virial.
+ */
+constexpr int CAPACITY = 256;
+struct Batch {
+    int candidate[CAPACITY], tag[CAPACITY], pj[CAPACITY], pi[CAPACITY];
+    double r2[CAPACITY];
+    double dx[CAPACITY], dy[CAPACITY], dz[CAPACITY], r2s[CAPACITY], dvx[CAPACITY], dvy[CAPACITY], dvz[CAPACITY];
+    double gamma[CAPACITY], sigma[CAPACITY], a[CAPACITY], rc[CAPACITY], theta[CAPACITY];
+    double fx[CAPACITY], fy[CAPACITY], fz[CAPACITY];
+    double ex[CAPACITY], ey[CAPACITY], ez[CAPACITY], r[CAPACITY], fC[CAPACITY], fDR[CAPACITY];
+    double vir[12];
+    int current;
+    double fxi, fyi, fzi;
+};
+
+#define DPD_INLINE static inline __attribute__((always_inline))
+
+DPD_INLINE void commit(const Walk& w, Batch& b) {
+    if (b.current >= 0) {
+        w.F[3 * b.current] += b.fxi;
+        w.F[3 * b.current + 1] += b.fyi;
+        w.F[3 * b.current + 2] += b.fzi;
+    }
+}
+
+/* The pairs among the batch's `count` candidates: their noise, forces and sums, in visit order. */
+template <bool SHIFTED, bool VIRIAL, bool FUSED>
+DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
+    const double* __restrict X = w.X;
+    const double* __restrict Y = w.Y;
+    const double* __restrict Z = w.Z;
+    const double* __restrict VX = w.VX;
+    const double* __restrict VY = w.VY;
+    const double* __restrict VZ = w.VZ;
+    const int* __restrict T = w.T;
+    const int* __restrict B = w.B;
+    const int* __restrict K = w.K;
+    double* __restrict F = w.F;
+    int n = 0;
+    for (int m = 0; m < count; m++) {  // the pair's table entry and body: kept if in range
+        const int sj = b.candidate[m], si = b.tag[m] >> 4;
+        const Range& r = ranges[b.tag[m] & 15];
+        double d[3] = {(X[si] - r.sx) - X[sj], (Y[si] - r.sy) - Y[sj], (Z[si] - r.sz) - Z[sj]};
+        double up = 0.0;
+        if (!SHIFTED)
+            up = dpdShearedImage(&d[0], &d[1], &d[2], w.lengths[0], w.lengths[1], w.lengths[2], w.invL[0],
+                                 w.invL[1], w.invL[2], w.tilt);
+        const double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        const CpuCalcDPDPairForceKernel::Entry& e = w.tab[T[si] * w.numTypes + T[sj]];
+        const int bi = B[si];
+        b.pj[n] = sj;
+        b.pi[n] = si;
+        b.dx[n] = d[0];
+        b.dy[n] = d[1];
+        b.dz[n] = d[2];
+        b.r2s[n] = r2;
+        b.dvx[n] = SHIFTED ? (VX[si] - r.vx) - VX[sj] : VX[si] - up * w.shearVelocity - VX[sj];
+        b.dvy[n] = VY[si] - VY[sj];
+        b.dvz[n] = VZ[si] - VZ[sj];
+        b.gamma[n] = e.gamma;
+        b.sigma[n] = e.sigma;
+        b.a[n] = e.a;
+        b.rc[n] = e.rc;
+        n += (r2 < e.rc2) & !(bi >= 0 && B[sj] == bi);
+    }
+    for (int m = 0; m < n; m++) {
+        const int oi = K[b.pi[m]], oj = K[b.pj[m]];
+        b.theta[m] = dpdGaussian(w.stepKey, (dpd_u64) (oi < oj ? oi : oj), (dpd_u64) (oi < oj ? oj : oi), w.zigX,
+                                 w.zigF);
+    }
+    for (int m = 0; m < n; m++) {  // dpd_pair.h, vectorised across the pairs
+        const DPDPair p = dpdPairForce(b.dx[m], b.dy[m], b.dz[m], b.r2s[m], b.dvx[m], b.dvy[m], b.dvz[m], b.gamma[m],
+                                       b.sigma[m], b.a[m], b.rc[m], b.theta[m], w.invSqrtDt);
+        const double f = dpdPairTotal(p, FUSED);
+        b.fx[m] = f * p.ex;
+        b.fy[m] = f * p.ey;
+        b.fz[m] = f * p.ez;
+        if (VIRIAL) {
+            b.ex[m] = p.ex;
+            b.ey[m] = p.ey;
+            b.ez[m] = p.ez;
+            b.r[m] = p.r;
+            b.fC[m] = p.fC;
+            b.fDR[m] = p.fDR;
+        }
+    }
+    for (int m = 0; m < n; m++) {  // the sums: i's open sum, j's at once
+        if (b.pi[m] != b.current) {
+            commit(w, b);
+            b.current = b.pi[m];
+            b.fxi = b.fyi = b.fzi = 0.0;
+        }
+        b.fxi += b.fx[m];
+        b.fyi += b.fy[m];
+        b.fzi += b.fz[m];
+        double* fj = &F[3 * b.pj[m]];
+        fj[0] -= b.fx[m];
+        fj[1] -= b.fy[m];
+        fj[2] -= b.fz[m];
+        if (VIRIAL) {
+            DPDPair p;
+            p.ex = b.ex[m];
+            p.ey = b.ey[m];
+            p.ez = b.ez[m];
+            p.r = b.r[m];
+            p.fC = b.fC[m];
+            p.fDR = b.fDR[m];
+            double wC[6], wDR[6];
+            dpdPairVirial(p, wC, wDR);
+            for (int q = 0; q < 6; q++) {
+                b.vir[q] += wC[q];
+                b.vir[6 + q] += wDR[q];
+            }
+        }
+    }
+}
+
+/* The half-shell pairs of x-slab cx; its virial into vir[12]. */
+template <bool SHIFTED, bool VIRIAL, bool FUSED>
+DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
+    const int gy = w.grid[1], gz = w.grid[2];
+    const int* __restrict start = w.start;
+    const double* __restrict X = w.X;
+    const double* __restrict Y = w.Y;
+    const double* __restrict Z = w.Z;
+    Batch b;
+    for (int q = 0; q < 12; q++)
+        b.vir[q] = 0.0;
+    b.current = -1;
+    b.fxi = b.fyi = b.fzi = 0.0;
     // the neighbour cells of one cell as runs of slots, each with its image shift (across y:
     // the box vector b, whose image moves with shearVelocity in x); consecutive cells of
     // equal shift (z neighbours) are one run, so the beads are visited in the same order
     Range ranges[16];
-    // a batch of candidates (slot j, owner i << 4 | run), then of the pairs in range
-    const int capacity = 512;
-    int candidate[capacity], tag[capacity];
-    int pj[capacity], pi[capacity];
-    double dx[capacity], dy[capacity], dz[capacity], r2s[capacity], dvx[capacity], dvy[capacity], dvz[capacity];
-    double pg[capacity], ps[capacity], pa[capacity], prc[capacity], theta[capacity];
-    double fxs[capacity], fys[capacity], fzs[capacity];
-    double ex[VIRIAL ? capacity : 1], ey[VIRIAL ? capacity : 1], ez[VIRIAL ? capacity : 1], rs[VIRIAL ? capacity : 1],
-        fc[VIRIAL ? capacity : 1], fdr[VIRIAL ? capacity : 1];
-    double vir[12] = {0};
-    int current = -1;  // the bead whose sum is open, and its sum
-    double fxi = 0.0, fyi = 0.0, fzi = 0.0;
-    auto commit = [&]() {
-        if (current >= 0) {
-            F[3 * current] += fxi;
-            F[3 * current + 1] += fyi;
-            F[3 * current + 2] += fzi;
-        }
-    };
-    // the pairs of the batch's candidates, in visit order
-    auto flush = [&](int count) {
-        int n = 0;
-        for (int m = 0; m < count; m++) {
-            const int sj = candidate[m], si = tag[m] >> 4;
-            const Range& r = ranges[tag[m] & 15];
-            double d[3] = {(X[si] - r.sx) - X[sj], (Y[si] - r.sy) - Y[sj], (Z[si] - r.sz) - Z[sj]};
-            double up = 0.0;
-            if (!SHIFTED)
-                up = dpdShearedImage(&d[0], &d[1], &d[2], lengths[0], lengths[1], lengths[2], invL[0], invL[1],
-                                     invL[2], tilt);
-            const double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            const Entry& e = tab[T[si] * nt + T[sj]];
-            const int bi = B[si];
-            pj[n] = sj;
-            pi[n] = si;
-            dx[n] = d[0];
-            dy[n] = d[1];
-            dz[n] = d[2];
-            r2s[n] = r2;
-            dvx[n] = SHIFTED ? (VX[si] - r.vx) - VX[sj] : VX[si] - up * shearVelocity - VX[sj];
-            dvy[n] = VY[si] - VY[sj];
-            dvz[n] = VZ[si] - VZ[sj];
-            pg[n] = e.gamma;
-            ps[n] = e.sigma;
-            pa[n] = e.a;
-            prc[n] = e.rc;
-            n += (r2 < e.rc2) & !(bi >= 0 && B[sj] == bi);
-        }
-        for (int m = 0; m < n; m++) {
-            const int oi = K[pi[m]], oj = K[pj[m]];
-            theta[m] = dpdGaussian(stepKey, (dpd_u64) min(oi, oj), (dpd_u64) max(oi, oj), zx, zf);
-        }
-        for (int m = 0; m < n; m++) {
-            const DPDPair p = dpdPairForce(dx[m], dy[m], dz[m], r2s[m], dvx[m], dvy[m], dvz[m], pg[m], ps[m], pa[m],
-                                           prc[m], theta[m], invSqrtDt);
-            const double f = dpdPairTotal(p, fused);
-            fxs[m] = f * p.ex;
-            fys[m] = f * p.ey;
-            fzs[m] = f * p.ez;
-            if (VIRIAL) {
-                ex[m] = p.ex;
-                ey[m] = p.ey;
-                ez[m] = p.ez;
-                rs[m] = p.r;
-                fc[m] = p.fC;
-                fdr[m] = p.fDR;
-            }
-        }
-        for (int m = 0; m < n; m++) {
-            if (pi[m] != current) {
-                commit();
-                current = pi[m];
-                fxi = fyi = fzi = 0.0;
-            }
-            fxi += fxs[m];
-            fyi += fys[m];
-            fzi += fzs[m];
-            double* fj = &F[3 * pj[m]];
-            fj[0] -= fxs[m];
-            fj[1] -= fys[m];
-            fj[2] -= fzs[m];
-            if (VIRIAL) {
-                DPDPair p;
-                p.ex = ex[m];
-                p.ey = ey[m];
-                p.ez = ez[m];
-                p.r = rs[m];
-                p.fC = fc[m];
-                p.fDR = fdr[m];
-                double wC[6], wDR[6];
-                dpdPairVirial(p, wC, wDR);
-                for (int q = 0; q < 6; q++) {
-                    vir[q] += wC[q];
-                    vir[6 + q] += wDR[q];
-                }
-            }
-        }
-    };
     for (int cy = 0; cy < gy; cy++)
         for (int cz = 0; cz < gz; cz++) {
             const int c = (cx * gy + cy) * gz + cz;
             const int own[3] = {cx, cy, cz};
             int numRanges = 1;
             ranges[0] = Range{start[c], start[c + 1], 0.0, 0.0, 0.0, 0.0};  // the cell, from the bead after i on
-            for (int k = 0; k < numOffsets; k++) {
+            for (int k = 0; k < w.numOffsets; k++) {
                 int n[3];
                 double shift[3];
                 for (int q = 0; q < 3; q++) {
-                    n[q] = own[q] + offsets[k][q];
+                    n[q] = own[q] + w.offsets[k][q];
                     shift[q] = 0.0;
-                    if (n[q] >= grid[q]) {
-                        n[q] -= grid[q];
-                        shift[q] = lengths[q];
+                    if (n[q] >= w.grid[q]) {
+                        n[q] -= w.grid[q];
+                        shift[q] = w.lengths[q];
                     }
                     else if (n[q] < 0) {
-                        n[q] += grid[q];
-                        shift[q] = -lengths[q];
+                        n[q] += w.grid[q];
+                        shift[q] = -w.lengths[q];
                     }
                 }
                 const int nc = (n[0] * gy + n[1]) * gz + n[2];
                 Range r{start[nc], start[nc + 1], 0.0, 0.0, 0.0, 0.0};
                 if (SHIFTED) {
-                    double imagesY = shift[1] / g.ly;  // -1, 0 or 1
-                    r.sx = shift[0] + imagesY * tilt;
+                    double imagesY = shift[1] / w.lengths[1];  // -1, 0 or 1
+                    r.sx = shift[0] + imagesY * w.tilt;
                     r.sy = shift[1];
                     r.sz = shift[2];
-                    r.vx = imagesY * shearVelocity;
+                    r.vx = imagesY * w.shearVelocity;
                 }
                 Range& previous = ranges[numRanges - 1];
                 if (r.first == previous.last && r.sx == previous.sx && r.sy == previous.sy && r.sz == previous.sz &&
@@ -313,6 +341,7 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx) {
                 else if (r.first < r.last)
                     ranges[numRanges++] = r;
             }
+            // the candidates within the largest cutoff, kept branch-free in visit order
             int count = 0;
             for (int si = start[c]; si < start[c + 1]; si++) {
                 const double xi = X[si], yi = Y[si], zi = Z[si];
@@ -321,30 +350,95 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx) {
                     const Range& r = ranges[k];
                     const double xs = xi - r.sx, ys = yi - r.sy, zs = zi - r.sz;
                     const int label = si << 4 | k;
-                    for (int lo = r.first; lo < r.last; lo += capacity) {
-                        const int hi = min(r.last, lo + capacity);
-                        if (count + (hi - lo) > capacity) {
-                            flush(count);
+                    for (int lo = r.first; lo < r.last; lo += CAPACITY) {
+                        const int length = (r.last - lo < CAPACITY ? r.last - lo : CAPACITY);
+                        if (count + length > CAPACITY) {
+                            flush<SHIFTED, VIRIAL, FUSED>(w, ranges, b, count);
                             count = 0;
                         }
-                        for (int sj = lo; sj < hi; sj++) {
-                            double d[3] = {xs - X[sj], ys - Y[sj], zs - Z[sj]};
+                        const double* __restrict xj = X + lo;
+                        const double* __restrict yj = Y + lo;
+                        const double* __restrict zj = Z + lo;
+                        for (int q = 0; q < length; q++) {
+                            double d[3] = {xs - xj[q], ys - yj[q], zs - zj[q]};
                             if (!SHIFTED)
-                                dpdShearedImage(&d[0], &d[1], &d[2], lengths[0], lengths[1], lengths[2], invL[0],
-                                                invL[1], invL[2], tilt);
-                            const double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                            candidate[count] = sj;
-                            tag[count] = label;
-                            count += (r2 < rc2Max) & (r2 != 0.0);
+                                dpdShearedImage(&d[0], &d[1], &d[2], w.lengths[0], w.lengths[1], w.lengths[2],
+                                                w.invL[0], w.invL[1], w.invL[2], w.tilt);
+                            b.r2[q] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        }
+                        for (int q = 0; q < length; q++) {
+                            b.candidate[count] = lo + q;
+                            b.tag[count] = label;
+                            count += (b.r2[q] < w.rc2Max) & (b.r2[q] != 0.0);
                         }
                     }
                 }
             }
-            flush(count);
+            flush<SHIFTED, VIRIAL, FUSED>(w, ranges, b, count);
         }
-    commit();
+    commit(w, b);
     for (int q = 0; q < 12; q++)
-        slabVirial[12 * cx + q] = vir[q];
+        vir[q] = b.vir[q];
+}
+
+/* One entry for every variant, compiled for several instruction sets where GCC can (the same
+   numbers on each: no contraction, no reassociation); the CPU picks its own at load. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#endif
+void walk(const Walk& w, int cx, double* vir) {
+    if (w.shifted) {
+        if (w.virial)
+            w.fused ? walkSlab<true, true, true>(w, cx, vir) : walkSlab<true, true, false>(w, cx, vir);
+        else
+            w.fused ? walkSlab<true, false, true>(w, cx, vir) : walkSlab<true, false, false>(w, cx, vir);
+    }
+    else {
+        if (w.virial)
+            w.fused ? walkSlab<false, true, true>(w, cx, vir) : walkSlab<false, true, false>(w, cx, vir);
+        else
+            w.fused ? walkSlab<false, false, true>(w, cx, vir) : walkSlab<false, false, false>(w, cx, vir);
+    }
+}
+
+} // namespace
+
+void CpuCalcDPDPairForceKernel::slabPairs(int cx, bool computeVirial) {
+    const Geometry& g = geometry;
+    Walk w;
+    for (int q = 0; q < 3; q++)
+        w.grid[q] = g.grid[q];
+    w.lengths[0] = g.lx;
+    w.lengths[1] = g.ly;
+    w.lengths[2] = g.lz;
+    for (int q = 0; q < 3; q++)
+        w.invL[q] = 1.0 / w.lengths[q];
+    w.tilt = g.tilt;
+    w.shearVelocity = g.shearVelocity;
+    w.invSqrtDt = g.invSqrtDt;
+    w.rc2Max = rcMax * rcMax;
+    w.stepKey = g.stepKey;
+    w.numTypes = numTypes;
+    w.numOffsets = (int) offsets.size();
+    w.shifted = g.shifted;
+    w.virial = computeVirial;
+    w.fused = conservative;
+    w.offsets = offsets.data();
+    w.tab = table.data();
+    w.zigX = zigX.data();
+    w.zigF = zigF.data();
+    w.start = cellStart.data();
+    w.X = px.data();
+    w.Y = py.data();
+    w.Z = pz.data();
+    w.VX = vx.data();
+    w.VY = vy.data();
+    w.VZ = vz.data();
+    w.T = typ.data();
+    w.B = bod.data();
+    w.K = nkey.data();
+    w.F = forces.data();
+    walk(w, cx, &slabVirial[12 * cx]);
 }
 
 void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec3>& x, const vector<Vec3>& v,
@@ -420,10 +514,7 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
         for (size_t colour = 0; colour < colours.size(); colour++) {
             const vector<int>& mine = colours[colour];
             for (int k = nextSlab[colour]++; k < (int) mine.size(); k = nextSlab[colour]++) {
-                if (g.shifted)
-                    computeVirial ? slabPairs<true, true>(mine[k]) : slabPairs<true, false>(mine[k]);
-                else
-                    computeVirial ? slabPairs<false, true>(mine[k]) : slabPairs<false, false>(mine[k]);
+                slabPairs(mine[k], computeVirial);
             }
             barrier.wait();
         }

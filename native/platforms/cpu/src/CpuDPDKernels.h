@@ -73,8 +73,7 @@ private:
     void bodyMotion(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box);
     void evaluate(int thread, int numThreads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
                   std::vector<OpenMM::Vec3>& contextForces, const DPDBox& box, bool computeVirial, Barrier& barrier);
-    template <bool SHIFTED, bool VIRIAL>
-    void slabPairs(int slab);
+    void slabPairs(int slab, bool computeVirial);
 
     // of the force: the beads (particles that take part), per particle its type, body, noise
     // key and site index (-1: not a site); the frames (4 members, -1 for a 3-particle frame)
