@@ -7,7 +7,16 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
+#include <string>
 #include <thread>
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define DPD_X86_DISPATCH 1
+#include <immintrin.h>
+#else
+#define DPD_X86_DISPATCH 0
+#endif
 
 #include "dpd_host.h"
 
@@ -174,7 +183,7 @@ typedef CpuCalcDPDPairForceKernel::Range Range;
  */
 constexpr int CAPACITY = 256;
 struct Batch {
-    int candidate[CAPACITY], tag[CAPACITY], pj[CAPACITY], pi[CAPACITY];
+    int candidate[CAPACITY + 8], tag[CAPACITY + 8], pj[CAPACITY], pi[CAPACITY];  // + 8: the scans' last stores
     double r2[CAPACITY];
     double dx[CAPACITY], dy[CAPACITY], dz[CAPACITY], r2s[CAPACITY], dvx[CAPACITY], dvy[CAPACITY], dvz[CAPACITY];
     double gamma[CAPACITY], sigma[CAPACITY], a[CAPACITY], rc[CAPACITY], theta[CAPACITY];
@@ -187,219 +196,53 @@ struct Batch {
 
 #define DPD_INLINE static inline __attribute__((always_inline))
 
-DPD_INLINE void commit(const Walk& w, Batch& b) {
-    if (b.current >= 0) {
-        w.F[3 * b.current] += b.fxi;
-        w.F[3 * b.current + 1] += b.fyi;
-        w.F[3 * b.current + 2] += b.fzi;
-    }
-}
+/* The walk: for the baseline and, on x86-64 with GCC, for AVX2 and AVX-512. */
+namespace baseline {
+#define DPD_WALK_SIMD 0
+#include "CpuDPDWalk.h"
+#undef DPD_WALK_SIMD
+} // namespace baseline
 
-/* The pairs among the batch's `count` candidates: their noise, forces and sums, in visit order. */
-template <bool SHIFTED, bool VIRIAL, bool FUSED>
-DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
-    const double* __restrict X = w.X;
-    const double* __restrict Y = w.Y;
-    const double* __restrict Z = w.Z;
-    const double* __restrict VX = w.VX;
-    const double* __restrict VY = w.VY;
-    const double* __restrict VZ = w.VZ;
-    const int* __restrict T = w.T;
-    const int* __restrict B = w.B;
-    const int* __restrict K = w.K;
-    double* __restrict F = w.F;
-    int n = 0;
-    for (int m = 0; m < count; m++) {  // the pair's table entry and body: kept if in range
-        const int sj = b.candidate[m], si = b.tag[m] >> 4;
-        const Range& r = ranges[b.tag[m] & 15];
-        double d[3] = {(X[si] - r.sx) - X[sj], (Y[si] - r.sy) - Y[sj], (Z[si] - r.sz) - Z[sj]};
-        double up = 0.0;
-        if (!SHIFTED)
-            up = dpdShearedImage(&d[0], &d[1], &d[2], w.lengths[0], w.lengths[1], w.lengths[2], w.invL[0],
-                                 w.invL[1], w.invL[2], w.tilt);
-        const double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        const CpuCalcDPDPairForceKernel::Entry& e = w.tab[T[si] * w.numTypes + T[sj]];
-        const int bi = B[si];
-        b.pj[n] = sj;
-        b.pi[n] = si;
-        b.dx[n] = d[0];
-        b.dy[n] = d[1];
-        b.dz[n] = d[2];
-        b.r2s[n] = r2;
-        b.dvx[n] = SHIFTED ? (VX[si] - r.vx) - VX[sj] : VX[si] - up * w.shearVelocity - VX[sj];
-        b.dvy[n] = VY[si] - VY[sj];
-        b.dvz[n] = VZ[si] - VZ[sj];
-        b.gamma[n] = e.gamma;
-        b.sigma[n] = e.sigma;
-        b.a[n] = e.a;
-        b.rc[n] = e.rc;
-        n += (r2 < e.rc2) & !(bi >= 0 && B[sj] == bi);
-    }
-    for (int m = 0; m < n; m++) {
-        const int oi = K[b.pi[m]], oj = K[b.pj[m]];
-        b.theta[m] = dpdGaussian(w.stepKey, (dpd_u64) (oi < oj ? oi : oj), (dpd_u64) (oi < oj ? oj : oi), w.zigX,
-                                 w.zigF);
-    }
-    for (int m = 0; m < n; m++) {  // dpd_pair.h, vectorised across the pairs
-        const DPDPair p = dpdPairForce(b.dx[m], b.dy[m], b.dz[m], b.r2s[m], b.dvx[m], b.dvy[m], b.dvz[m], b.gamma[m],
-                                       b.sigma[m], b.a[m], b.rc[m], b.theta[m], w.invSqrtDt);
-        const double f = dpdPairTotal(p, FUSED);
-        b.fx[m] = f * p.ex;
-        b.fy[m] = f * p.ey;
-        b.fz[m] = f * p.ez;
-        if (VIRIAL) {
-            b.ex[m] = p.ex;
-            b.ey[m] = p.ey;
-            b.ez[m] = p.ez;
-            b.r[m] = p.r;
-            b.fC[m] = p.fC;
-            b.fDR[m] = p.fDR;
-        }
-    }
-    for (int m = 0; m < n; m++) {  // the sums: i's open sum, j's at once
-        if (b.pi[m] != b.current) {
-            commit(w, b);
-            b.current = b.pi[m];
-            b.fxi = b.fyi = b.fzi = 0.0;
-        }
-        b.fxi += b.fx[m];
-        b.fyi += b.fy[m];
-        b.fzi += b.fz[m];
-        double* fj = &F[3 * b.pj[m]];
-        fj[0] -= b.fx[m];
-        fj[1] -= b.fy[m];
-        fj[2] -= b.fz[m];
-        if (VIRIAL) {
-            DPDPair p;
-            p.ex = b.ex[m];
-            p.ey = b.ey[m];
-            p.ez = b.ez[m];
-            p.r = b.r[m];
-            p.fC = b.fC[m];
-            p.fDR = b.fDR[m];
-            double wC[6], wDR[6];
-            dpdPairVirial(p, wC, wDR);
-            for (int q = 0; q < 6; q++) {
-                b.vir[q] += wC[q];
-                b.vir[6 + q] += wDR[q];
-            }
-        }
-    }
-}
+#if DPD_X86_DISPATCH
+#pragma GCC push_options
+#pragma GCC target("arch=x86-64-v3")
+namespace avx2 {
+#define DPD_WALK_SIMD 2
+#include "CpuDPDWalk.h"
+#undef DPD_WALK_SIMD
+} // namespace avx2
+#pragma GCC pop_options
 
-/* The half-shell pairs of x-slab cx; its virial into vir[12]. */
-template <bool SHIFTED, bool VIRIAL, bool FUSED>
-DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
-    const int gy = w.grid[1], gz = w.grid[2];
-    const int* __restrict start = w.start;
-    const double* __restrict X = w.X;
-    const double* __restrict Y = w.Y;
-    const double* __restrict Z = w.Z;
-    Batch b;
-    for (int q = 0; q < 12; q++)
-        b.vir[q] = 0.0;
-    b.current = -1;
-    b.fxi = b.fyi = b.fzi = 0.0;
-    // the neighbour cells of one cell as runs of slots, each with its image shift (across y:
-    // the box vector b, whose image moves with shearVelocity in x); consecutive cells of
-    // equal shift (z neighbours) are one run, so the beads are visited in the same order
-    Range ranges[16];
-    for (int cy = 0; cy < gy; cy++)
-        for (int cz = 0; cz < gz; cz++) {
-            const int c = (cx * gy + cy) * gz + cz;
-            const int own[3] = {cx, cy, cz};
-            int numRanges = 1;
-            ranges[0] = Range{start[c], start[c + 1], 0.0, 0.0, 0.0, 0.0};  // the cell, from the bead after i on
-            for (int k = 0; k < w.numOffsets; k++) {
-                int n[3];
-                double shift[3];
-                for (int q = 0; q < 3; q++) {
-                    n[q] = own[q] + w.offsets[k][q];
-                    shift[q] = 0.0;
-                    if (n[q] >= w.grid[q]) {
-                        n[q] -= w.grid[q];
-                        shift[q] = w.lengths[q];
-                    }
-                    else if (n[q] < 0) {
-                        n[q] += w.grid[q];
-                        shift[q] = -w.lengths[q];
-                    }
-                }
-                const int nc = (n[0] * gy + n[1]) * gz + n[2];
-                Range r{start[nc], start[nc + 1], 0.0, 0.0, 0.0, 0.0};
-                if (SHIFTED) {
-                    double imagesY = shift[1] / w.lengths[1];  // -1, 0 or 1
-                    r.sx = shift[0] + imagesY * w.tilt;
-                    r.sy = shift[1];
-                    r.sz = shift[2];
-                    r.vx = imagesY * w.shearVelocity;
-                }
-                Range& previous = ranges[numRanges - 1];
-                if (r.first == previous.last && r.sx == previous.sx && r.sy == previous.sy && r.sz == previous.sz &&
-                    r.vx == previous.vx)
-                    previous.last = r.last;
-                else if (r.first < r.last)
-                    ranges[numRanges++] = r;
-            }
-            // the candidates within the largest cutoff, kept branch-free in visit order
-            int count = 0;
-            for (int si = start[c]; si < start[c + 1]; si++) {
-                const double xi = X[si], yi = Y[si], zi = Z[si];
-                ranges[0].first = si + 1;
-                for (int k = 0; k < numRanges; k++) {
-                    const Range& r = ranges[k];
-                    const double xs = xi - r.sx, ys = yi - r.sy, zs = zi - r.sz;
-                    const int label = si << 4 | k;
-                    for (int lo = r.first; lo < r.last; lo += CAPACITY) {
-                        const int length = (r.last - lo < CAPACITY ? r.last - lo : CAPACITY);
-                        if (count + length > CAPACITY) {
-                            flush<SHIFTED, VIRIAL, FUSED>(w, ranges, b, count);
-                            count = 0;
-                        }
-                        const double* __restrict xj = X + lo;
-                        const double* __restrict yj = Y + lo;
-                        const double* __restrict zj = Z + lo;
-                        for (int q = 0; q < length; q++) {
-                            double d[3] = {xs - xj[q], ys - yj[q], zs - zj[q]};
-                            if (!SHIFTED)
-                                dpdShearedImage(&d[0], &d[1], &d[2], w.lengths[0], w.lengths[1], w.lengths[2],
-                                                w.invL[0], w.invL[1], w.invL[2], w.tilt);
-                            b.r2[q] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                        }
-                        for (int q = 0; q < length; q++) {
-                            b.candidate[count] = lo + q;
-                            b.tag[count] = label;
-                            count += (b.r2[q] < w.rc2Max) & (b.r2[q] != 0.0);
-                        }
-                    }
-                }
-            }
-            flush<SHIFTED, VIRIAL, FUSED>(w, ranges, b, count);
-        }
-    commit(w, b);
-    for (int q = 0; q < 12; q++)
-        vir[q] = b.vir[q];
-}
-
-/* One entry for every variant, compiled for several instruction sets where GCC can (the same
-   numbers on each: no contraction, no reassociation); the CPU picks its own at load. */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#pragma GCC push_options
+#pragma GCC target("arch=x86-64-v4")
+namespace avx512 {
+#define DPD_WALK_SIMD 5
+#include "CpuDPDWalk.h"
+#undef DPD_WALK_SIMD
+} // namespace avx512
+#pragma GCC pop_options
 #endif
-void walk(const Walk& w, int cx, double* vir) {
-    if (w.shifted) {
-        if (w.virial)
-            w.fused ? walkSlab<true, true, true>(w, cx, vir) : walkSlab<true, true, false>(w, cx, vir);
-        else
-            w.fused ? walkSlab<true, false, true>(w, cx, vir) : walkSlab<true, false, false>(w, cx, vir);
-    }
-    else {
-        if (w.virial)
-            w.fused ? walkSlab<false, true, true>(w, cx, vir) : walkSlab<false, true, false>(w, cx, vir);
-        else
-            w.fused ? walkSlab<false, false, true>(w, cx, vir) : walkSlab<false, false, false>(w, cx, vir);
-    }
+
+/*
+ * The walk's variant for this CPU, chosen once: its best, or the one that
+ * OPENMM_DPD_CPU_SIMD=baseline|avx2 caps it at (every variant computes the same numbers).
+ */
+typedef void (*WalkFunction)(const Walk&, int, double*);
+
+WalkFunction chooseWalk() {
+    const char* cap = getenv("OPENMM_DPD_CPU_SIMD");
+    string limit = cap != nullptr ? cap : "";
+#if DPD_X86_DISPATCH
+    __builtin_cpu_init();
+    if (limit != "baseline" && limit != "avx2" && __builtin_cpu_supports("x86-64-v4"))
+        return avx512::walk;
+    if (limit != "baseline" && __builtin_cpu_supports("x86-64-v3"))
+        return avx2::walk;
+#endif
+    return baseline::walk;
 }
+
+const WalkFunction walk = chooseWalk();
 
 } // namespace
 
