@@ -26,6 +26,8 @@ using namespace std;
 
 namespace {
 
+int simdLevel();
+
 /* Thread t's share [begin, end) of n items: contiguous, in order. */
 inline void chunk(int t, int numThreads, int n, int& begin, int& end) {
     begin = (int) ((long long) n * t / numThreads);
@@ -108,6 +110,7 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
     key = force.getPairKeys();
     read(force);
     rcMax = force.getMaxCutoff();
+    simd = simdLevel();
     for (const vector<int>& frame : force.getBodyFrames())
         frames.push_back({frame[0], frame[1], frame[2], frame.size() == 4 ? frame[3] : -1});
     siteIndex.assign(key.size(), -1);
@@ -224,25 +227,30 @@ namespace avx512 {
 #endif
 
 /*
- * The walk's variant for this CPU, chosen once: its best, or the one that
- * OPENMM_DPD_CPU_SIMD=baseline|avx2 caps it at (every variant computes the same numbers).
+ * The walk's variants: [0] the baseline, [1] AVX2, [2] AVX-512 (null where not compiled), and
+ * the best this CPU runs, capped by OPENMM_DPD_CPU_SIMD=baseline|avx2 when a Context is made
+ * (every variant computes the same numbers; the cap is there to compare them).
  */
 typedef void (*WalkFunction)(const Walk&, int, double*);
+#if DPD_X86_DISPATCH
+const WalkFunction walks[3] = {baseline::walk, avx2::walk, avx512::walk};
+#else
+const WalkFunction walks[3] = {baseline::walk, nullptr, nullptr};
+#endif
 
-WalkFunction chooseWalk() {
+int simdLevel() {
     const char* cap = getenv("OPENMM_DPD_CPU_SIMD");
     string limit = cap != nullptr ? cap : "";
+    int level = limit == "baseline" ? 0 : (limit == "avx2" ? 1 : 2);
 #if DPD_X86_DISPATCH
     __builtin_cpu_init();
-    if (limit != "baseline" && limit != "avx2" && __builtin_cpu_supports("x86-64-v4"))
-        return avx512::walk;
-    if (limit != "baseline" && __builtin_cpu_supports("x86-64-v3"))
-        return avx2::walk;
+    if (level >= 2 && __builtin_cpu_supports("x86-64-v4"))
+        return 2;
+    if (level >= 1 && __builtin_cpu_supports("x86-64-v3"))
+        return 1;
 #endif
-    return baseline::walk;
+    return 0;
 }
-
-const WalkFunction walk = chooseWalk();
 
 } // namespace
 
@@ -281,7 +289,7 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx, bool computeVirial) {
     w.B = bod.data();
     w.K = nkey.data();
     w.F = forces.data();
-    walk(w, cx, &slabVirial[12 * cx]);
+    walks[simd](w, cx, &slabVirial[12 * cx]);
 }
 
 void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec3>& x, const vector<Vec3>& v,

@@ -81,6 +81,7 @@ private:
     std::vector<std::array<int, 4> > frames;
     std::vector<Entry> table;
     double rcMax = 0;
+    int simd = 0;  // the pair walk's instruction set: 0 baseline, 1 AVX2, 2 AVX-512
     // of one evaluation, kept between calls
     Geometry geometry{};
     std::vector<std::array<int, 3> > offsets;  // the half shell: neighbour cells after (0, 0, 0)
