@@ -26,13 +26,17 @@ DPD_FN dpd_u64 dpdStepKey(dpd_u64 seed, dpd_u64 step) {
     return dpdMix64(dpdMix64(seed + golden) + step * golden);
 }
 
-/* A standard normal from the key of one step and the pair (lo <= hi). */
-DPD_FN dpd_real dpdGaussian(dpd_u64 stepKey, dpd_u64 lo, dpd_u64 hi, DPD_GLOBAL const dpd_real* zigX,
-                            DPD_GLOBAL const dpd_real* zigF) {
+/* The pair's first hash, from the key of one step and the pair (lo <= hi). */
+DPD_FN dpd_u64 dpdPairHash(dpd_u64 stepKey, dpd_u64 lo, dpd_u64 hi) {
+    const dpd_u64 golden = DPD_U64(0x9E3779B97F4A7C15);
+    return dpdMix64(dpdMix64(stepKey + lo * golden) + hi * golden);
+}
+
+/* The standard normal of a pair's first hash h (the ziggurat; re-hashes where it must). */
+DPD_FN dpd_real dpdGaussianOfHash(dpd_u64 h, DPD_GLOBAL const dpd_real* zigX, DPD_GLOBAL const dpd_real* zigF) {
     const dpd_u64 golden = DPD_U64(0x9E3779B97F4A7C15);
     const dpd_real twoPowM53 = (dpd_real) 1.1102230246251565e-16;
     const dpd_real tailStart = zigX[1];
-    dpd_u64 h = dpdMix64(dpdMix64(stepKey + lo * golden) + hi * golden);
     while (1) {
         int strip = (int) (h & DPD_U64(127));
         int negative = (int) ((h >> 7) & DPD_U64(1));
@@ -56,4 +60,10 @@ DPD_FN dpd_real dpdGaussian(dpd_u64 stepKey, dpd_u64 lo, dpd_u64 hi, DPD_GLOBAL 
             return negative ? -z : z;
         h = dpdMix64(h + golden);
     }
+}
+
+/* A standard normal from the key of one step and the pair (lo <= hi). */
+DPD_FN dpd_real dpdGaussian(dpd_u64 stepKey, dpd_u64 lo, dpd_u64 hi, DPD_GLOBAL const dpd_real* zigX,
+                            DPD_GLOBAL const dpd_real* zigF) {
+    return dpdGaussianOfHash(dpdPairHash(stepKey, lo, hi), zigX, zigF);
 }

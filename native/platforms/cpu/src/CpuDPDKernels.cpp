@@ -192,6 +192,7 @@ struct Batch {
     double gamma[CAPACITY], sigma[CAPACITY], a[CAPACITY], rc[CAPACITY], theta[CAPACITY];
     double fx[CAPACITY], fy[CAPACITY], fz[CAPACITY];
     double ex[CAPACITY], ey[CAPACITY], ez[CAPACITY], r[CAPACITY], fC[CAPACITY], fDR[CAPACITY];
+    unsigned long long lo[CAPACITY], hi[CAPACITY], hash[CAPACITY];
     double vir[12];
     int current;
     double fxi, fyi, fzi;

@@ -55,11 +55,15 @@ DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
         b.rc[n] = e.rc;
         n += !(r2 >= e.rc2) & !(bi >= 0 && B[sj] == bi);  // a NaN distance stays: its force reports it
     }
-    for (int m = 0; m < n; m++) {
-        const int oi = K[b.pi[m]], oj = K[b.pj[m]];
-        b.theta[m] = dpdGaussian(w.stepKey, (dpd_u64) (oi < oj ? oi : oj), (dpd_u64) (oi < oj ? oj : oi), w.zigX,
-                                 w.zigF);
+    for (int m = 0; m < n; m++) {  // the noise: the pairs' hashes (vectorised), then their normals
+        const dpd_u64 oi = (dpd_u64) K[b.pi[m]], oj = (dpd_u64) K[b.pj[m]];
+        b.lo[m] = oi < oj ? oi : oj;
+        b.hi[m] = oi < oj ? oj : oi;
     }
+    for (int m = 0; m < n; m++)
+        b.hash[m] = dpdPairHash(w.stepKey, b.lo[m], b.hi[m]);
+    for (int m = 0; m < n; m++)
+        b.theta[m] = dpdGaussianOfHash(b.hash[m], w.zigX, w.zigF);
     for (int m = 0; m < n; m++) {  // dpd_pair.h, vectorised across the pairs
         const DPDPair p = dpdPairForce(b.dx[m], b.dy[m], b.dz[m], b.r2s[m], b.dvx[m], b.dvy[m], b.dvz[m], b.gamma[m],
                                        b.sigma[m], b.a[m], b.rc[m], b.theta[m], w.invSqrtDt);
@@ -229,23 +233,30 @@ DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
         for (int cz = 0; cz < gz; cz++) {
             const int c = (cx * gy + cy) * gz + cz;
             const int own[3] = {cx, cy, cz};
+            // per axis and offset -1, 0, 1: the neighbour's index and its image shift
+            int index[3][3];
+            double shifts[3][3];
+            for (int q = 0; q < 3; q++)
+                for (int o = -1; o <= 1; o++) {
+                    int n = own[q] + o;
+                    double shift = 0.0;
+                    if (n >= w.grid[q]) {
+                        n -= w.grid[q];
+                        shift = w.lengths[q];
+                    }
+                    else if (n < 0) {
+                        n += w.grid[q];
+                        shift = -w.lengths[q];
+                    }
+                    index[q][o + 1] = n;
+                    shifts[q][o + 1] = shift;
+                }
             int numRanges = 1;
             ranges[0] = Range{start[c], start[c + 1], 0.0, 0.0, 0.0, 0.0};  // the cell, from the bead after i on
             for (int k = 0; k < w.numOffsets; k++) {
-                int n[3];
-                double shift[3];
-                for (int q = 0; q < 3; q++) {
-                    n[q] = own[q] + w.offsets[k][q];
-                    shift[q] = 0.0;
-                    if (n[q] >= w.grid[q]) {
-                        n[q] -= w.grid[q];
-                        shift[q] = w.lengths[q];
-                    }
-                    else if (n[q] < 0) {
-                        n[q] += w.grid[q];
-                        shift[q] = -w.lengths[q];
-                    }
-                }
+                const int* o = w.offsets[k].data();
+                const int n[3] = {index[0][o[0] + 1], index[1][o[1] + 1], index[2][o[2] + 1]};
+                const double shift[3] = {shifts[0][o[0] + 1], shifts[1][o[1] + 1], shifts[2][o[2] + 1]};
                 const int nc = (n[0] * gy + n[1]) * gz + n[2];
                 Range r{start[nc], start[nc + 1], 0.0, 0.0, 0.0, 0.0};
                 if (SHIFTED) {
