@@ -24,6 +24,8 @@ using namespace OpenMM;
 using namespace OpenMMDPD;
 using namespace std;
 
+#define DPD_INLINE static inline __attribute__((always_inline))
+
 namespace {
 
 int simdLevel();
@@ -35,7 +37,7 @@ inline void chunk(int t, int numThreads, int n, int& begin, int& end) {
 }
 
 /* The Lees–Edwards minimum image of d (dpd_pair.h); returns n_y. */
-inline double image(double* d, const DPDBox& box) {
+DPD_INLINE double image(double* d, const DPDBox& box) {
     return dpdShearedImage(&d[0], &d[1], &d[2], box.lx, box.ly, box.lz, 1.0 / box.lx, 1.0 / box.ly, 1.0 / box.lz,
                            box.tilt);
 }
@@ -45,7 +47,7 @@ inline double image(double* d, const DPDBox& box) {
  * shifts x by the tilt), and its cell of the fractional coordinates; imagesY: how many box
  * vectors b it was moved down.  The operations of openmm_dpd/_kernels.py (_bin_into_cells).
  */
-inline int fold(const Vec3& p, const CpuCalcDPDPairForceKernel::Geometry& g, double& x, double& y, double& z,
+DPD_INLINE int fold(const Vec3& p, const CpuCalcDPDPairForceKernel::Geometry& g, double& x, double& y, double& z,
                 double& imagesY) {
     y = p[1];
     imagesY = std::floor(y / g.ly);
@@ -198,9 +200,28 @@ struct Batch {
     double fxi, fyi, fzi;
 };
 
-#define DPD_INLINE static inline __attribute__((always_inline))
+/* What phases 1 and 3 read and write. */
+struct BeadJob {
+    const Vec3 *x, *v;
+    const int *beads, *type, *body, *key, *siteIndex;
+    const double* motion;
+    DPDBox box;
+    CpuCalcDPDPairForceKernel::Geometry g;
+    CpuCalcDPDPairForceKernel::Bead* records;
+    int* cellOf;
+    const int* order;
+    double *px, *py, *pz, *vx, *vy, *vz, *forces;
+    int *typ, *bod, *nkey;
+};
 
-/* The walk: for the baseline and, on x86-64 with GCC, for AVX2 and AVX-512. */
+/* The phases compiled per instruction set. */
+struct Ops {
+    void (*walk)(const Walk&, int, double*);
+    void (*fold)(const BeadJob&, int, int, int*);
+    void (*gather)(const BeadJob&, int, int);
+};
+
+/* The walk and phases 1 and 3: for the baseline and, on x86-64 with GCC, for AVX2 and AVX-512. */
 namespace baseline {
 #define DPD_WALK_SIMD 0
 #include "CpuDPDWalk.h"
@@ -228,15 +249,14 @@ namespace avx512 {
 #endif
 
 /*
- * The walk's variants: [0] the baseline, [1] AVX2, [2] AVX-512 (null where not compiled), and
+ * The variants: [0] the baseline, [1] AVX2, [2] AVX-512 (the baseline where not compiled), and
  * the best this CPU runs, capped by OPENMM_DPD_CPU_SIMD=baseline|avx2 when a Context is made
  * (every variant computes the same numbers; the cap is there to compare them).
  */
-typedef void (*WalkFunction)(const Walk&, int, double*);
 #if DPD_X86_DISPATCH
-const WalkFunction walks[3] = {baseline::walk, avx2::walk, avx512::walk};
+const Ops* const ops[3] = {&baseline::ops, &avx2::ops, &avx512::ops};
 #else
-const WalkFunction walks[3] = {baseline::walk, nullptr, nullptr};
+const Ops* const ops[3] = {&baseline::ops, &baseline::ops, &baseline::ops};
 #endif
 
 int simdLevel() {
@@ -290,7 +310,7 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx, bool computeVirial) {
     w.B = bod.data();
     w.K = nkey.data();
     w.F = forces.data();
-    walks[simd](w, cx, &slabVirial[12 * cx]);
+    ops[simd]->walk(w, cx, &slabVirial[12 * cx]);
 }
 
 void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec3>& x, const vector<Vec3>& v,
@@ -299,32 +319,15 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
     const Geometry& g = geometry;
     const int numBeads = (int) beads.size();
     const int numCells = g.grid[0] * g.grid[1] * g.grid[2];
+    const BeadJob job{x.data(), v.data(), beads.data(), type.data(), body.data(), key.data(), siteIndex.data(),
+                      motion.data(), box, g, records.data(), cellOf.data(), order.data(), px.data(), py.data(),
+                      pz.data(), vx.data(), vy.data(), vz.data(), forces.data(), typ.data(), bod.data(), nkey.data()};
     int begin, end;
     chunk(t, numThreads, numBeads, begin, end);
     // 1. this thread's beads folded into the box and counted per cell
     int* next = &counts[(size_t) t * numCells];
     fill(next, next + numCells, 0);
-    for (int n = begin; n < end; n++) {
-        const int i = beads[n];
-        Bead& b = records[n];
-        double up;
-        int cell = fold(x[i], g, b.x, b.y, b.z, up);
-        double u[3] = {v[i][0], v[i][1], v[i][2]};
-        if (siteIndex[i] >= 0) {  // a site: V + omega x d of its body's frame
-            const double* m = &motion[9 * body[i]];
-            double d[3] = {x[i][0] - m[0], x[i][1] - m[1], x[i][2] - m[2]};
-            image(d, box);
-            dpdSiteVelocity(m + 3, m + 6, d, u);
-        }
-        b.vx = u[0] + -g.shearVelocity * up;
-        b.vy = u[1];
-        b.vz = u[2];
-        b.type = type[i];
-        b.body = body[i];
-        b.key = key[i];
-        cellOf[n] = cell;
-        next[cell]++;
-    }
+    ops[simd]->fold(job, begin, end, next);
     barrier.wait();
     // 2. a stable counting sort: cell by cell, thread 0's beads first, so in bead order
     if (t == 0) {
@@ -347,19 +350,7 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
     }
     barrier.wait();
     // 3. the beads in cell order, one array per component
-    for (int s = begin; s < end; s++) {
-        const Bead& b = records[order[s]];
-        px[s] = b.x;
-        py[s] = b.y;
-        pz[s] = b.z;
-        vx[s] = b.vx;
-        vy[s] = b.vy;
-        vz[s] = b.vz;
-        typ[s] = b.type;
-        bod[s] = b.body;
-        nkey[s] = b.key;
-        forces[3 * s] = forces[3 * s + 1] = forces[3 * s + 2] = 0.0;
-    }
+    ops[simd]->gather(job, begin, end);
     barrier.wait();
     // 4. the pairs, colour by colour
     if (thermostat || conservative)

@@ -324,3 +324,49 @@ DPD_INLINE void walkAny(const Walk& w, int cx, double* vir) {
 void walk(const Walk& w, int cx, double* vir) {
     walkAny<Scan>(w, cx, vir);
 }
+
+/* Phase 1: beads [begin, end) folded into the box, as records; counted per cell into next. */
+void foldBeads(const BeadJob& d, int begin, int end, int* next) {
+    for (int n = begin; n < end; n++) {
+        const int i = d.beads[n];
+        CpuCalcDPDPairForceKernel::Bead& b = d.records[n];
+        double up;
+        int cell = fold(d.x[i], d.g, b.x, b.y, b.z, up);
+        double u[3] = {d.v[i][0], d.v[i][1], d.v[i][2]};
+        if (d.siteIndex[i] >= 0) {  // a site: V + omega x d of its body's frame
+            const double* m = &d.motion[9 * d.body[i]];
+            double r[3] = {d.x[i][0] - m[0], d.x[i][1] - m[1], d.x[i][2] - m[2]};
+            image(r, d.box);
+            dpdSiteVelocity(m + 3, m + 6, r, u);
+        }
+        b.vx = u[0] + -d.g.shearVelocity * up;
+        b.vy = u[1];
+        b.vz = u[2];
+        b.type = d.type[i];
+        b.body = d.body[i];
+        b.key = d.key[i];
+        d.cellOf[n] = cell;
+        next[cell]++;
+    }
+}
+
+/* Phase 3: slots [begin, end) gathered from the records (the records ahead fetched early). */
+void gatherBeads(const BeadJob& d, int begin, int end) {
+    for (int s = begin; s < end; s++) {
+        if (s + 16 < end)
+            __builtin_prefetch(&d.records[d.order[s + 16]]);
+        const CpuCalcDPDPairForceKernel::Bead& b = d.records[d.order[s]];
+        d.px[s] = b.x;
+        d.py[s] = b.y;
+        d.pz[s] = b.z;
+        d.vx[s] = b.vx;
+        d.vy[s] = b.vy;
+        d.vz[s] = b.vz;
+        d.typ[s] = b.type;
+        d.bod[s] = b.body;
+        d.nkey[s] = b.key;
+        d.forces[3 * s] = d.forces[3 * s + 1] = d.forces[3 * s + 2] = 0.0;
+    }
+}
+
+const Ops ops = {walk, foldBeads, gatherBeads};
