@@ -32,17 +32,31 @@ DPD_FN dpd_u64 dpdPairHash(dpd_u64 stepKey, dpd_u64 lo, dpd_u64 hi) {
     return dpdMix64(dpdMix64(stepKey + lo * golden) + hi * golden);
 }
 
+/*
+ * One try of the ziggurat on hash h: its signed value in *theta, and whether it falls in the
+ * strip's rectangle under the curve (~99 % of first tries), when it is the normal.
+ */
+DPD_FN int dpdZigguratRectangle(dpd_u64 h, DPD_GLOBAL const dpd_real* zigX, dpd_real* theta) {
+    const dpd_real twoPowM53 = (dpd_real) 1.1102230246251565e-16;
+    int strip = (int) (h & DPD_U64(127));
+    int negative = (int) ((h >> 7) & DPD_U64(1));
+    dpd_real z = (dpd_real) (h >> 11) * twoPowM53 * zigX[strip];
+    *theta = negative ? -z : z;
+    return z < zigX[strip + 1];
+}
+
 /* The standard normal of a pair's first hash h (the ziggurat; re-hashes where it must). */
 DPD_FN dpd_real dpdGaussianOfHash(dpd_u64 h, DPD_GLOBAL const dpd_real* zigX, DPD_GLOBAL const dpd_real* zigF) {
     const dpd_u64 golden = DPD_U64(0x9E3779B97F4A7C15);
     const dpd_real twoPowM53 = (dpd_real) 1.1102230246251565e-16;
     const dpd_real tailStart = zigX[1];
     while (1) {
+        dpd_real theta;
+        if (dpdZigguratRectangle(h, zigX, &theta))
+            return theta;
         int strip = (int) (h & DPD_U64(127));
         int negative = (int) ((h >> 7) & DPD_U64(1));
-        dpd_real z = (dpd_real) (h >> 11) * twoPowM53 * zigX[strip];
-        if (z < zigX[strip + 1])
-            return negative ? -z : z;
+        dpd_real z = negative ? -theta : theta;
         h = dpdMix64(h + golden);
         if (strip == 0) {
             while (1) {

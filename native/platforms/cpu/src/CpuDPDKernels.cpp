@@ -195,6 +195,7 @@ struct Batch {
     double fx[CAPACITY], fy[CAPACITY], fz[CAPACITY];
     double ex[CAPACITY], ey[CAPACITY], ez[CAPACITY], r[CAPACITY], fC[CAPACITY], fDR[CAPACITY];
     unsigned long long lo[CAPACITY], hi[CAPACITY], hash[CAPACITY];
+    int taken[CAPACITY];
     double vir[12];
     int current;
     double fxi, fyi, fzi;

@@ -63,7 +63,10 @@ DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
     for (int m = 0; m < n; m++)
         b.hash[m] = dpdPairHash(w.stepKey, b.lo[m], b.hi[m]);
     for (int m = 0; m < n; m++)
-        b.theta[m] = dpdGaussianOfHash(b.hash[m], w.zigX, w.zigF);
+        b.taken[m] = dpdZigguratRectangle(b.hash[m], w.zigX, &b.theta[m]);
+    for (int m = 0; m < n; m++)
+        if (!b.taken[m])  // a wedge or the tail (~1 %)
+            b.theta[m] = dpdGaussianOfHash(b.hash[m], w.zigX, w.zigF);
     for (int m = 0; m < n; m++) {  // dpd_pair.h, vectorised across the pairs
         const DPDPair p = dpdPairForce(b.dx[m], b.dy[m], b.dz[m], b.r2s[m], b.dvx[m], b.dvy[m], b.dvz[m], b.gamma[m],
                                        b.sigma[m], b.a[m], b.rc[m], b.theta[m], w.invSqrtDt);
