@@ -67,8 +67,10 @@ DPD_INLINE int fold(const Vec3& p, const CpuCalcDPDPairForceKernel::Geometry& g,
     double scaled[3] = {(x - lean) * g.grid[0] / g.lx, y * g.grid[1] / g.ly, z * g.grid[2] / g.lz};
     int cell = 0;
     for (int q = 0; q < 3; q++) {
-        int k = std::isfinite(scaled[q]) ? (int) scaled[q] : 0;  // a NaN bead: its pairs report it
-        cell = cell * g.grid[q] + max(0, min(k, g.grid[q] - 1));
+        // clamped both ways (a NaN bead: cell 0, where its pairs report it)
+        const double f = scaled[q];
+        const int k = f >= 0.0 ? (f < g.grid[q] ? (int) f : g.grid[q] - 1) : 0;
+        cell = cell * g.grid[q] + k;
     }
     return cell;
 }
@@ -130,6 +132,8 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
         table.push_back(Entry{gamma[t], 0.0, a[t], rCut[t], rCut[t] * rCut[t]});
     motion.assign(9 * frames.size(), 0.0);
     size_t numBeads = beads.size();
+    if (numBeads >= (1u << 27))  // the walk tags a candidate with its bead's slot << 4
+        throw OpenMMException("DPDPairForce: the CPU kernel takes fewer than 2^27 beads");
     records.resize(numBeads);
     for (vector<double>* array : {&px, &py, &pz, &vx, &vy, &vz})
         array->assign(numBeads, 0.0);
@@ -183,13 +187,13 @@ struct Walk {
 typedef CpuCalcDPDPairForceKernel::Range Range;
 
 /*
- * A batch of one cell's candidates (slot j and tag = i << 4 | run), then of its pairs in
- * range, one array per quantity; the open sum of bead `current`, and the slab's virial.
+ * A batch of one cell's candidates (slot j, tag = slot i << 4 | run of the cell's neighbour
+ * runs), then of its pairs in range, one array per quantity (so that the noise and the pair
+ * maths vectorise across pairs); the open sum of bead `current`, and the slab's virial.
  */
 constexpr int CAPACITY = 256;
 struct Batch {
     int candidate[CAPACITY + 8], tag[CAPACITY + 8], pj[CAPACITY], pi[CAPACITY];  // + 8: the scans' last stores
-    double r2[CAPACITY];
     double dx[CAPACITY], dy[CAPACITY], dz[CAPACITY], r2s[CAPACITY], dvx[CAPACITY], dvy[CAPACITY], dvz[CAPACITY];
     double gamma[CAPACITY], sigma[CAPACITY], a[CAPACITY], rc[CAPACITY], theta[CAPACITY];
     double fx[CAPACITY], fy[CAPACITY], fz[CAPACITY];

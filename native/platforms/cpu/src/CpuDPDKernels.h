@@ -25,7 +25,10 @@
  *     whatever thread runs which slab;
  *  5. the sums checked for NaN/inf, then added to the Context's forces through the inverse of
  *     the sort (sequential writes).
- * Every buffer is kept between calls.
+ * Every buffer is kept between calls.  Phases 1, 3 and 4 are compiled for the baseline and,
+ * on x86-64 with GCC, for AVX2 and AVX-512 (CpuDPDWalk.h, with explicit SIMD candidate
+ * scans); all compute the same numbers, and a Context takes the CPU's best unless the
+ * environment's OPENMM_DPD_CPU_SIMD=baseline|avx2 caps it (for comparisons).
  */
 
 #include "openmm_dpd/DPDKernels.h"
