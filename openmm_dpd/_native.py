@@ -5,10 +5,11 @@ Two routes compute the same forces with the same noise:
 
 * ``"numba"`` — an ``openmm.PythonForce`` that reads the Context's live velocities and calls
   the numba kernel (:mod:`openmm_dpd._kernels`).  Only the Reference and CPU platforms run a
-  PythonForce synchronously, so it serves those two; it is their default, being the faster
-  route there (``python -m openmm_dpd.bench step --routes`` measures both).
-* ``"native"`` — ``OpenMMDPD::DPDPairForce``, a C++ Force with a Reference kernel (which also
-  serves the CPU platform) and one common-compute kernel that serves OpenCL and CUDA.  It is
+  PythonForce synchronously, so it serves those two; it is their default, the route that
+  needs no compiler (``python -m openmm_dpd.bench step --routes`` measures both).
+* ``"native"`` — ``OpenMMDPD::DPDPairForce``, a C++ Force with a Reference kernel, a CPU
+  kernel on the CPU platform's own threads, and one common-compute kernel that serves OpenCL
+  and CUDA.  It is
   built at ``pip install`` where a C++ compiler is found (OpenCL plugin: with the OpenCL
   headers; CUDA plugin: with nvcc's toolkit and OpenMM's CUDA platform wheel).  Without it the
   package installs and runs on the numba route, and GPU platforms are refused with a message

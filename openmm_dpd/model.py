@@ -443,7 +443,7 @@ def create_simulation(
     ``platform`` also chooses the pair force's route (:func:`openmm_dpd._native.route_for`):
     the numba kernel on Reference and CPU, the native plugin on OpenCL and CUDA, where
     ``precision`` is ``"mixed"`` (default), ``"double"`` or ``"single"``.  ``route="native"``
-    runs the plugin's C++ kernel on Reference/CPU too (slower there; for comparisons).
+    runs the plugin's C++ kernel on Reference/CPU too (on CPU its threaded CPU kernel).
     """
     # the precision is the caller's own input: refuse a wrong one before asking whether this
     # machine has the platform at all
