@@ -22,6 +22,7 @@ from test_native_shear import SHEARED, _blow_up, _numba_sheared_forces, _sheared
 
 import openmm_dpd as dpd
 from openmm_dpd import _native, runner, shear
+from openmm_dpd.model import build_system
 
 
 def _cpu_kernel_missing() -> str | None:
@@ -100,6 +101,25 @@ def test_a_box_of_one_cell_layer_equals_the_reference_kernel(tilt):
         simulation.context.setPeriodicBoxVectors(*box)
         got.append(_pair_forces(simulation, model, v))
     _assert_close(got[0], got[1], 1e-12)
+
+
+@needs_cpu_kernel
+def test_a_dilute_box_has_wider_cells_and_the_same_forces():
+    """500 beads in a box of 30: 27000 cells of r_c would be 54 per bead; the kernel takes
+    at most ~8 per bead (wider cells, the same pairs)."""
+    base = dpd.standard_fluid(box=5.0, seed=6)
+    rng = np.random.default_rng(6)
+    positions = rng.random((500, 3)) * 30.0
+    positions[1::2] = positions[::2] + rng.normal(scale=0.4, size=(250, 3))  # pairs in range
+    models = [
+        build_system(base.params, ["W"] * 500, 30.0, 6, positions=positions, fused=True)
+        for _ in range(3)
+    ]
+    v = _velocities(models[0])
+    cpu = _pair_forces(_cpu(models[0]), models[0], v)
+    _assert_close(cpu, _pair_forces(_reference(models[1]), models[1], v), 1e-12)
+    numba = dpd.create_simulation(models[2], platform="CPU")
+    _assert_close(cpu, _pair_forces(numba, models[2], v), 1e-12)
 
 
 # ------------------------------------------------------------------------ determinism

@@ -437,9 +437,18 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     g.stepKey = dpdStepKey((dpd_u64) values.seed, (dpd_u64) values.step);
     g.invSqrtDt = values.invSqrtDt();
     double widths[3] = {box.lx * (box.ly / std::hypot(box.ly, box.tilt)), box.ly, box.lz};
+    double grid[3];
+    for (int q = 0; q < 3; q++)
+        grid[q] = std::floor(widths[q] / rcMax);
+    // a dilute box: cells wider than r_c (as correct), at most ~8 per bead
+    const double most = max(8.0 * numBeads, 4096.0);
+    while (grid[0] * grid[1] * grid[2] > most) {
+        int q = grid[0] >= grid[1] && grid[0] >= grid[2] ? 0 : (grid[1] >= grid[2] ? 1 : 2);
+        grid[q] = std::ceil(grid[q] / 2);
+    }
     g.shifted = true;
     for (int q = 0; q < 3; q++) {
-        g.grid[q] = (int) std::floor(widths[q] / rcMax);
+        g.grid[q] = (int) grid[q];
         if (g.grid[q] < 3) {
             g.grid[q] = 1;  // searched as one layer: the pair's minimum image does the rest
             g.shifted = false;
