@@ -236,45 +236,58 @@ DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
         for (int cz = 0; cz < gz; cz++) {
             const int c = (cx * gy + cy) * gz + cz;
             const int own[3] = {cx, cy, cz};
-            // per axis and offset -1, 0, 1: the neighbour's index and its image shift
-            int index[3][3];
-            double shifts[3][3];
-            for (int q = 0; q < 3; q++)
-                for (int o = -1; o <= 1; o++) {
-                    int n = own[q] + o;
-                    double shift = 0.0;
-                    if (n >= w.grid[q]) {
-                        n -= w.grid[q];
-                        shift = w.lengths[q];
+            int numRanges;
+            if (SHIFTED && cx + 1 < w.grid[0] && cy >= 1 && cy + 1 < gy && cz >= 1 && cz + 1 < gz) {
+                // inside the box: no image; the cell and (0, 0, 1), (0, 1, *), (1, -1, *),
+                // (1, 0, *), (1, 1, *) are five runs of consecutive cells, in the offsets' order
+                const int up = gz, across = gy * gz;
+                const int firsts[5] = {c, c + up - 1, c + across - up - 1, c + across - 1, c + across + up - 1};
+                const int lasts[5] = {c + 2, c + up + 2, c + across - up + 2, c + across + 2, c + across + up + 2};
+                for (int k = 0; k < 5; k++)
+                    ranges[k] = Range{start[firsts[k]], start[lasts[k]], 0.0, 0.0, 0.0, 0.0};
+                numRanges = 5;
+            }
+            else {
+                // per axis and offset -1, 0, 1: the neighbour's index and its image shift
+                int index[3][3];
+                double shifts[3][3];
+                for (int q = 0; q < 3; q++)
+                    for (int o = -1; o <= 1; o++) {
+                        int n = own[q] + o;
+                        double shift = 0.0;
+                        if (n >= w.grid[q]) {
+                            n -= w.grid[q];
+                            shift = w.lengths[q];
+                        }
+                        else if (n < 0) {
+                            n += w.grid[q];
+                            shift = -w.lengths[q];
+                        }
+                        index[q][o + 1] = n;
+                        shifts[q][o + 1] = shift;
                     }
-                    else if (n < 0) {
-                        n += w.grid[q];
-                        shift = -w.lengths[q];
+                numRanges = 1;
+                ranges[0] = Range{start[c], start[c + 1], 0.0, 0.0, 0.0, 0.0};  // the cell (from i + 1 on)
+                for (int k = 0; k < w.numOffsets; k++) {
+                    const int* o = w.offsets[k].data();
+                    const int n[3] = {index[0][o[0] + 1], index[1][o[1] + 1], index[2][o[2] + 1]};
+                    const double shift[3] = {shifts[0][o[0] + 1], shifts[1][o[1] + 1], shifts[2][o[2] + 1]};
+                    const int nc = (n[0] * gy + n[1]) * gz + n[2];
+                    Range r{start[nc], start[nc + 1], 0.0, 0.0, 0.0, 0.0};
+                    if (SHIFTED) {
+                        double imagesY = shift[1] / w.lengths[1];  // -1, 0 or 1
+                        r.sx = shift[0] + imagesY * w.tilt;
+                        r.sy = shift[1];
+                        r.sz = shift[2];
+                        r.vx = imagesY * w.shearVelocity;
                     }
-                    index[q][o + 1] = n;
-                    shifts[q][o + 1] = shift;
+                    Range& previous = ranges[numRanges - 1];
+                    if (r.first == previous.last && r.sx == previous.sx && r.sy == previous.sy && r.sz == previous.sz &&
+                        r.vx == previous.vx)
+                        previous.last = r.last;
+                    else if (r.first < r.last)
+                        ranges[numRanges++] = r;
                 }
-            int numRanges = 1;
-            ranges[0] = Range{start[c], start[c + 1], 0.0, 0.0, 0.0, 0.0};  // the cell, from the bead after i on
-            for (int k = 0; k < w.numOffsets; k++) {
-                const int* o = w.offsets[k].data();
-                const int n[3] = {index[0][o[0] + 1], index[1][o[1] + 1], index[2][o[2] + 1]};
-                const double shift[3] = {shifts[0][o[0] + 1], shifts[1][o[1] + 1], shifts[2][o[2] + 1]};
-                const int nc = (n[0] * gy + n[1]) * gz + n[2];
-                Range r{start[nc], start[nc + 1], 0.0, 0.0, 0.0, 0.0};
-                if (SHIFTED) {
-                    double imagesY = shift[1] / w.lengths[1];  // -1, 0 or 1
-                    r.sx = shift[0] + imagesY * w.tilt;
-                    r.sy = shift[1];
-                    r.sz = shift[2];
-                    r.vx = imagesY * w.shearVelocity;
-                }
-                Range& previous = ranges[numRanges - 1];
-                if (r.first == previous.last && r.sx == previous.sx && r.sy == previous.sy && r.sz == previous.sz &&
-                    r.vx == previous.vx)
-                    previous.last = r.last;
-                else if (r.first < r.last)
-                    ranges[numRanges++] = r;
             }
             // the candidates within the largest cutoff, kept branch-free in visit order
             int count = 0;
