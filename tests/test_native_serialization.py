@@ -482,9 +482,10 @@ def _fuse(force):
 
 
 @needs_plugin
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
 @pytest.mark.parametrize("change", [_double_gamma, _fuse])
-def test_update_parameters_in_context_reaches_a_live_reference_context(change):
-    before, stale, after, fresh = _changed_forces("Reference", change)
+def test_update_parameters_in_context_reaches_a_live_reference_context(change, platform):
+    before, stale, after, fresh = _changed_forces(platform, change)
     np.testing.assert_array_equal(stale, before)  # a change alone leaves the Context as it was
     assert np.abs(after - before).max() > 1.0
     np.testing.assert_array_equal(after, fresh)

@@ -17,11 +17,21 @@ KernelImpl* ReferenceDPDKernelFactory::createKernelImpl(string name, const Platf
 
 extern "C" void registerPlatforms() {}
 
-/* Every platform derived from Reference (CPU is one) runs this kernel: a factory registered
-   on "Reference" alone would not serve "CPU". */
+#ifdef DPD_CPU_KERNEL
+namespace OpenMMDPD {
+bool registerCpuDPDKernels(Platform& platform);  // platforms/cpu/src: the CPU platform's threaded kernel
+}
+#endif
+
+/* Every platform derived from Reference runs this kernel (a factory registered on "Reference"
+   alone would not serve "CPU"), except the CPU platform where its threaded kernel was built. */
 extern "C" void registerKernelFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
+#ifdef DPD_CPU_KERNEL
+        if (registerCpuDPDKernels(platform))
+            continue;
+#endif
         if (dynamic_cast<ReferencePlatform*>(&platform) != nullptr)
             platform.registerKernelFactory(CalcDPDPairForceKernel::Name(), new ReferenceDPDKernelFactory());
     }
