@@ -11,7 +11,7 @@
 #include <string>
 #include <thread>
 
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 8 && defined(__x86_64__) && defined(__linux__)
 #define DPD_X86_DISPATCH 1
 #include <immintrin.h>
 #else
@@ -243,7 +243,7 @@ namespace baseline {
 
 #if DPD_X86_DISPATCH
 #pragma GCC push_options
-#pragma GCC target("arch=x86-64-v3")
+#pragma GCC target("avx2,popcnt")
 namespace avx2 {
 #define DPD_WALK_SIMD 2
 #include "CpuDPDWalk.h"
@@ -252,7 +252,7 @@ namespace avx2 {
 #pragma GCC pop_options
 
 #pragma GCC push_options
-#pragma GCC target("arch=x86-64-v4")
+#pragma GCC target("avx512f,avx512vl,avx512dq,avx512bw,avx2,popcnt")
 namespace avx512 {
 #define DPD_WALK_SIMD 5
 #include "CpuDPDWalk.h"
@@ -278,9 +278,12 @@ int simdLevel() {
     int level = limit == "baseline" ? 0 : (limit == "avx2" ? 1 : 2);
 #if DPD_X86_DISPATCH
     __builtin_cpu_init();
-    if (level >= 2 && __builtin_cpu_supports("x86-64-v4"))
+    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
+    const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+                        __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
+    if (level >= 2 && avx512)
         return 2;
-    if (level >= 1 && __builtin_cpu_supports("x86-64-v3"))
+    if (level >= 1 && avx2)
         return 1;
 #endif
     return 0;
