@@ -537,13 +537,19 @@ def _is_pair_force(force: openmm.Force) -> bool:
     return isinstance(force, openmm.PythonForce) and force.getName() == PAIR_FORCE_NAME
 
 
-def _pair_force_index(system: openmm.System) -> int:
-    """The index of the DPD pair force (either route's) in ``system``; refuses two."""
-    natives = [k for k, _ in _native.native_force_in(system)]
-    found = natives + [k for k, f in enumerate(system.getForces()) if _is_pair_force(f)]
+def _located_pair_force(system: openmm.System) -> tuple[int, openmm.Force | None, bool]:
+    """(index, force, native) of the DPD pair force (either route's; the native one typed) in
+    ``system``, or (-1, None, False); refuses two."""
+    found = [(k, force, True) for k, force in _native.native_force_in(system)]
+    found += [(k, f, False) for k, f in enumerate(system.getForces()) if _is_pair_force(f)]
     if len(found) > 1:
         raise InputError("a System may hold one DPD PairForce; merge the type tables into one")
-    return found[0] if found else -1
+    return found[0] if found else (-1, None, False)
+
+
+def _pair_force_index(system: openmm.System) -> int:
+    """The index of the DPD pair force (either route's) in ``system``, or -1."""
+    return _located_pair_force(system)[0]
 
 
 def pair_force_of(system: openmm.System) -> PairForce | None:
@@ -556,18 +562,16 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
     bodies, which DPDVerletIntegrator refuses (the Lees–Edwards wrap moves each body whole,
     and the XML does not say which particles make one).  The numba route's force cannot be
     restored that way (its Python callable is a copy, tied to no Context): refused by name."""
-    index = _pair_force_index(system)
+    index, force, native = _located_pair_force(system)
     if index < 0:
         return None
-    natives = dict(_native.native_force_in(system))
-    force = natives.get(index, system.getForce(index))
     computation = getattr(system, _SYSTEM_LINK, None)
-    if computation is not None and index in natives:
+    if computation is not None and native:
         # the typed force of this System as it is now (the link may outlive a force replaced
         # by add_to's of another PairForce: never keep a handle of a freed one)
         computation.native = _native.NativePairForce.of(force)
     if computation is None:
-        if index not in natives:
+        if not native:
             raise InputError(
                 "this System object holds a DPD pair force of the numba route but not its "
                 "computation: add a PairForce with pair.add_to(system), not "

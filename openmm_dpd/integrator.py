@@ -118,8 +118,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             if self._pair is not None
             else {f.getForceGroup() for f in system.getForces()}
         )
+        pair_index = _pair_force_index(system)
         if self._pair is not None and any(
-            f.getForceGroup() == PAIR_FORCE_GROUP and k != _pair_force_index(system)
+            f.getForceGroup() == PAIR_FORCE_GROUP and k != pair_index
             for k, f in enumerate(system.getForces())
         ):
             raise InputError(
