@@ -9,6 +9,7 @@
 #include "openmm/Platform.h"
 #include "openmm/System.h"
 #include "openmm/internal/ContextImpl.h"
+#include <array>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -38,6 +39,24 @@ struct DPDStepValues {
     /* Before the first step there is no step length, hence no noise (as the Python route). */
     bool noisy() const { return dt > 0.0; }
     double invSqrtDt() const { return noisy() ? 1.0 / std::sqrt(dt) : 1.0; }
+};
+
+/* What every kernel keeps of its last evaluation to tell a query between steps (the same
+   step, parameters and box) from a new evaluation; each kernel also compares the positions,
+   where it holds them (host array or device buffer). */
+struct DPDLastEvaluation {
+    bool valid = false;
+    DPDStepValues values{};
+    std::array<OpenMM::Vec3, 3> box;
+    bool sameStepAndBox(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b,
+                        const OpenMM::Vec3& c) const {
+        return valid && now.same(values) && a == box[0] && b == box[1] && c == box[2];
+    }
+    void record(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c) {
+        valid = true;
+        values = now;
+        box = {a, b, c};
+    }
 };
 
 /* What every kernel keeps of its force: the pair tables and the ziggurat's. */

@@ -86,14 +86,14 @@ private:
  */
 template <class Real4>
 void CommonCalcDPDPairForceKernel::keepPositionsThroughReorder() {
-    if (!hasLast)
+    if (!last.valid)
         return;
     int n = cc.getNumAtoms();
     vector<Real4> now(cc.getPaddedNumAtoms()), saved(cc.getPaddedNumAtoms());
     cc.getPosq().download(now);
     savedPosq.download(saved);
     const vector<int>& order = cc.getAtomIndex();
-    DPDBox box = DPDBox::of(lastBox[0], lastBox[1], lastBox[2]);
+    DPDBox box = DPDBox::of(last.box[0], last.box[1], last.box[2]);
     double epsilon = cc.getUseDoublePrecision() ? 2.3e-16 : 1.2e-7;
     double tolerance = 64 * epsilon * max(box.lx, max(box.ly, box.lz));
     vector<Real4> refolded(saved);
@@ -147,7 +147,7 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
 void CommonCalcDPDPairForceKernel::copyParametersToContext(ContextImpl& context, const DPDPairForce& force) {
     ContextSelector selector(cc);
     upload(force);
-    hasLast = false;
+    last.valid = false;
 }
 
 void CommonCalcDPDPairForceKernel::upload(const DPDPairForce& force) {
@@ -332,7 +332,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     cc.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (hasLast && values.same(lastValues) && boxA == lastBox[0] && boxB == lastBox[1] && boxC == lastBox[2]) {
+    if (last.sameStepAndBox(values, boxA, boxB, boxC)) {
         // a query between steps gets the forces of the step itself, if nothing has moved
         int flag = 0;
         differs.upload(&flag);
@@ -344,7 +344,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         }
     }
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
-    hasLast = false;
+    last.valid = false;
     bool doubles = cc.getUseDoublePrecision() || cc.getUseMixedPrecision();
     cc.clearBuffer(pairForce);
     bool computeVirial = force.getComputeVirial();
@@ -389,18 +389,16 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         }
     }
     addKernel->execute(cc.getNumAtoms());
-    hasLast = true;
-    lastValues = values;
-    lastBox = {boxA, boxB, boxC};
+    last.record(values, boxA, boxB, boxC);
     return 0.0;
 }
 
 bool CommonCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {
-    if (!hasLast)
+    if (!last.valid)
         return false;
     ContextSelector selector(cc);
     const double scale = 1.0 / (double) 0x100000000LL;
-    step = lastValues.step;
+    step = last.values.step;
     vector<long long> v(12);
     virialBuffer.download(v);
     for (int q = 0; q < 12; q++)

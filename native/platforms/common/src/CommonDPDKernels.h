@@ -48,9 +48,7 @@ private:
     OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, addLastKernel, compareKernel;
     std::vector<int> hostImageY;  // the y parts of OpenMM's posCellOffsets that imageY holds
     // the last evaluation: whether there is one, its parameters and box
-    bool hasLast = false;
-    DPDStepValues lastValues{};
-    std::array<OpenMM::Vec3, 3> lastBox;
+    DPDLastEvaluation last;
 };
 
 /* A platform plugin's kernel factory: the common kernel on the platform's first context

@@ -147,7 +147,7 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
 
 void CpuCalcDPDPairForceKernel::copyParametersToContext(ContextImpl& context, const DPDPairForce& force) {
     initialize(context.getSystem(), force);
-    hasLast = false;
+    last.valid = false;
 }
 
 /* Each body's centre, V and omega of its frame (dpd_rigid.h), as the Reference kernel has them. */
@@ -408,7 +408,7 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (hasLast && values.same(lastValues) && boxA == lastBox[0] && boxB == lastBox[1] && boxC == lastBox[2]) {
+    if (last.sameStepAndBox(values, boxA, boxB, boxC)) {
         atomic<bool> same(true);
         threads.execute([&](ThreadPool&, int t) {
             int begin, end;
@@ -436,7 +436,7 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
     if (box.lx < 2 * rcMax || box.ly < 2 * rcMax || box.lz < 2 * rcMax)
         throw OpenMMException("the DPD pair force needs a periodic box at least twice its largest cutoff along each axis");
-    hasLast = false;
+    last.valid = false;
     // cells of the fractional coordinates (a leaning box's cells are parallelograms), at
     // least r_c across: the width of the lattice planes across x is L_x L_y / |b|
     Geometry& g = geometry;
@@ -505,16 +505,14 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     for (int s = 0; s < gx; s++)
         for (int q = 0; q < 12; q++)
             lastVirial[q] += slabVirial[12 * s + q];
-    hasLast = true;
-    lastValues = values;
-    lastBox = {boxA, boxB, boxC};
+    last.record(values, boxA, boxB, boxC);
     return 0.0;
 }
 
 bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* out) {
-    if (!hasLast)
+    if (!last.valid)
         return false;
-    step = lastValues.step;
+    step = last.values.step;
     for (int q = 0; q < 12; q++)
         virial[q] = lastVirial[q];
     if (out != nullptr) {

@@ -98,10 +98,8 @@ private:
     std::vector<int> typ, bod, nkey;           // by slot
     std::atomic<bool> finite;
     // the last evaluation: its key (parameters, positions, box) and virial; its forces by slot
-    bool hasLast = false;
-    DPDStepValues lastValues{};
+    DPDLastEvaluation last;
     std::vector<OpenMM::Vec3> lastPositions;
-    std::array<OpenMM::Vec3, 3> lastBox;
     std::array<double, 12> lastVirial{};
 };
 

@@ -44,7 +44,7 @@ void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPD
 
 void ReferenceCalcDPDPairForceKernel::copyParametersToContext(ContextImpl& context, const DPDPairForce& force) {
     initialize(context.getSystem(), force);
-    hasLast = false;
+    last.valid = false;
 }
 
 void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vector<Vec3>& v, const DPDBox& box) const {
@@ -189,8 +189,7 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (hasLast && values.same(lastValues) && positions == lastPositions && boxA == lastBox[0] && boxB == lastBox[1] &&
-        boxC == lastBox[2]) {
+    if (last.sameStepAndBox(values, boxA, boxB, boxC) && positions == lastPositions) {
         // a query between steps: the forces of the step itself, not those at other velocities
         for (size_t i = 0; i < positions.size(); i++)
             contextForces[i] += lastForces[i];
@@ -202,7 +201,7 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     double rcMax = *max_element(rCut.begin(), rCut.end());  // the tables of the last update, as pairs() uses
     if (box.lx < 2 * rcMax || box.ly < 2 * rcMax || box.lz < 2 * rcMax)
         throw OpenMMException("the DPD pair force needs a periodic box at least twice its largest cutoff along each axis");
-    hasLast = false;
+    last.valid = false;
     lastForces.assign(positions.size(), Vec3());
     lastVirial.fill(0.0);
     if (thermostat || conservative) {
@@ -217,17 +216,15 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
             throw notFinite(values.step);
     for (size_t i = 0; i < positions.size(); i++)
         contextForces[i] += lastForces[i];
-    hasLast = true;
-    lastValues = values;
     lastPositions = positions;
-    lastBox = {boxA, boxB, boxC};
+    last.record(values, boxA, boxB, boxC);
     return 0.0;
 }
 
 bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {
-    if (!hasLast)
+    if (!last.valid)
         return false;
-    step = lastValues.step;
+    step = last.values.step;
     for (int q = 0; q < 12; q++)
         virial[q] = lastVirial[q];
     if (forces != nullptr)

@@ -26,10 +26,8 @@ private:
     std::vector<int> beads, type, body, key, sites;
     std::vector<std::vector<int> > frames;
     // the last evaluation: its key (parameters, positions, box), forces and virial
-    bool hasLast = false;
-    DPDStepValues lastValues{};
+    DPDLastEvaluation last;
     std::vector<OpenMM::Vec3> lastPositions, lastForces;
-    std::array<OpenMM::Vec3, 3> lastBox;
     std::array<double, 12> lastVirial{};
 };
 
