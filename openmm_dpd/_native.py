@@ -46,6 +46,7 @@ __all__ = [
     "ROUTES",
     "NativePairForce",
     "availability",
+    "default_route",
     "load",
     "native_force_in",
     "route_for",
@@ -176,15 +177,26 @@ def availability(platform: str) -> str | None:
     return None
 
 
+def default_route() -> str:
+    """``"native"`` where the plugin was built (a compiler was found at install), else
+    ``"numba"``: the route of a System as built, and of Reference/CPU unless asked."""
+    try:
+        _load()
+    except RuntimeError:
+        return "numba"
+    return "native"
+
+
 def route_for(platform: str, route: str | None = None) -> str:
-    """The pair-force route for ``platform``: ``route`` if given and possible, else numba on
-    Reference/CPU and native on OpenCL/CUDA.  Raises ValueError naming what to install."""
+    """The pair-force route for ``platform``: ``route`` if given and possible, else the native
+    plugin wherever it was built (numba on Reference/CPU where it was not).  Raises an
+    InputError (SetupError) naming what to install."""
     known = NUMBA_PLATFORMS + NATIVE_PLATFORMS
     if platform not in known:
         raise InputError(f"platform {platform!r} is not supported; use one of {known}")
     if route is not None and route not in ROUTES:
         raise InputError(f"route {route!r} is not known; use one of {ROUTES}")
-    chosen = route or ("numba" if platform in NUMBA_PLATFORMS else "native")
+    chosen = route or (default_route() if platform in NUMBA_PLATFORMS else "native")
     if chosen == "numba" and platform not in NUMBA_PLATFORMS:
         raise InputError(
             f"the numba route runs on {' and '.join(NUMBA_PLATFORMS)} only (its PythonForce "

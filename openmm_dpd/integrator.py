@@ -36,11 +36,12 @@ from .forces import (
 )
 from .shear import (
     MAX_STRAIN_PER_STEP,
-    OFFSET_VARIABLE,
     SHEAR_RATE_PARAMETER,
     WRAP_INTERVAL,
     LeesEdwards,
+    next_tilt,
 )
+from .shear import box_vectors as shear_box
 from .units import particle_masses, to_reduced, warn_if_unusual
 
 __all__ = ["SCHEMES", "DPDVerletIntegrator"]
@@ -107,6 +108,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             )
         super().__init__(dt)
         self._pair = pair_force_of(system)
+        # the native force acts between steps itself (its updateContextState: the shear's box
+        # and wrap), whatever drives the step
+        self._native = self._pair is not None and self._pair.route == "native"
         self._context_ref: weakref.ref | None = None
         self._last_positions: np.ndarray | None = None
         self._constrained = system.getNumConstraints() > 0
@@ -134,8 +138,6 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.setIntegrationForceGroups(set(self._groups) if self._groups else 0)
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
-        if self._shear is not None:
-            self.addGlobalVariable(OFFSET_VARIABLE, 0.0)
         # 1 until a(t) holds the forces of the current positions (see step)
         self.addGlobalVariable("moved", 1.0)
         self.addPerDofVariable("a", 0.0)
@@ -177,18 +179,6 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"per step, more than {MAX_STRAIN_PER_STEP:g}: the time step does not resolve "
                 f"the flow; use dt <= {MAX_STRAIN_PER_STEP / abs(rate):.3g}"
             )
-        if self._pair.rigid is None and self._pair.route == "native":
-            frames = self._pair._computation.native.force.getNumBodyFrames()
-            if frames:
-                raise InputError(
-                    f"this sheared System's DPD pair force has {frames} rigid bodies but no "
-                    "RigidBodies description (a System from XmlSerializer carries the force's "
-                    "body frames, not which particles make each body, which the Lees–Edwards "
-                    "wrap moves whole): a deserialized sheared System with rigid bodies cannot "
-                    "be driven yet; build the model in this process (e.g. "
-                    "openmm_dpd.suspension(..., shear_rate=...)), or deserialize an unsheared "
-                    "one"
-                )
         box = system.getDefaultPeriodicBoxVectors()
         lengths = [box[k][k].value_in_unit(openmm.unit.nanometer) for k in range(3)]
         return LeesEdwards.of(lengths, particle_masses(system), self._pair.rigid)
@@ -241,9 +231,10 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         pair = f"f{PAIR_FORCE_GROUP}/m"
         if has_pair:
             self.addComputeGlobal(DT_PARAMETER, "dt")
-        if self._updates:
-            # barostats and CMMotionRemover act here; a Monte Carlo move that was accepted
-            # moved the particles, and then a(t) belongs to the old positions
+        if self._updates or self._native:
+            # barostats, CMMotionRemover and the native pair force (the shear's box and wrap)
+            # act here; a Monte Carlo move that was accepted moved the particles, and then
+            # a(t) belongs to the old positions
             self.addUpdateContextState()
             if self._moves:
                 self.addComputeSum("moved_by_update", "(x - xlast)^2")
@@ -385,7 +376,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             xlast = np.asarray(self.getPerDofVariableByName("xlast"))
             moved = not np.array_equal(positions, xlast)
             self.setGlobalVariableByName("moved", 1.0 if moved else 0.0)
-        if self._shear is None:
+        if self._shear is None or self._native:
             super().step(steps)
         else:
             self._sheared_steps(context, int(steps))
@@ -418,31 +409,36 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 )
 
     def _sheared_steps(self, context: openmm.Context, steps: int) -> None:
-        """Lees–Edwards steps: before each, the box leans by the offset δ(t + Δt) (its force
-        evaluation is at t + Δt); every WRAP_INTERVAL steps the particles that left the box
-        are wrapped back with their velocities remapped (the forces do not depend on it: the
-        kernel folds particles itself).  δ lives in the integrator global ``shear_offset``,
-        so a checkpoint carries it with the box; at a first step a(t) is evaluated in the
-        box of t + Δt, an image displacement of γ̇ L_y Δt that lasts one step."""
+        """Lees–Edwards steps of the numba route, in the order the native force takes them
+        between steps in C++ (``DPDPairForceImpl::updateContextState``): every WRAP_INTERVAL
+        steps the particles that left the box are wrapped back with their velocities
+        remapped (the forces do not depend on it: the kernel folds particles itself), then
+        the box leans by γ̇ L_y Δt for the coming step (its force evaluation is at t + Δt).
+        The box is the shear's whole state, so a checkpoint carries it; at a first step a(t)
+        is evaluated in the box of t + Δt, an image displacement of γ̇ L_y Δt that lasts one
+        step."""
         shear, dt = self._shear, self.getStepSize().value_in_unit(openmm.unit.picosecond)
-        ly = float(shear.lengths[1])
+        lx, ly = float(shear.lengths[0]), float(shear.lengths[1])
         for _ in range(steps):
             rate = context.getParameter(SHEAR_RATE_PARAMETER)
-            offset = self.getGlobalVariableByName(OFFSET_VARIABLE) + rate * ly * dt
-            self.setGlobalVariableByName(OFFSET_VARIABLE, offset)
-            context.setPeriodicBoxVectors(*shear.box_vectors(offset))
-            super().step(1)
-            if round(context.getParameter(STEP_PARAMETER)) % WRAP_INTERVAL == 0:
-                state = context.getState(getPositions=True, getVelocities=True)
+            step = round(context.getParameter(STEP_PARAMETER))
+            state = context.getState(
+                getPositions=step > 0 and step % WRAP_INTERVAL == 0,
+                getVelocities=step > 0 and step % WRAP_INTERVAL == 0,
+            )
+            box = state.getPeriodicBoxVectors(asNumpy=True)._value
+            if step > 0 and step % WRAP_INTERVAL == 0:
                 positions, velocities = shear.wrap(
                     state.getPositions(asNumpy=True)._value,
                     state.getVelocities(asNumpy=True)._value,
-                    state.getPeriodicBoxVectors(asNumpy=True)._value,
+                    box,
                     rate,
-                    offset,
                 )
                 context.setPositions(positions)
                 context.setVelocities(velocities)
+            tilt = next_tilt(float(box[1][0]), rate, lx, ly, dt)
+            context.setPeriodicBoxVectors(*shear_box(shear.lengths, tilt))
+            super().step(1)
 
     @property
     def shear(self) -> LeesEdwards | None:

@@ -248,6 +248,7 @@ def build_system(
             params, bead_types, seed, rigid=rigid, conservative=fused, shear_rate=shear_rate or None
         )
         pair.add_to(system)
+        pair.use_route(system, _native.default_route())
     return DPDModel(
         system=system,
         topology=_topology(bead_types, n_free, bonds, rigid, box, polymers),

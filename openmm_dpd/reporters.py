@@ -79,7 +79,8 @@ class StateRecorder:
     It costs three N × 3 copies per step; meant for replaying a stretch of a run
     (:func:`openmm_dpd.quaternion.replay`), not for long production runs.  In a sheared run
     it also keeps each step's box and undoes the run's wraps (positions by the lattice
-    vectors, x-velocities by the remap), so that the record is one continuous trajectory.
+    vectors, x-velocities by the remap: each particle continues from where it was the step
+    before), so that the record is one continuous trajectory.
     """
 
     def __init__(self) -> None:
@@ -98,19 +99,21 @@ class StateRecorder:
         self._steps.append(simulation.currentStep)
         positions = state.getPositions(asNumpy=True)._value.copy()
         velocities = state.getVelocities(asNumpy=True)._value.copy()
+        box = state.getPeriodicBoxVectors(asNumpy=True)._value.copy()
         shear = getattr(simulation.integrator, "shear", None)
         if shear is not None:
-            from .shear import OFFSET_VARIABLE, SHEAR_RATE_PARAMETER
+            from .shear import SHEAR_RATE_PARAMETER
 
-            positions, velocities = shear.unwrapped(
+            positions, velocities = shear.continued(
+                self._positions[-1] if self._positions else None,
                 positions,
                 velocities,
                 simulation.context.getParameter(SHEAR_RATE_PARAMETER),
-                simulation.integrator.getGlobalVariableByName(OFFSET_VARIABLE),
+                float(box[1, 0]),
             )
         self._positions.append(positions)
         self._velocities.append(velocities)
-        self._boxes.append(state.getPeriodicBoxVectors(asNumpy=True)._value.copy())
+        self._boxes.append(box)
         self._accelerations.append(np.array(simulation.integrator.getPerDofVariableByName("a")))
 
     def record(self) -> StateRecord:

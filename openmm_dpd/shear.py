@@ -4,10 +4,13 @@ gradient along y.
 The periodic image one box up in y slides with +γ̇ L_y along x and is displaced by the offset
 δ(t) = γ̇ L_y t.  Equivalently the box vector b = (tilt, L_y, 0) leans by tilt = δ reduced into
 [−L_x/2, L_x/2]: when it passes L_x/2 it is flipped by −L_x, the same lattice, so nothing moves
-at a flip.  This module owns what shear adds outside the pair kernel: the box vectors of each
-step, the rate limits, the wrap of particles that left the box (rigid bodies whole, decided by
-their centre) with v_x remapped by ∓γ̇ L_y, and the flow profile and peculiar velocities
-c = v − u(y) x̂ that the temperature and the kinetic stress use.  The kernel reads the tilt
+at a flip.  This module owns what shear adds outside the pair kernel: the rate limits, the
+start in the steady flow, the flow profile and peculiar velocities c = v − u(y) x̂ that the
+temperature and the kinetic stress use, the continuation of a wrapped run (for a record of
+every step), and, for the numba route, the box of each step and the wrap of particles that
+left the box (rigid bodies whole, decided by their centre) with v_x remapped by ∓γ̇ L_y.  The
+native pair force does those two between steps itself, in C++, by the same rule
+(``DPDPairForceImpl::updateContextState``), so that any driver of OpenMM's step shears.  The kernel reads the tilt
 and the shear velocity γ̇ L_y as plain numbers; the DPD thermostat acts on pair velocities, so
 it needs no profile (no SLLOD), only the image velocity offset.
 
@@ -28,7 +31,6 @@ from .errors import InputError
 
 __all__ = [
     "MAX_STRAIN_PER_STEP",
-    "OFFSET_VARIABLE",
     "SHEAR_RATE_PARAMETER",
     "START_TILT",
     "WRAP_INTERVAL",
@@ -38,13 +40,11 @@ __all__ = [
     "flow_velocity",
     "peculiar",
     "peculiar_velocities",
-    "tilt_of",
+    "next_tilt",
 ]
 
 # the pair force's context parameter holding γ̇ (so a Context can change the rate)
 SHEAR_RATE_PARAMETER = "dpd_shear_rate"
-# the integrator's global holding the offset δ = Σ γ̇ L_y Δt (checkpoints carry it)
-OFFSET_VARIABLE = "shear_offset"
 # particles are wrapped back into the box every this many steps (a fixed schedule, so that a
 # resumed run wraps where the uninterrupted one did); forces do not depend on it
 WRAP_INTERVAL = 10
@@ -57,9 +57,12 @@ START_TILT = 1e-12
 MAX_STRAIN_PER_STEP = 0.05
 
 
-def tilt_of(offset: float, length_x: float) -> float:
-    """The box tilt b_x of the offset δ: δ flipped by whole L_x into [−L_x/2, L_x/2]."""
-    return offset - length_x * round(offset / length_x)
+def next_tilt(tilt: float, rate: float, length_x: float, length_y: float, dt: float) -> float:
+    """The tilt of the next step: γ̇ L_y Δt more, flipped by −L_x past L_x/2 (half to even).
+    The box is the shear's whole state (checkpoints carry it); the native pair force's
+    ``DPDPairForceImpl::shear`` does the same arithmetic."""
+    tilt = tilt + rate * length_y * dt
+    return tilt - length_x * float(np.rint(tilt / length_x))
 
 
 def box_vectors(lengths: Sequence[float], tilt: float) -> np.ndarray:
@@ -136,8 +139,8 @@ class LeesEdwards:
     ``masses`` are the particles' masses (massless virtual sites keep no velocity of their
     own, so they are not remapped); ``bodies`` lists each rigid body's particles (frame and
     sites) and ``anchors`` the frame particles whose mean is its centre: a body is wrapped
-    whole, by its centre.  The wraps applied so far are kept, so that :meth:`unwrapped` can
-    give a continuous trajectory (what the replay's velocity-Verlet inversion needs).
+    whole, by its centre.  It drives the numba route's shear (the native pair force leans
+    and wraps in C++, ``DPDPairForceImpl::updateContextState``, the same rule).
     """
 
     def __init__(
@@ -148,13 +151,9 @@ class LeesEdwards:
         anchors: Sequence[np.ndarray] = (),
     ) -> None:
         self.lengths = np.array(lengths, dtype=float)
-        n_particles = len(masses)
         self._massive = np.asarray(masses) > 0  # sites carry no velocity of their own
         self._bodies = [np.asarray(b, dtype=np.int64) for b in bodies]
         self._anchors = [np.asarray(a, dtype=np.int64) for a in anchors]
-        self._shift = np.zeros((n_particles, 3))  # lattice vectors taken off so far
-        self._images_y = np.zeros(n_particles)  # net boxes gone up
-        self._offsets = np.zeros(n_particles)  # Σ n_y δ at each wrap
 
     @classmethod
     def of(cls, lengths: Sequence[float], masses: np.ndarray, rigid=None) -> LeesEdwards:
@@ -167,9 +166,6 @@ class LeesEdwards:
                 anchors.append(np.asarray(frame.particles))
                 bodies.append(np.concatenate([frame.particles, sites]))
         return cls(lengths, masses, bodies, anchors)
-
-    def box_vectors(self, offset: float) -> np.ndarray:
-        return box_vectors(self.lengths, tilt_of(offset, self.lengths[0]))
 
     def with_flow(self, positions: np.ndarray, velocities: np.ndarray, rate: float):
         """Velocities with the flow added: u(y) x̂ on every massive particle, and on a rigid
@@ -192,11 +188,10 @@ class LeesEdwards:
         velocities: np.ndarray,
         box: np.ndarray,
         rate: float,
-        offset: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Positions folded into the box by whole lattice vectors (bodies by their centre)
         and x-velocities remapped by −n_y γ̇ L_y, n_y the boxes a particle went up; ``box``
-        is the current box, ``offset`` its unflipped offset δ."""
+        is the current box."""
         lx, ly, lz = self.lengths
         tilt = float(box[1][0])
         anchor = np.array(positions, dtype=float)
@@ -211,19 +206,29 @@ class LeesEdwards:
         moved = np.array(positions, dtype=float) - shift
         remapped = np.array(velocities, dtype=float)
         remapped[:, 0] -= remap
-        self._shift += shift
-        self._images_y += up
-        self._offsets += up * offset
         return moved, remapped
 
-    def unwrapped(
-        self, positions: np.ndarray, velocities: np.ndarray, rate: float, offset: float
+    def continued(
+        self,
+        previous: np.ndarray | None,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+        rate: float,
+        tilt: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The state as if no wrap had been made: each particle n_y boxes up again, at the
-        image of the current lattice (offset δ now, not at the wrap: the image slides) with
-        the velocity of that image, v_x + n_y γ̇ L_y for massive particles."""
-        x = np.array(positions, dtype=float) + self._shift
-        x[:, 0] += self._images_y * offset - self._offsets
+        """The state as if no wrap had been made, continuing ``previous`` (the unwrapped
+        positions of the step before; None: start here): each particle at the image of the
+        current lattice (the box's ``tilt`` now: the image slides) nearest to where it was,
+        n_y boxes up with the velocity of that image, v_x + n_y γ̇ L_y for a massive particle.
+        Holds while no particle moves half a box between the two states."""
+        x = np.array(positions, dtype=float)
         v = np.array(velocities, dtype=float)
-        v[:, 0] += np.where(self._massive, self._images_y * rate * self.lengths[1], 0.0)
+        if previous is None:
+            return x, v
+        lx, ly, lz = self.lengths
+        up = np.rint((previous[:, 1] - x[:, 1]) / ly)
+        along = np.rint((previous[:, 0] - x[:, 0] - up * tilt) / lx)
+        deep = np.rint((previous[:, 2] - x[:, 2]) / lz)
+        x += np.stack([along * lx + up * tilt, up * ly, deep * lz], axis=1)
+        v[:, 0] += np.where(self._massive, up * rate * ly, 0.0)
         return x, v

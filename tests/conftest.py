@@ -12,9 +12,11 @@ def state_arrays(simulation):
     return state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
 
 
-def small_simulation(platform="Reference", box=5.0, gamma=4.5, dt=0.04, lambda_=0.65, seed=7):
+def small_simulation(
+    platform="Reference", box=5.0, gamma=4.5, dt=0.04, lambda_=0.65, seed=7, route=None
+):
     model = standard_fluid(box=box, gamma=gamma, seed=seed)
-    return model, create_simulation(model, dt=dt, lambda_=lambda_, platform=platform)
+    return model, create_simulation(model, dt=dt, lambda_=lambda_, platform=platform, route=route)
 
 
 @pytest.fixture

@@ -121,21 +121,24 @@ def test_lambda_half_with_gamma_zero_is_plain_velocity_verlet(with_pair_force):
 
 
 def test_gamma_zero_conserves_energy_at_second_order():
+    """Velocity Verlet's energy error is O(dt²): the energy's standard deviation over the
+    same 10 time units falls as dt².  One run's deviation scatters with the state (measured
+    over four equilibrated states: a single halving of dt divides it by 2.3 to 10), so the
+    order is the least-squares slope of log σ_E against log dt over a factor 4 in dt (the
+    same four states: 1.93-2.30), held to 2 ± 0.5."""
+
     def factory(system, dt):
         return DPDVerletIntegrator(system, dt=dt, lambda_=0.65)
 
-    _, e_coarse = _run_positions(factory, 0.02, 500, False)
-    _, e_fine = _run_positions(factory, 0.01, 1000, False)
-    spread_coarse = np.ptp(e_coarse)
-    spread_fine = np.ptp(e_fine)
-    # velocity Verlet's energy error is O(dt^2): halving dt divides it by about 4 ...
-    assert 2.5 < spread_coarse / spread_fine < 6.0
-    # ... and it does not drift: the second half of the run wanders no further than the first
-    half = len(e_fine) // 2
-    drift = abs(e_fine[half:].mean() - e_fine[:half].mean())
-    assert drift < spread_fine
+    runs = {dt: _run_positions(factory, dt, round(10 / dt), False)[1] for dt in (0.04, 0.02, 0.01)}
+    slope = np.polyfit(np.log(list(runs)), np.log([e.std() for e in runs.values()]), 1)[0]
+    assert 1.5 < slope < 2.5, slope
+    # it does not drift: the second half of the finest run wanders no further than the first
+    fine = runs[0.01]
+    half = len(fine) // 2
+    assert abs(fine[half:].mean() - fine[:half].mean()) < np.ptp(fine)
     # and it is small: the spread per bead at dt = 0.01 is ~1e-3 kT (a tenth of this bound)
-    assert spread_fine / 375 < 0.01
+    assert np.ptp(fine) / 375 < 0.01
 
 
 def test_checkpoint_continues_the_uninterrupted_run_exactly():
@@ -187,7 +190,9 @@ def test_re_evaluating_a_step_gives_the_same_pair_force(reference_fluid):
 
 @pytest.mark.parametrize("lambda_", [0.5, 0.65, 0.8])
 def test_pair_force_sees_the_predictor_velocity(monkeypatch, lambda_):
-    _model, simulation = small_simulation(lambda_=lambda_)
+    """On the numba route, whose kernel a spy can watch (the native route runs the same
+    trajectory: tests/test_parity.py)."""
+    _model, simulation = small_simulation(lambda_=lambda_, route="numba")
     simulation.step(5)
     dt = 0.04
     _, v0 = state_arrays(simulation)
@@ -256,7 +261,7 @@ def test_a_blown_up_state_fails_with_a_clear_message():
     positions, _ = state_arrays(simulation)
     positions[3] = np.nan
     simulation.context.setPositions(positions)
-    with pytest.raises(openmm.OpenMMException, match="blown up; use a smaller dt"):
+    with pytest.raises(openmm.OpenMMException, match="(blown|blew) up; use a smaller dt"):
         simulation.step(1)
 
 

@@ -100,7 +100,10 @@ def _pair_forces(simulation, model, velocities, step=17, dt=0.01):
 def _numba_forces(make, velocities, **kwargs):
     model = make()
     return _pair_forces(
-        dpd.create_simulation(model, platform="Reference"), model, velocities, **kwargs
+        dpd.create_simulation(model, platform="Reference", route="numba"),
+        model,
+        velocities,
+        **kwargs,
     )
 
 
@@ -173,7 +176,7 @@ def test_the_native_route_on_cpu_keeps_the_virial_and_forces_of_its_step():
     simulation.step(3)
     assert model.pair.route == "native" and model.pair.last_step == 3
     twin = _suspension()
-    numba = dpd.create_simulation(twin, dt=0.02, platform="CPU")
+    numba = dpd.create_simulation(twin, dt=0.02, platform="CPU", route="numba")
     twin.pair.compute_virial = True
     numba.step(3)
     np.testing.assert_allclose(model.pair.last_virial, twin.pair.last_virial, rtol=1e-9, atol=1e-9)

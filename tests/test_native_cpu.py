@@ -118,7 +118,7 @@ def test_a_dilute_box_has_wider_cells_and_the_same_forces():
     v = _velocities(models[0])
     cpu = _pair_forces(_cpu(models[0]), models[0], v)
     _assert_close(cpu, _pair_forces(_reference(models[1]), models[1], v), 1e-12)
-    numba = dpd.create_simulation(models[2], platform="CPU")
+    numba = dpd.create_simulation(models[2], platform="CPU", route="numba")
     _assert_close(cpu, _pair_forces(numba, models[2], v), 1e-12)
 
 

@@ -20,6 +20,7 @@ import openmm
 import pytest
 from conftest import state_arrays
 from openmm import app
+from test_native_shear import _lattice_gap
 from test_native import (
     _fluid,
     _gap,
@@ -429,22 +430,71 @@ def test_a_deserialized_sheared_fluid_runs_the_same_trajectory_bit_for_bit(platf
         ]
         np.testing.assert_array_equal(boxes[0], boxes[1])
         assert boxes[0][1, 0] != 0.0  # it leans
-        offsets = [
-            s.integrator.getGlobalVariableByName("shear_offset") for s in (restored, simulation)
-        ]
-        assert offsets[0] == offsets[1] != 0.0
     _assert_the_same_next_evaluation(simulation, restored, model.pair, pair)
 
 
-@needs_plugin
-def test_a_deserialized_sheared_system_with_rigid_bodies_is_refused_by_name():
-    model, _ = _native_simulation(_sheared_suspension)
+DRIVEN = {
+    "fluid": _fluid,
+    "sheared fluid": _sheared_fluid,
+    "sheared suspension": _sheared_suspension,
+}
+
+
+def _driven_from_xml(model, simulation, platform, precision=None):
+    """A Context of the System and the integrator both through XmlSerializer: a plain
+    ``openmm.CustomIntegrator``, stepped by OpenMM's C++ ``step`` with no Python in the loop,
+    at the original's state."""
     system = _round_trip(model.system)
-    assert pair_force_of(system).shear_rate == 0.5  # readable; only driving it is refused
-    with pytest.raises(InputError, match=r"2 rigid bodies but no RigidBodies.*XmlSerializer"):
-        dpd.DPDVerletIntegrator(system, dt=0.01)
-    unsheared = _round_trip(_native_simulation(_suspension)[0].system)
-    dpd.DPDVerletIntegrator(unsheared, dt=0.01)  # unsheared bodies from XML still run
+    integrator = openmm.XmlSerializer.deserialize(
+        openmm.XmlSerializer.serialize(simulation.integrator)
+    )
+    assert type(integrator) is openmm.CustomIntegrator
+    properties = {} if precision is None else {"Precision": precision}
+    context = openmm.Context(
+        system, integrator, openmm.Platform.getPlatformByName(platform), properties
+    )
+    context.setState(
+        simulation.context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    )
+    return types.SimpleNamespace(context=context, integrator=integrator, system=system)
+
+
+@needs_plugin
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+@pytest.mark.parametrize("scene", list(DRIVEN))
+def test_a_system_and_integrator_from_xml_run_the_same_trajectory_under_the_cpp_step(
+    scene, platform
+):
+    """Everything a step needs is in the System and the integrator's script: the native
+    force leans the box and wraps the particles (bodies whole) in its updateContextState, so
+    OpenMM's own step of the deserialized pair runs the original's trajectory bit for bit
+    through 5 wraps, the sheared box leaning the same."""
+    model, simulation = _native_simulation(DRIVEN[scene], platform=platform)
+    driven = _driven_from_xml(model, simulation, platform)
+    for _ in range(5):
+        simulation.step(10)
+        driven.integrator.step(10)
+        for got, want in zip(state_arrays(driven), state_arrays(simulation), strict=True):
+            np.testing.assert_array_equal(got, want)
+        boxes = [
+            s.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+            for s in (driven, simulation)
+        ]
+        np.testing.assert_array_equal(boxes[0], boxes[1])
+        assert (boxes[0][1, 0] != 0.0) == (model.shear_rate != 0.0)
+
+
+@needs_opencl
+def test_a_sheared_suspension_from_xml_under_the_cpp_step_on_opencl_follows_the_cpu():
+    model, simulation = _native_simulation(_sheared_suspension, platform="CPU")
+    driven = _driven_from_xml(model, simulation, "OpenCL", precision="double")
+    simulation.step(50)
+    driven.integrator.step(50)
+    box = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+    np.testing.assert_allclose(
+        driven.context.getState().getPeriodicBoxVectors(asNumpy=True)._value, box, atol=1e-12
+    )
+    assert _lattice_gap(state_arrays(driven)[0], state_arrays(simulation)[0], box) < 1e-6
 
 
 # -------------------------------------------------------------- updateParametersInContext

@@ -13,6 +13,7 @@ import pytest
 from openmm import unit
 
 import openmm_dpd as dpd
+from openmm_dpd import _native
 from openmm_dpd.errors import InputError
 
 BAR_PER_REDUCED = (
@@ -73,19 +74,29 @@ def test_the_cm_motion_remover_acts():
     assert np.abs(velocities._value.mean(axis=0)).max() < 1e-6
 
 
-def test_a_force_added_after_the_integrator_is_refused_by_name():
+@pytest.mark.parametrize("route", ["numba", "native"])
+def test_a_force_added_after_the_integrator_is_refused_by_name(route):
+    """The native force refuses it when the Context is made again (its ForceImpl checks the
+    integrator's groups, whatever drives the step); the numba route at the next step."""
+    if route == "native" and _native.availability("CPU") is not None:
+        pytest.skip("the native plugin is not built")
     model = dpd.standard_fluid(box=4.0, seed=2)
-    simulation = dpd.create_simulation(model, platform="CPU")
+    simulation = dpd.create_simulation(model, platform="CPU", route=route)
     push = openmm.CustomExternalForce("-0.5*x")
     for i in range(model.n_particles):
         push.addParticle(i, [])
     push.setForceGroup(5)
     model.system.addForce(push)
-    simulation.context.reinitialize(preserveState=True)
-    with pytest.raises(InputError, match=r"CustomExternalForce is in force group 5, which .* not"):
-        simulation.step(1)
+    refused = r"CustomExternalForce is in force group 5, which .* not"
+    if route == "native":
+        with pytest.raises(openmm.OpenMMException, match=refused):
+            simulation.context.reinitialize(preserveState=True)
+    else:
+        simulation.context.reinitialize(preserveState=True)
+        with pytest.raises(InputError, match=refused):
+            simulation.step(1)
     late = dpd.standard_fluid(box=4.0, seed=2)
-    simulation = dpd.create_simulation(late, platform="CPU")
+    simulation = dpd.create_simulation(late, platform="CPU", route=route)
     late.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
     simulation.context.reinitialize(preserveState=True)
     with pytest.raises(InputError, match="MonteCarloBarostat acts between steps"):

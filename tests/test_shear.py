@@ -35,26 +35,28 @@ def test_rate_zero_builds_exactly_todays_system():
     a = dpd.DPDVerletIntegrator(plain.system, dt=0.02)
     b = dpd.DPDVerletIntegrator(zero.system, dt=0.02)
     assert a.pretty_format() == b.pretty_format() and b.shear is None
-    names = [b.getGlobalVariableName(k) for k in range(b.getNumGlobalVariables())]
-    assert shear.OFFSET_VARIABLE not in names
 
 
-def test_a_sheared_system_holds_the_rate_and_the_offset():
+@pytest.mark.parametrize("route", ["numba", "native"])
+def test_a_sheared_system_holds_the_rate_and_leans_its_box_step_by_step(route):
+    if route == "native" and dpd._native.availability("Reference") is not None:
+        pytest.skip("the native plugin is not built")
     model = dpd.standard_fluid(box=5.0, seed=2, shear_rate=0.2)
     assert model.pair.shear_rate == 0.2 and model.shear_rate == 0.2
-    simulation = dpd.create_simulation(model, dt=0.02, platform="Reference")
+    simulation = dpd.create_simulation(model, dt=0.02, platform="Reference", route=route)
     assert simulation.context.getParameter(shear.SHEAR_RATE_PARAMETER) == 0.2
     simulation.step(7)
-    offset = simulation.integrator.getGlobalVariableByName(shear.OFFSET_VARIABLE)
-    assert offset == pytest.approx(7 * 0.2 * 5.0 * 0.02, rel=1e-12)
+    tilt = shear.START_TILT * 5.0
+    for _ in range(7):
+        tilt = shear.next_tilt(tilt, 0.2, 5.0, 5.0, 0.02)
     b = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value[1]
-    assert b[0] == pytest.approx(shear.tilt_of(offset, 5.0)) and b[1] == 5.0
+    assert b[0] == tilt == pytest.approx(7 * 0.2 * 5.0 * 0.02, rel=1e-9) and b[1] == 5.0
 
 
 def test_the_tilt_flips_into_half_the_box():
-    assert shear.tilt_of(2.4, 5.0) == pytest.approx(2.4)
-    assert shear.tilt_of(2.6, 5.0) == pytest.approx(-2.4)
-    assert shear.tilt_of(-7.6, 5.0) == pytest.approx(2.4)
+    assert shear.next_tilt(2.3, 1.0, 5.0, 2.0, 0.05) == pytest.approx(2.4)
+    assert shear.next_tilt(2.5, 1.0, 5.0, 2.0, 0.05) == pytest.approx(-2.4)
+    assert shear.next_tilt(-2.5, -1.0, 5.0, 2.0, 0.05) == pytest.approx(2.4)
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@
 #include "openmm/internal/ContextImpl.h"
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "openmm_dpd/internal/dpd_host.h"
 
@@ -170,13 +171,102 @@ static string shearingChanged(bool initialShearing) {
            "and its kernels are made for it), and updateParametersInContext cannot change it: create a new Context";
 }
 
+/* A force the integrator does not integrate would be silently ignored: refused by name. The
+   pair force itself is left out of the integration groups (a minimiser then minimises the
+   conservative energy only); the DPD integrator's script reads it by its group. */
+static void checkIntegratedGroups(const System& system, const Integrator& integrator, const Force& pairForce) {
+    int groups = integrator.getIntegrationForceGroups();
+    for (int k = 0; k < system.getNumForces(); k++) {
+        const Force& force = system.getForce(k);
+        if (&force == &pairForce || (groups & (1 << force.getForceGroup())) != 0)
+            continue;
+        throw OpenMMException("the System's " + force.getName() + " is in force group " +
+                              to_string(force.getForceGroup()) +
+                              ", which the integrator does not integrate: it was added after the integrator was "
+                              "made; add every force before making the DPDVerletIntegrator (or before "
+                              "create_simulation), then make the simulation again");
+    }
+}
+
 void DPDPairForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     owner.check(system.getNumParticles());
+    checkIntegratedGroups(system, context.getIntegrator(), owner);
     kernel_ = context.getPlatform().createKernel(CalcDPDPairForceKernel::Name(), context);
     kernel().initialize(system, owner);
     initialCutoff = owner.getMaxCutoff();
     initialShearing = owner.getShearing();
+    int numParticles = system.getNumParticles();
+    bodyOf.assign(numParticles, -1);
+    massive.assign(numParticles, false);
+    for (int i = 0; i < numParticles; i++) {
+        massive[i] = system.getParticleMass(i) > 0;
+        bodyOf[i] = owner.getBodies()[i];
+    }
+    for (int b = 0; b < owner.getNumBodyFrames(); b++)
+        for (int p : owner.getBodyFrame(b))
+            bodyOf[p] = b;
+}
+
+void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInvalid) {
+    if (owner.getShearing())
+        shear(context);
+}
+
+/* Lees–Edwards as a deforming box: wrap first (every wrapInterval() steps, in the box of the
+   step just made), then lean the box by rate L_y dt for the coming step, whose force
+   evaluation is at t + dt; past L_x/2 the tilt flips by -L_x (the same lattice).  The tilt is
+   the shear's whole state (so checkpoints and States carry it): a ForceImpl cannot keep a
+   context parameter of its own here, since OpenMM's CustomIntegrator writes its copy of the
+   parameters back over what updateContextState set. */
+void DPDPairForceImpl::shear(ContextImpl& context) {
+    Vec3 a, b, c;
+    context.getPeriodicBoxVectors(a, b, c);
+    double rate = context.getParameter(DPDPairForce::shearRateParameter());
+    long long step = (long long) context.getParameter(DPDPairForce::stepParameter());
+    if (step > 0 && step % DPDPairForce::wrapInterval() == 0)
+        wrap(context, rate, a, b, c);
+    double tilt = b[0] + rate * b[1] * context.getParameter(DPDPairForce::dtParameter());
+    tilt -= a[0] * std::nearbyint(tilt / a[0]);
+    context.setPeriodicBoxVectors(a, Vec3(tilt, b[1], 0), c);
+}
+
+/* Particles folded into the leaning box by whole lattice vectors, a rigid body by the centre
+   of its frame (so it stays whole), and the x-velocity of a massive particle remapped by
+   -n_y rate L_y for the n_y boxes it went up: the velocity of the image it becomes. */
+void DPDPairForceImpl::wrap(ContextImpl& context, double rate, const Vec3& boxA, const Vec3& boxB, const Vec3& boxC) {
+    const double lx = boxA[0], ly = boxB[1], lz = boxC[2], tilt = boxB[0];
+    vector<Vec3> x, v;
+    context.getPositions(x);
+    vector<Vec3> centre(owner.getNumBodyFrames());
+    for (int b = 0; b < owner.getNumBodyFrames(); b++) {
+        const vector<int>& frame = owner.getBodyFrame(b);
+        for (int p : frame)
+            centre[b] += x[p];
+        centre[b] /= (double) frame.size();  // as numpy.mean: the numba route wraps by the same centre
+    }
+    vector<double> up(x.size(), 0.0);
+    bool any = false;
+    for (size_t i = 0; i < x.size(); i++) {
+        const Vec3& anchor = bodyOf[i] >= 0 ? centre[bodyOf[i]] : x[i];
+        double ny = std::floor(anchor[1] / ly);
+        double lean = tilt * (anchor[1] - ny * ly) / ly;
+        double nx = std::floor((anchor[0] - ny * tilt - lean) / lx);
+        double nz = std::floor(anchor[2] / lz);
+        if (nx == 0 && ny == 0 && nz == 0)
+            continue;
+        any = true;
+        up[i] = ny;
+        x[i] -= Vec3(nx * lx + ny * tilt, ny * ly, nz * lz);
+    }
+    if (!any)
+        return;
+    context.getVelocities(v);
+    for (size_t i = 0; i < v.size(); i++)
+        if (massive[i])
+            v[i][0] -= up[i] * rate * ly;
+    context.setPositions(x);
+    context.setVelocities(v);
 }
 
 void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {

@@ -16,6 +16,12 @@
  * Lees–Edwards image velocity γ̇ L_y (γ̇ the global parameter dpd_shear_rate) to the pairs
  * across the sliding y face.  A pair force that is not finite (a run that blew up) throws.
  *
+ * Between steps (the integrator's addUpdateContextState) a shearing force does what must
+ * happen whatever drives the step: it leans the box by γ̇ L_y dt for the coming step (the tilt
+ * flipped by -L_x past L_x/2: the same lattice) and every wrapInterval() steps wraps the
+ * particles that left the box, rigid bodies whole, with v_x remapped by the image velocity.
+ * The box carries the shear's state: checkpoints and States restore it.
+ *
  * Like OpenMM's own forces, changing the particles, tables, frames or the conservative flag
  * has no effect on a Context that already exists until updateParametersInContext() is called;
  * the default seed, kT and shear rate are the defaults of the Context parameters dpd_seed,
@@ -40,6 +46,9 @@ public:
     static const char* dtParameter() { return "dpd_dt"; }
     static const char* iterationParameter() { return "dpd_iteration"; }
     static const char* shearRateParameter() { return "dpd_shear_rate"; }
+    /* Under shear the particles that left the box are wrapped back every this many steps (a
+       fixed schedule of dpd_step, so a resumed run wraps where the uninterrupted one did). */
+    static int wrapInterval() { return 10; }
     /* The number of strip edges of the ziggurat tables (128 strips). */
     static int zigguratSize() { return 129; }
 

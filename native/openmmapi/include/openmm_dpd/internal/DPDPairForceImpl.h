@@ -15,7 +15,10 @@ public:
     explicit DPDPairForceImpl(const DPDPairForce& owner) : owner(owner) {}
     void initialize(OpenMM::ContextImpl& context) override;
     const DPDPairForce& getOwner() const override { return owner; }
-    void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override {}
+    /* Between steps, under shear: the box of the coming step and the wrap.  Neither invalidates
+       the integrator's carried a(t): the wrap moves particles by lattice vectors (the forces
+       do not change), and the box leans for the evaluation to come. */
+    void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
     std::vector<std::string> getKernelNames() override { return {CalcDPDPairForceKernel::Name()}; }
@@ -23,10 +26,15 @@ public:
     CalcDPDPairForceKernel& kernel() { return kernel_.getAs<CalcDPDPairForceKernel>(); }
 
 private:
+    void shear(OpenMM::ContextImpl& context);
+    void wrap(OpenMM::ContextImpl& context, double rate, const OpenMM::Vec3& boxA, const OpenMM::Vec3& boxB,
+              const OpenMM::Vec3& boxC);
     const DPDPairForce& owner;
     OpenMM::Kernel kernel_;
     double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
     bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'
+    std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
+    std::vector<bool> massive;  // particles with a velocity of their own (a wrap remaps it)
 };
 
 } // namespace OpenMMDPD

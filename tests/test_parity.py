@@ -1,0 +1,160 @@
+"""One parity suite: every feature of the pair force on every route and platform present.
+
+Features: the fused fluid, a two-type mixture (split path), bead-spring chains with their
+bonded pairs excluded, a suspension of rigid bodies with its constraint stress, a sheared
+fluid and a sheared suspension (Lees–Edwards), each run 40 steps at Δt = 0.01 with kT,
+the pressure and σ_xy by part sampled every step, and a resume from a checkpoint.  Routes:
+numba on Reference and CPU; the native plugin on Reference, CPU and OpenCL (double precision)
+where built (CI has all five: a missing one fails there, see tests/test_native.py).
+
+Each run is held to the native Reference run of the same feature: positions within 1e-6 of
+the box (the runs start from one state and share the noise; at Δt = 0.01 rounding-level gaps
+stay far below that over 40 steps, tests/test_native.py), and every sampled observable's mean
+within 1e-6 of its scale.  A resume (checkpoint at step 20, 20 steps, load, 20 steps again)
+repeats the continuation bit for bit on each route, so that no capability lands on one route
+only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import state_arrays
+from test_native import IN_CI, _mixture
+from test_native_shear import _lattice_gap
+
+import openmm_dpd as dpd
+from openmm_dpd import _native
+from openmm_dpd.model import build_system
+
+STEPS = 40
+
+
+def _fluid():
+    return dpd.standard_fluid(box=5.0, seed=4, fused=True)
+
+
+def _polymer():
+    base = dpd.standard_fluid(box=5.0, seed=8)
+    chains = [list(range(k, k + 10)) for k in range(0, 100, 10)]
+    bonds = [(c[m], c[m + 1]) for c in chains for m in range(9)]
+    return build_system(
+        base.params,
+        base.bead_types,
+        5.0,
+        8,
+        positions=base.positions,
+        bonds=bonds,
+        exclude_bonded=True,
+        polymers=chains,
+    )
+
+
+def _suspension():
+    return dpd.suspension(dpd.sphere(1.2, "W"), n_bodies=2, box=6.0, seed=1)
+
+
+def _sheared_fluid():
+    return dpd.standard_fluid(box=5.0, seed=2, fused=True, shear_rate=0.3)
+
+
+def _sheared_suspension():
+    return dpd.suspension(dpd.sphere(1.0, "W"), 2, box=6.5, seed=9, fused=True, shear_rate=0.5)
+
+
+def _fused_suspension():
+    return dpd.suspension(dpd.sphere(1.2, "W"), n_bodies=2, box=6.0, seed=1, fused=True)
+
+
+FEATURES = {
+    "fluid": _fluid,
+    "mixture": _mixture,
+    "polymer": _polymer,
+    "suspension": _suspension,
+    "sheared fluid": _sheared_fluid,
+    "sheared suspension": _sheared_suspension,
+    "fused suspension": _fused_suspension,
+}
+
+
+def _present():
+    present = [("numba", "Reference"), ("numba", "CPU")]
+    for platform in ("Reference", "CPU", "OpenCL"):
+        missing = _native.availability(platform)
+        if missing is None:
+            present.append(("native", platform))
+        elif IN_CI:
+            present.append(("native", platform))  # fails there, naming what is missing
+    return present
+
+
+ROUTES = _present()
+
+
+def _simulation(feature, route, platform):
+    model = FEATURES[feature]()
+    extra = {"precision": "double"} if platform == "OpenCL" else {}
+    simulation = dpd.create_simulation(
+        model,
+        dt=0.01,
+        platform=platform,
+        route=route,
+        record_constraint_forces=bool(model.bodies),
+        **extra,
+    )
+    return model, simulation
+
+
+def _run(feature, route, platform):
+    model, simulation = _simulation(feature, route, platform)
+    recorder = dpd.ObservableReporter(
+        model, reportInterval=1, pressure=True, stress_parts=True, simulation=simulation
+    )
+    simulation.reporters.append(recorder)
+    simulation.step(STEPS)
+    box = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+    means = {name: float(np.mean(values)) for name, values in recorder.samples.items()}
+    return state_arrays(simulation)[0], box, means
+
+
+_ORACLE: dict[str, tuple] = {}
+
+
+def _oracle(feature):
+    if feature not in _ORACLE:
+        if _native.availability("Reference") is not None:
+            pytest.skip("the native Reference kernel (the oracle) is not built")
+        _ORACLE[feature] = _run(feature, "native", "Reference")
+    return _ORACLE[feature]
+
+
+@pytest.mark.parametrize(("route", "platform"), ROUTES, ids=[f"{r}-{p}" for r, p in ROUTES])
+@pytest.mark.parametrize("feature", [f for f in FEATURES if f != "fused suspension"])
+def test_every_feature_runs_the_same_on_every_route(feature, route, platform):
+    if (route, platform) == ("native", "Reference"):
+        pytest.skip("the oracle itself")
+    x_ref, box_ref, means_ref = _oracle(feature)
+    x, box, means = _run(feature, route, platform)
+    np.testing.assert_allclose(box, box_ref, rtol=0, atol=1e-12)
+    assert _lattice_gap(x, x_ref, box_ref) < 1e-6
+    assert means.keys() == means_ref.keys()
+    scale = max(abs(v) for v in means_ref.values())
+    for name, value in means.items():
+        assert abs(value - means_ref[name]) <= 1e-6 * scale, (name, value, means_ref[name])
+
+
+@pytest.mark.parametrize(("route", "platform"), ROUTES, ids=[f"{r}-{p}" for r, p in ROUTES])
+@pytest.mark.parametrize("feature", ["fused suspension", "sheared suspension"])
+def test_a_resume_from_a_checkpoint_repeats_the_run_bit_for_bit(feature, route, platform):
+    """On the fused path: OpenMM's CPU CustomNonbondedForce (the split path) sums its pairs
+    in the order of a neighbour list that a checkpoint does not restore (measured: a split
+    suspension resumed on CPU differs by 3e-8 after 20 steps, on either route)."""
+    _, simulation = _simulation(feature, route, platform)
+    simulation.step(20)
+    checkpoint = simulation.context.createCheckpoint()
+    simulation.step(20)
+    first = state_arrays(simulation)
+    simulation.context.loadCheckpoint(checkpoint)
+    simulation.step(20)
+    for got, want in zip(state_arrays(simulation), first, strict=True):
+        np.testing.assert_array_equal(got, want)
