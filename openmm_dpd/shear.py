@@ -10,9 +10,9 @@ temperature and the kinetic stress use, the continuation of a wrapped run (for a
 every step), and, for the numba route, the box of each step and the wrap of particles that
 left the box (rigid bodies whole, decided by their centre) with v_x remapped by ∓γ̇ L_y.  The
 native pair force does those two between steps itself, in C++, by the same rule
-(``DPDPairForceImpl::updateContextState``), so that any driver of OpenMM's step shears.  The kernel reads the tilt
-and the shear velocity γ̇ L_y as plain numbers; the DPD thermostat acts on pair velocities, so
-it needs no profile (no SLLOD), only the image velocity offset.
+(``DPDPairForceImpl::updateContextState``), so that any driver of OpenMM's step shears.  The
+kernel reads the tilt and the shear velocity γ̇ L_y as plain numbers; the DPD thermostat acts
+on pair velocities, so it needs no profile (no SLLOD), only the image velocity offset.
 
 Peculiar momentum Σ m c is conserved: between wraps d/dt Σ m γ̇ y = γ̇ P_y = 0, and a wrap
 changes v_x and u(y) by the same γ̇ L_y.  A run starts with the profile imposed (u(y) added to
@@ -38,9 +38,9 @@ __all__ = [
     "box_vectors",
     "check_shear",
     "flow_velocity",
+    "next_tilt",
     "peculiar",
     "peculiar_velocities",
-    "next_tilt",
 ]
 
 # the pair force's context parameter holding γ̇ (so a Context can change the rate)

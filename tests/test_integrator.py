@@ -261,7 +261,7 @@ def test_a_blown_up_state_fails_with_a_clear_message():
     positions, _ = state_arrays(simulation)
     positions[3] = np.nan
     simulation.context.setPositions(positions)
-    with pytest.raises(openmm.OpenMMException, match="(blown|blew) up; use a smaller dt"):
+    with pytest.raises(openmm.OpenMMException, match=r"(blown|blew) up; use a smaller dt"):
         simulation.step(1)
 
 

@@ -20,7 +20,6 @@ import openmm
 import pytest
 from conftest import state_arrays
 from openmm import app
-from test_native_shear import _lattice_gap
 from test_native import (
     _fluid,
     _gap,
@@ -31,10 +30,10 @@ from test_native import (
     needs_opencl,
     needs_plugin,
 )
+from test_native_shear import _lattice_gap
 
 import openmm_dpd as dpd
 from openmm_dpd import _kernels, _native
-from openmm_dpd.errors import InputError
 from openmm_dpd.forces import PAIR_FORCE_GROUP, pair_force_of
 from openmm_dpd.model import _platform_properties
 
