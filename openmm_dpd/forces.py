@@ -37,6 +37,11 @@ DT_PARAMETER = "dpd_dt"
 # the self-consistent scheme re-evaluates the pair force within a step: a new iteration
 # number invalidates OpenMM's forces (velocities alone would not) and the force's cache
 ITERATION_PARAMETER = "dpd_iteration"
+# the native force's marks of what an evaluation is for (DPDPairForce::evaluationParameter): 1
+# a(t) of the current state, 2 the step's own, whose predictor velocity v + λ Δt a(t) the kernel
+# forms itself (λ from dpd_lambda), 0 anything else (a query between steps, a minimiser)
+EVALUATION_PARAMETER = "dpd_evaluation"
+LAMBDA_PARAMETER = "dpd_lambda"
 # The pair force has a force group of its own so that the integrator evaluates it alone: its
 # kernel then has every core, and it reads the velocities before anything else changes them.
 PAIR_FORCE_GROUP = 31

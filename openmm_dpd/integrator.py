@@ -27,7 +27,9 @@ import openmm
 from .errors import InputError
 from .forces import (
     DT_PARAMETER,
+    EVALUATION_PARAMETER,
     ITERATION_PARAMETER,
+    LAMBDA_PARAMETER,
     PAIR_FORCE_GROUP,
     STEP_PARAMETER,
     UNBOUND,
@@ -44,11 +46,14 @@ from .shear import (
 from .shear import box_vectors as shear_box
 from .units import particle_masses, to_reduced, warn_if_unusual
 
-__all__ = ["SCHEMES", "DPDVerletIntegrator"]
+__all__ = ["PREDICTORS", "SCHEMES", "DPDVerletIntegrator"]
 
 # "lambda": Groot & Warren's predictor; "self-consistent": the dissipative force iterated to
 # the end-of-step velocity it belongs to (one more pair evaluation per iteration)
 SCHEMES = ("lambda", "self-consistent")
+# "auto": the pair kernel forms the predictor where the System lets it (see the class); "script":
+# always the script's own per-DOF pass
+PREDICTORS = ("auto", "script")
 
 
 class DPDVerletIntegrator(openmm.CustomIntegrator):
@@ -77,6 +82,20 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         ``self_consistent_tolerance`` (relative, mass-weighted; at most ``max_iterations``
         evaluations); λ then only sets the first guess.  Dearer per step, more accurate at
         large Δt (``openmm-dpd accuracy`` measures both).
+    predictor : str
+        ``"auto"`` (default): where the native pair force owns every force on every particle
+        (the fused path, no constraints, no other forces, no barostat, the λ scheme), the
+        pair kernel forms ṽ = v + λ Δt a(t) itself from the velocities it reads and the a(t)
+        it produced the step before, and the step is three per-DOF passes::
+
+            x ← x + Δt (v + Δt/2 · a)
+            v ← v + Δt/2 · (a + F(x, ṽ)/m)     (the evaluation marked dpd_evaluation = 2)
+            a ← F/m
+
+        Everywhere else, and with ``"script"``, the predictor is a pass of the script in MM's
+        form above (right for constrained particles too).  The two forms run the same
+        trajectory to rounding; checkpoints restore either exactly (the force takes the
+        integrator's a(t) where its own does not belong to the Context's step and positions).
     """
 
     def __init__(
@@ -89,6 +108,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         scheme: str = "lambda",
         self_consistent_tolerance: float = 1e-6,
         max_iterations: int = 50,
+        predictor: str = "auto",
     ) -> None:
         given_dt, dt = dt, to_reduced(dt, "time", "dt")
         if not math.isfinite(dt) or dt <= 0:
@@ -96,6 +116,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         warn_if_unusual(dt, "time", "dt", given_dt)
         if scheme not in SCHEMES:
             raise InputError(f"scheme {scheme!r} is not known; use one of {SCHEMES}")
+        if predictor not in PREDICTORS:
+            raise InputError(f"predictor {predictor!r} is not known; use one of {PREDICTORS}")
         if not (self_consistent_tolerance > 0 and int(max_iterations) >= 1):
             raise InputError("self_consistent_tolerance must be > 0 and max_iterations >= 1")
         lambda_ = float(lambda_)
@@ -133,6 +155,15 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             )
         self._shear = self._lees_edwards(system, dt)
         self._updates, self._moves = self._context_state_forces(system)
+        self._kernel_predictor = (
+            predictor == "auto"
+            and self._native
+            and self._pair.conservative
+            and not self._groups
+            and not self._constrained
+            and not self._iterate
+            and not self._moves
+        )
         # the integration groups: what f means, and what a minimiser minimises (the
         # conservative energy, not the pair force's dissipative and random parts)
         self.setIntegrationForceGroups(set(self._groups) if self._groups else 0)
@@ -231,6 +262,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         pair = f"f{PAIR_FORCE_GROUP}/m"
         if has_pair:
             self.addComputeGlobal(DT_PARAMETER, "dt")
+        if self._kernel_predictor:
+            self.addComputeGlobal(LAMBDA_PARAMETER, "lambda_")
+            self.addComputeGlobal(EVALUATION_PARAMETER, "1")  # a recomputed a(t) is kept
         if self._updates or self._native:
             # barostats, CMMotionRemover and the native pair force (the shear's box and wrap)
             # act here; a Monte Carlo move that was accepted moved the particles, and then
@@ -249,6 +283,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         else:
             self.addComputePerDof("a", "f/m")
         self.endBlock()
+        if self._kernel_predictor:
+            self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
+            self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
+            self.addComputeGlobal(EVALUATION_PARAMETER, "2")
+            self.addComputePerDof("v", f"v + 0.5*dt*(a + {pair})")
+            self.addComputePerDof("a", pair)
+            self.addComputeGlobal(EVALUATION_PARAMETER, "0")
+            return
         if self._constrained:
             self.addComputePerDof("v", "v + 0.5*dt*a")
             self.addComputePerDof("x", "x + dt*v")

@@ -2,6 +2,7 @@
 
 #include "openmm_dpd/DPDPairForce.h"
 #include "openmm_dpd/internal/DPDPairForceImpl.h"
+#include "openmm/CustomIntegrator.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/ContextImpl.h"
 #include <algorithm>
@@ -188,6 +189,23 @@ static void checkIntegratedGroups(const System& system, const Integrator& integr
     }
 }
 
+/* Whether the integrator's script has the kernel form the predictor (an evaluation marked 2:
+   DPDPairForce::evaluationParameter). */
+static bool scriptPredicts(Integrator& integrator) {
+    CustomIntegrator* custom = dynamic_cast<CustomIntegrator*>(&integrator);
+    if (custom == nullptr)
+        return false;
+    for (int k = 0; k < custom->getNumComputations(); k++) {
+        CustomIntegrator::ComputationType type;
+        string variable, expression;
+        custom->getComputationStep(k, type, variable, expression);
+        if (type == CustomIntegrator::ComputeGlobal && variable == DPDPairForce::evaluationParameter() &&
+            expression == "2")
+            return true;
+    }
+    return false;
+}
+
 void DPDPairForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     owner.check(system.getNumParticles());
@@ -196,6 +214,7 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
     kernel().initialize(system, owner);
     initialCutoff = owner.getMaxCutoff();
     initialShearing = owner.getShearing();
+    predicts = scriptPredicts(context.getIntegrator());
     int numParticles = system.getNumParticles();
     bodyOf.assign(numParticles, -1);
     massive.assign(numParticles, false);
@@ -209,8 +228,22 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
 }
 
 void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInvalid) {
+    if (predicts)
+        keepStepAcceleration(context);
     if (owner.getShearing())
         shear(context);
+}
+
+/* The kernel's a(t) must be the integrator's: where it is not the kernel's own of this step and
+   positions (a checkpoint or State loaded, a new Context), the integrator's per-DOF a is
+   taken, which the checkpoint restored with the positions. */
+void DPDPairForceImpl::keepStepAcceleration(ContextImpl& context) {
+    if (kernel().hasStepAcceleration(context))
+        return;
+    vector<Vec3> acceleration;
+    dynamic_cast<CustomIntegrator&>(context.getIntegrator())
+        .getPerDofVariableByName(DPDPairForce::accelerationVariable(), acceleration);
+    kernel().setStepAcceleration(context, acceleration);
 }
 
 /* Lees–Edwards as a deforming box: wrap first (every wrapInterval() steps, in the box of the
@@ -243,7 +276,9 @@ void DPDPairForceImpl::wrap(ContextImpl& context, double rate, const Vec3& boxA,
         const vector<int>& frame = owner.getBodyFrame(b);
         for (int p : frame)
             centre[b] += x[p];
-        centre[b] /= (double) frame.size();  // as numpy.mean: the numba route wraps by the same centre
+        // divided as numpy.mean divides (Vec3's / multiplies by the inverse): the numba route
+        // wraps by the same centre
+        centre[b] = Vec3(centre[b][0] / frame.size(), centre[b][1] / frame.size(), centre[b][2] / frame.size());
     }
     vector<double> up(x.size(), 0.0);
     bool any = false;
@@ -294,7 +329,9 @@ map<string, double> DPDPairForceImpl::getDefaultParameters() {
                                       {DPDPairForce::seedParameter(), owner.getDefaultSeed()},
                                       {DPDPairForce::kTParameter(), owner.getDefaultKT()},
                                       {DPDPairForce::dtParameter(), 0.0},
-                                      {DPDPairForce::iterationParameter(), 0.0}};
+                                      {DPDPairForce::iterationParameter(), 0.0},
+                                      {DPDPairForce::evaluationParameter(), 0.0},
+                                      {DPDPairForce::lambdaParameter(), 0.0}};
     if (owner.getShearing())
         parameters[DPDPairForce::shearRateParameter()] = owner.getDefaultShearRate();
     return parameters;

@@ -21,6 +21,8 @@ struct DPDStepValues {
     long long step, iteration;
     unsigned long long seed;
     double kT, dt, shearRate;
+    int evaluation;  // what it is for: DPDPairForce::evaluationParameter
+    double lambda;
     static DPDStepValues read(OpenMM::ContextImpl& context, const DPDPairForce& force) {
         DPDStepValues v;
         v.step = (long long) context.getParameter(DPDPairForce::stepParameter());
@@ -29,9 +31,16 @@ struct DPDStepValues {
         v.kT = context.getParameter(DPDPairForce::kTParameter());
         v.dt = context.getParameter(DPDPairForce::dtParameter());
         v.shearRate = force.getShearing() ? context.getParameter(DPDPairForce::shearRateParameter()) : 0.0;
+        v.evaluation = (int) context.getParameter(DPDPairForce::evaluationParameter());
+        v.lambda = context.getParameter(DPDPairForce::lambdaParameter());
         return v;
     }
-    /* Whether an evaluation with `other` computes the same forces at the same state. */
+    /* Whether the evaluation forms the predictor velocity itself. */
+    bool predicts() const { return evaluation == 2; }
+    /* Whether its F/m is the integrator's next a(t). */
+    bool keepsAcceleration() const { return evaluation == 1 || evaluation == 2; }
+    /* Whether an evaluation with `other` computes the same forces at the same state (what an
+       evaluation is for does not enter: a query after the step gets the step's forces). */
     bool same(const DPDStepValues& other) const {
         return step == other.step && iteration == other.iteration && seed == other.seed && kT == other.kT &&
                dt == other.dt && shearRate == other.shearRate;
@@ -56,6 +65,41 @@ struct DPDLastEvaluation {
         valid = true;
         values = now;
         box = {a, b, c};
+    }
+};
+
+/* The host kernels' a(t) for the predictor (DPDPairForce::evaluationParameter): F/m of the
+   evaluation the integrator kept as a(t), and the step and positions it belongs to. */
+struct DPDStepAcceleration {
+    bool valid = false;
+    long long step = 0;
+    std::vector<OpenMM::Vec3> acceleration, positions;
+    void keep(long long now, const std::vector<OpenMM::Vec3>& forces, const std::vector<double>& masses,
+              const std::vector<OpenMM::Vec3>& x) {
+        acceleration.resize(forces.size());
+        for (size_t i = 0; i < forces.size(); i++)
+            // divided as the script's f/m is (Vec3's / multiplies by the inverse)
+            acceleration[i] = masses[i] > 0 ? OpenMM::Vec3(forces[i][0] / masses[i], forces[i][1] / masses[i],
+                                                           forces[i][2] / masses[i])
+                                            : OpenMM::Vec3();
+        take(now, x);
+    }
+    void take(long long now, const std::vector<OpenMM::Vec3>& x) {
+        valid = true;
+        step = now;
+        positions = x;
+    }
+    bool current(long long now, const std::vector<OpenMM::Vec3>& x) const {
+        return valid && step == now && x == positions;
+    }
+    /* v + lambda dt a(t), with lambda dt a(t) rounded as the integrator's script does. */
+    void predict(std::vector<OpenMM::Vec3>& v, const DPDStepValues& values) const {
+        if (!valid || step != values.step - 1)
+            throw OpenMM::OpenMMException("DPDPairForce: a predicted evaluation without the a(t) of the step before "
+                                          "(dpd_evaluation = 2 outside DPDVerletIntegrator's step)");
+        double lambdaDt = values.lambda * values.dt;
+        for (size_t i = 0; i < v.size(); i++)
+            v[i] += acceleration[i] * lambdaDt;
     }
 };
 
@@ -85,6 +129,10 @@ public:
     /* Takes the force's current particles, tables, frames and flags (see
        DPDPairForce::updateParametersInContext); forgets the last evaluation. */
     virtual void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) = 0;
+    /* Whether the kernel's a(t) for the predictor belongs to the Context's dpd_step and
+       positions; and, where not, the integrator's a(t) to take instead. */
+    virtual bool hasStepAcceleration(OpenMM::ContextImpl& context) = 0;
+    virtual void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) = 0;
     /* See DPDPairForce::getLast. */
     virtual bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) = 0;
 };

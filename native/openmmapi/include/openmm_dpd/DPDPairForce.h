@@ -46,6 +46,16 @@ public:
     static const char* dtParameter() { return "dpd_dt"; }
     static const char* iterationParameter() { return "dpd_iteration"; }
     static const char* shearRateParameter() { return "dpd_shear_rate"; }
+    /* What an evaluation is for (set by the integrator's script): 0 a plain one (a query
+       between steps, a minimiser); 1 a(t) of the current state, which the integrator keeps;
+       2 the step's own, at the predictor velocity v + lambda dt a(t) that the kernel forms
+       from the velocities it reads and the a(t) it kept (dpd_lambda is lambda).  1 and 2
+       keep F/m as the next a(t). */
+    static const char* evaluationParameter() { return "dpd_evaluation"; }
+    static const char* lambdaParameter() { return "dpd_lambda"; }
+    /* The integrator's per-DOF variable holding a(t): read where the kernel's own a(t) does
+       not belong to the Context's step and positions (a checkpoint loaded, a new Context). */
+    static const char* accelerationVariable() { return "a"; }
     /* Under shear the particles that left the box are wrapped back every this many steps (a
        fixed schedule of dpd_step, so a resumed run wraps where the uninterrupted one did). */
     static int wrapInterval() { return 10; }

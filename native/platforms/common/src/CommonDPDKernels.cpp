@@ -65,10 +65,15 @@ class DPDReorderWatch : public ComputeContext::ReorderListener {
 public:
     explicit DPDReorderWatch(CommonCalcDPDPairForceKernel& owner) : owner(owner) {}
     void execute() override {
-        if (owner.cc.getUseDoublePrecision())
-            owner.keepPositionsThroughReorder<mm_double4>();
-        else
-            owner.keepPositionsThroughReorder<mm_float4>();
+        if (!owner.last.valid)
+            return;
+        DPDBox box = DPDBox::of(owner.last.box[0], owner.last.box[1], owner.last.box[2]);
+        for (ComputeArray* saved : {&owner.savedPosq, &owner.stepPosq}) {
+            if (owner.cc.getUseDoublePrecision())
+                owner.keepPositionsThroughReorder<mm_double4>(*saved, box);
+            else
+                owner.keepPositionsThroughReorder<mm_float4>(*saved, box);
+        }
     }
 
 private:
@@ -85,15 +90,12 @@ private:
  * otherwise (the positions had changed before) they stay, and the next query recomputes.
  */
 template <class Real4>
-void CommonCalcDPDPairForceKernel::keepPositionsThroughReorder() {
-    if (!last.valid)
-        return;
+void CommonCalcDPDPairForceKernel::keepPositionsThroughReorder(ComputeArray& savedArray, const DPDBox& box) {
     int n = cc.getNumAtoms();
     vector<Real4> now(cc.getPaddedNumAtoms()), saved(cc.getPaddedNumAtoms());
     cc.getPosq().download(now);
-    savedPosq.download(saved);
+    savedArray.download(saved);
     const vector<int>& order = cc.getAtomIndex();
-    DPDBox box = DPDBox::of(last.box[0], last.box[1], last.box[2]);
     double epsilon = cc.getUseDoublePrecision() ? 2.3e-16 : 1.2e-7;
     double tolerance = 64 * epsilon * max(box.lx, max(box.ly, box.lz));
     vector<Real4> refolded(saved);
@@ -105,7 +107,7 @@ void CommonCalcDPDPairForceKernel::keepPositionsThroughReorder() {
             return;
         refolded[order[i]] = now[i];
     }
-    savedPosq.upload(refolded);
+    savedArray.upload(refolded);
 }
 
 void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
@@ -128,8 +130,11 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
     pairForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdPairForce");
     virialBuffer.initialize<long long>(cc, 12, "dpdVirial");
     siteVelocity.initialize(cc, max(n, 1), 4 * mixedSize, "dpdSiteVelocity");
-    savedPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * (cc.getUseDoublePrecision() ? sizeof(double) : sizeof(float)),
-                         "dpdSavedPosq");
+    int realSize = cc.getUseDoublePrecision() ? sizeof(double) : sizeof(float);
+    savedPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * realSize, "dpdSavedPosq");
+    stepPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * realSize, "dpdStepPosq");
+    stepAcceleration.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdStepAcceleration");
+    predicted.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdPredicted");
     differs.initialize<int>(cc, 1, "dpdDiffers");
     lastForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdLastForce");
     errorFlag.initialize<int>(cc, 1, "dpdErrorFlag");
@@ -212,6 +217,9 @@ void CommonCalcDPDPairForceKernel::compile() {
     addKernel = program->createKernel("dpdAddForces");
     addLastKernel = program->createKernel("dpdAddLastForces");
     compareKernel = program->createKernel("dpdComparePositions");
+    predictKernel = program->createKernel("dpdPredict");
+    keepKernel = program->createKernel("dpdKeepAcceleration");
+    saveKernel = program->createKernel("dpdSavePositions");
     if (numSites > 0) {
         invertKernel->addArg(cc.getAtomIndexArray());
         invertKernel->addArg(internalIndex);
@@ -273,6 +281,20 @@ void CommonCalcDPDPairForceKernel::compile() {
     compareKernel->addArg(savedPosq);
     compareKernel->addArg(cc.getAtomIndexArray());
     compareKernel->addArg(differs);
+    predictKernel->addArg(cc.getVelm());
+    predictKernel->addArg(cc.getAtomIndexArray());
+    predictKernel->addArg(stepAcceleration);
+    predictKernel->addArg();  // lambda dt
+    predictKernel->addArg(predicted);
+    keepKernel->addArg(lastForce);
+    keepKernel->addArg(cc.getVelm());
+    keepKernel->addArg(cc.getAtomIndexArray());
+    keepKernel->addArg(stepAcceleration);
+    keepKernel->addArg(cc.getPosq());
+    keepKernel->addArg(stepPosq);
+    saveKernel->addArg(cc.getPosq());
+    saveKernel->addArg(cc.getAtomIndexArray());
+    saveKernel->addArg(stepPosq);
     blockSize = max(ComputeContext::TileSize, nb.getForceThreadBlockSize());
     threads = max(2 * nb.getNumForceThreadBlocks() * blockSize, blockSize);
     compiled = true;
@@ -332,16 +354,12 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     cc.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (last.sameStepAndBox(values, boxA, boxB, boxC)) {
-        // a query between steps gets the forces of the step itself, if nothing has moved
-        int flag = 0;
-        differs.upload(&flag);
-        compareKernel->execute(cc.getNumAtoms());
-        differs.download(&flag);
-        if (flag == 0) {
-            addLastKernel->execute(cc.getNumAtoms());
-            return 0.0;
-        }
+    if (last.sameStepAndBox(values, boxA, boxB, boxC) && !positionsDiffer(savedPosq)) {
+        // a query between steps gets the forces of the step itself
+        addLastKernel->execute(cc.getNumAtoms());
+        if (values.keepsAcceleration())
+            keepAcceleration(values.step);
+        return 0.0;
     }
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
     last.valid = false;
@@ -373,6 +391,17 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
             pairKernel->setArg(19, (float) shearVelocity);
         }
         pairKernel->setArg(12, (int) computeVirial);
+        if (values.predicts()) {
+            if (!stepValid || stepOfAcceleration != values.step - 1)
+                throw OpenMMException("DPDPairForce: a predicted evaluation without the a(t) of the step before "
+                                      "(dpd_evaluation = 2 outside DPDVerletIntegrator's step)");
+            if (doubles)
+                predictKernel->setArg(3, values.lambda * values.dt);
+            else
+                predictKernel->setArg(3, (float) (values.lambda * values.dt));
+            predictKernel->execute(cc.getNumAtoms());
+        }
+        pairKernel->setArg(1, values.predicts() ? predicted : cc.getVelm());
         pairKernel->setArg(18, (unsigned int) cc.getNonbondedUtilities().getInteractingTiles().getSize());
         setBoxArgs(pairKernel, 22, box);
         pairKernel->execute(threads, blockSize);
@@ -390,7 +419,54 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     }
     addKernel->execute(cc.getNumAtoms());
     last.record(values, boxA, boxB, boxC);
+    if (values.keepsAcceleration())
+        keepAcceleration(values.step);
     return 0.0;
+}
+
+bool CommonCalcDPDPairForceKernel::positionsDiffer(ComputeArray& saved) {
+    int flag = 0;
+    differs.upload(&flag);
+    compareKernel->setArg(1, saved);
+    compareKernel->execute(cc.getNumAtoms());
+    compareKernel->setArg(1, savedPosq);
+    differs.download(&flag);
+    return flag != 0;
+}
+
+void CommonCalcDPDPairForceKernel::keepAcceleration(long long step) {
+    keepKernel->execute(cc.getNumAtoms());
+    stepValid = true;
+    stepOfAcceleration = step;
+}
+
+bool CommonCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
+    ContextSelector selector(cc);
+    return compiled && stepValid &&
+           stepOfAcceleration == (long long) context.getParameter(DPDPairForce::stepParameter()) &&
+           !positionsDiffer(stepPosq);
+}
+
+void CommonCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const vector<Vec3>& acceleration) {
+    ContextSelector selector(cc);
+    if (!compiled)
+        compile();
+    int padded = cc.getPaddedNumAtoms();
+    if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision()) {
+        vector<mm_double4> values(padded, mm_double4(0, 0, 0, 0));
+        for (size_t i = 0; i < acceleration.size(); i++)
+            values[i] = mm_double4(acceleration[i][0], acceleration[i][1], acceleration[i][2], 0);
+        stepAcceleration.upload(values);
+    }
+    else {
+        vector<mm_float4> values(padded, mm_float4(0, 0, 0, 0));
+        for (size_t i = 0; i < acceleration.size(); i++)
+            values[i] = mm_float4((float) acceleration[i][0], (float) acceleration[i][1], (float) acceleration[i][2], 0);
+        stepAcceleration.upload(values);
+    }
+    saveKernel->execute(cc.getNumAtoms());
+    stepValid = true;
+    stepOfAcceleration = (long long) context.getParameter(DPDPairForce::stepParameter());
 }
 
 bool CommonCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {

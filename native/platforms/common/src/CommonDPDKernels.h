@@ -26,15 +26,19 @@ public:
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
+    bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
+    void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
 
 private:
+    bool positionsDiffer(OpenMM::ComputeArray& saved);
+    void keepAcceleration(long long step);
     void upload(const DPDPairForce& force);
     void compile();
     void setBoxArgs(OpenMM::ComputeKernel& kernel, int index, const DPDBox& box);
     void uploadTable(double kT, bool noisy);
     void uploadImages();
     template <class Real4>
-    void keepPositionsThroughReorder();
+    void keepPositionsThroughReorder(OpenMM::ComputeArray& saved, const DPDBox& box);
     friend class DPDReorderWatch;
     OpenMM::ComputeContext& cc;
     DPDRebuildNeighbourList rebuild;
@@ -45,7 +49,12 @@ private:
     OpenMM::ComputeArray info, table, pairForce, lastForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
     OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
     OpenMM::ComputeArray imageY, errorFlag;
+    // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities
+    OpenMM::ComputeArray stepAcceleration, stepPosq, predicted;
+    bool stepValid = false;
+    long long stepOfAcceleration = 0;
     OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, addLastKernel, compareKernel;
+    OpenMM::ComputeKernel predictKernel, keepKernel, saveKernel;
     std::vector<int> hostImageY;  // the y parts of OpenMM's posCellOffsets that imageY holds
     // the last evaluation: whether there is one, its parameters and box
     DPDLastEvaluation last;

@@ -117,6 +117,9 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
     key = force.getPairKeys();
     read(force);
     rcMax = force.getMaxCutoff();
+    masses.resize(system.getNumParticles());
+    for (int i = 0; i < system.getNumParticles(); i++)
+        masses[i] = system.getParticleMass(i);
     simd = simdLevel();
     for (const vector<int>& frame : force.getBodyFrames())
         frames.push_back({frame[0], frame[1], frame[2], frame.size() == 4 ? frame[3] : -1});
@@ -428,6 +431,8 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
                 }
             });
             threads.waitForThreads();
+            if (values.keepsAcceleration())
+                keepAcceleration(values.step, positions);
             return 0.0;
         }
     }
@@ -490,13 +495,19 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     for (size_t k = 0; k < table.size(); k++)
         table[k].sigma = sigma[k];
     slabVirial.assign(12 * gx, 0.0);
+    const vector<Vec3>* read = &velocities;
+    if (values.predicts()) {
+        predicted = velocities;
+        stepAcceleration.predict(predicted, values);
+        read = &predicted;
+    }
     if (!frames.empty())
-        bodyMotion(positions, velocities, box);
+        bodyMotion(positions, *read, box);
     finite = true;
     bool computeVirial = force.getComputeVirial();
     Barrier barrier(numThreads);
     threads.execute([&](ThreadPool&, int t) {
-        evaluate(t, numThreads, positions, velocities, contextForces, box, computeVirial, barrier);
+        evaluate(t, numThreads, positions, *read, contextForces, box, computeVirial, barrier);
     });
     threads.waitForThreads();
     if (!finite)
@@ -506,7 +517,36 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
         for (int q = 0; q < 12; q++)
             lastVirial[q] += slabVirial[12 * s + q];
     last.record(values, boxA, boxB, boxC);
+    if (values.keepsAcceleration())
+        keepAcceleration(values.step, positions);
     return 0.0;
+}
+
+/* The pair forces of the last evaluation by atom index (sites included, frames zero). */
+void CpuCalcDPDPairForceKernel::atomForces(vector<Vec3>& out) const {
+    out.assign(key.size(), Vec3());
+    for (size_t n = 0; n < beads.size(); n++) {
+        const double* f = &forces[3 * slotOf[n]];
+        out[beads[n]] = Vec3(f[0], f[1], f[2]);
+    }
+}
+
+void CpuCalcDPDPairForceKernel::keepAcceleration(long long step, const vector<Vec3>& positions) {
+    atomForces(atomForce);
+    stepAcceleration.keep(step, atomForce, masses, positions);
+}
+
+bool CpuCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
+    const ReferencePlatform::PlatformData& data =
+        *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    return stepAcceleration.current((long long) context.getParameter(DPDPairForce::stepParameter()), *data.positions);
+}
+
+void CpuCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const vector<Vec3>& acceleration) {
+    const ReferencePlatform::PlatformData& data =
+        *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    stepAcceleration.acceleration = acceleration;
+    stepAcceleration.take((long long) context.getParameter(DPDPairForce::stepParameter()), *data.positions);
 }
 
 bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* out) {
@@ -515,12 +555,7 @@ bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, d
     step = last.values.step;
     for (int q = 0; q < 12; q++)
         virial[q] = lastVirial[q];
-    if (out != nullptr) {
-        out->assign(key.size(), Vec3());
-        for (size_t n = 0; n < beads.size(); n++) {
-            const double* f = &forces[3 * slotOf[n]];
-            (*out)[beads[n]] = Vec3(f[0], f[1], f[2]);
-        }
-    }
+    if (out != nullptr)
+        atomForces(*out);
     return true;
 }

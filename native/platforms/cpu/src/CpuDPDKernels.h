@@ -48,6 +48,8 @@ public:
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
+    bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
+    void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
 
     /* The box, its cells and the constants of one evaluation. */
     struct Geometry {
@@ -99,6 +101,11 @@ private:
     std::atomic<bool> finite;
     // the last evaluation: its key (parameters, positions, box) and virial; its forces by slot
     DPDLastEvaluation last;
+    void atomForces(std::vector<OpenMM::Vec3>& out) const;
+    void keepAcceleration(long long step, const std::vector<OpenMM::Vec3>& positions);
+    std::vector<double> masses;
+    DPDStepAcceleration stepAcceleration;
+    std::vector<OpenMM::Vec3> predicted, atomForce;  // the predictor velocities; forces by atom for a(t)
     std::vector<OpenMM::Vec3> lastPositions;
     std::array<double, 12> lastVirial{};
 };

@@ -24,6 +24,9 @@ static inline double image(Vec3& d, const DPDBox& box) {
 }
 
 void ReferenceCalcDPDPairForceKernel::initialize(const System& system, const DPDPairForce& force) {
+    masses.resize(system.getNumParticles());
+    for (int i = 0; i < system.getNumParticles(); i++)
+        masses[i] = system.getParticleMass(i);
     type = force.getTypes();
     body = force.getBodies();
     key = force.getPairKeys();
@@ -193,6 +196,8 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
         // a query between steps: the forces of the step itself, not those at other velocities
         for (size_t i = 0; i < positions.size(); i++)
             contextForces[i] += lastForces[i];
+        if (values.keepsAcceleration())
+            stepAcceleration.keep(values.step, lastForces, masses, positions);
         return 0.0;
     }
     if (!frames.empty())
@@ -206,6 +211,8 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     lastVirial.fill(0.0);
     if (thermostat || conservative) {
         vector<Vec3> velocities = *data.velocities;
+        if (values.predicts())
+            stepAcceleration.predict(velocities, values);
         if (!sites.empty())
             siteVelocities(positions, velocities, box);
         pairs(positions, velocities, box, values, force.getComputeVirial());
@@ -218,7 +225,20 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
         contextForces[i] += lastForces[i];
     lastPositions = positions;
     last.record(values, boxA, boxB, boxC);
+    if (values.keepsAcceleration())
+        stepAcceleration.keep(values.step, lastForces, masses, positions);
     return 0.0;
+}
+
+bool ReferenceCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
+    return stepAcceleration.current((long long) context.getParameter(DPDPairForce::stepParameter()),
+                                    *platformData(context).positions);
+}
+
+void ReferenceCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const vector<Vec3>& acceleration) {
+    stepAcceleration.acceleration = acceleration;
+    stepAcceleration.take((long long) context.getParameter(DPDPairForce::stepParameter()),
+                          *platformData(context).positions);
 }
 
 bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {

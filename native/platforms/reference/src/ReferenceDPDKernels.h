@@ -18,12 +18,16 @@ public:
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
+    bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
+    void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
 
 private:
     void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const DPDBox& box) const;
     void pairs(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box,
                const DPDStepValues& values, bool computeVirial);
     std::vector<int> beads, type, body, key, sites;
+    std::vector<double> masses;
+    DPDStepAcceleration stepAcceleration;
     std::vector<std::vector<int> > frames;
     // the last evaluation: its key (parameters, positions, box), forces and virial
     DPDLastEvaluation last;

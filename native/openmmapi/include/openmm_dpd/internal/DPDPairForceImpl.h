@@ -15,9 +15,10 @@ public:
     explicit DPDPairForceImpl(const DPDPairForce& owner) : owner(owner) {}
     void initialize(OpenMM::ContextImpl& context) override;
     const DPDPairForce& getOwner() const override { return owner; }
-    /* Between steps, under shear: the box of the coming step and the wrap.  Neither invalidates
-       the integrator's carried a(t): the wrap moves particles by lattice vectors (the forces
-       do not change), and the box leans for the evaluation to come. */
+    /* Between steps: where the script has the kernel form the predictor, the a(t) it forms it
+       from; under shear, the box of the coming step and the wrap.  Neither invalidates the
+       integrator's carried a(t): the wrap moves particles by lattice vectors (the forces do
+       not change), and the box leans for the evaluation to come. */
     void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
@@ -26,6 +27,7 @@ public:
     CalcDPDPairForceKernel& kernel() { return kernel_.getAs<CalcDPDPairForceKernel>(); }
 
 private:
+    void keepStepAcceleration(OpenMM::ContextImpl& context);
     void shear(OpenMM::ContextImpl& context);
     void wrap(OpenMM::ContextImpl& context, double rate, const OpenMM::Vec3& boxA, const OpenMM::Vec3& boxB,
               const OpenMM::Vec3& boxC);
@@ -33,6 +35,7 @@ private:
     OpenMM::Kernel kernel_;
     double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
     bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'
+    bool predicts = false;  // whether the integrator's script has the kernel form the predictor
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
     std::vector<bool> massive;  // particles with a velocity of their own (a wrap remaps it)
 };

@@ -284,3 +284,37 @@ KERNEL void dpdComparePositions(GLOBAL const real4* RESTRICT posq, GLOBAL const 
             differs[0] = 1;
     }
 }
+
+/* The predictor velocity v + lambda dt a(t) of every atom (a(t) kept by original index), for
+   an evaluation that forms it itself (DPDPairForce::evaluationParameter). */
+KERNEL void dpdPredict(GLOBAL const mixed4* RESTRICT velm, GLOBAL const int* RESTRICT atomIndex,
+        GLOBAL const mixed4* RESTRICT acceleration, mixed lambdaDt, GLOBAL mixed4* RESTRICT predicted) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        mixed4 v = velm[i];
+        mixed4 a = acceleration[atomIndex[i]];
+        predicted[i] = make_mixed4(v.x + a.x * lambdaDt, v.y + a.y * lambdaDt, v.z + a.z * lambdaDt, v.w);
+    }
+}
+
+/* a(t) = F/m of the last evaluation (lastForce, by original index) and the positions it
+   belongs to, for the next predicted evaluation. */
+KERNEL void dpdKeepAcceleration(GLOBAL const mm_long* RESTRICT lastForce, GLOBAL const mixed4* RESTRICT velm,
+        GLOBAL const int* RESTRICT atomIndex, GLOBAL mixed4* RESTRICT acceleration, GLOBAL const real4* RESTRICT posq,
+        GLOBAL real4* RESTRICT stepPosq) {
+    const mixed scale = 1 / (mixed) 0x100000000;
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        int orig = atomIndex[i];
+        mixed w = velm[i].w * scale;
+        acceleration[orig] = make_mixed4(lastForce[orig] * w, lastForce[orig + PADDED_NUM_ATOMS] * w,
+                                         lastForce[orig + 2 * PADDED_NUM_ATOMS] * w, 0);
+        stepPosq[orig] = posq[i];
+    }
+}
+
+/* The positions by original index (those an a(t) taken from the integrator belongs to). */
+KERNEL void dpdSavePositions(GLOBAL const real4* RESTRICT posq, GLOBAL const int* RESTRICT atomIndex,
+        GLOBAL real4* RESTRICT saved) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE)
+        saved[atomIndex[i]] = posq[i];
+}
+
