@@ -3,17 +3,18 @@ choice, by platform, of which route computes the pair force.
 
 Two routes compute the same forces with the same noise:
 
-* ``"numba"`` — an ``openmm.PythonForce`` that reads the Context's live velocities and calls
-  the numba kernel (:mod:`openmm_dpd._kernels`).  Only the Reference and CPU platforms run a
-  PythonForce synchronously, so it serves those two; it is their default, the route that
-  needs no compiler (``python -m openmm_dpd.bench step --routes`` measures both).
 * ``"native"`` — ``OpenMMDPD::DPDPairForce``, a C++ Force with a Reference kernel, a CPU
   kernel on the CPU platform's own threads, and one common-compute kernel that serves OpenCL
-  and CUDA.  It is
-  built at ``pip install`` where a C++ compiler is found (OpenCL plugin: with the OpenCL
-  headers; CUDA plugin: with nvcc's toolkit and OpenMM's CUDA platform wheel).  Without it the
-  package installs and runs on the numba route, and GPU platforms are refused with a message
-  that says what to install.
+  and CUDA; between steps its ForceImpl leans and wraps a sheared box, so a System and its
+  integrator run whatever drives OpenMM's step.  It is built at ``pip install`` where a C++
+  compiler is found (OpenCL plugin: with the OpenCL headers; CUDA plugin: with nvcc's toolkit
+  and OpenMM's CUDA platform wheel), and is then the route of every System and platform.
+* ``"numba"`` — an ``openmm.PythonForce`` that reads the Context's live velocities and calls
+  the numba kernel (:mod:`openmm_dpd._kernels`).  Only the Reference and CPU platforms run a
+  PythonForce synchronously, so it serves those two: the route of a machine where no compiler
+  was found (the package installs and runs there; GPU platforms are refused with a message
+  that says what to install), and a test oracle (``route="numba"``).  Its integrator drives
+  the shear from Python.  ``python -m openmm_dpd.bench step --routes`` times both.
 
 Python reaches the plugin through its SWIG module ``openmm_dpd._lib.dpdplugin`` (built with
 the plugin, ``native/python/dpdplugin.i``), whose ``DPDPairForce`` is an ``openmm.Force``

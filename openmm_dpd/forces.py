@@ -3,12 +3,12 @@
 * :func:`conservative_force` — the soft repulsion a_ij w(r) e as a ``CustomNonbondedForce``
   (periodic cutoff, per-type-pair a_ij and r_c,ij, optional exclusions).
 * :class:`PairForce` — the dissipative and random pair forces, which OpenMM's custom forces
-  cannot express (they depend on pair velocities and per-pair symmetric noise).  They run in an
-  ``openmm.PythonForce`` that reads the live mid-step velocities of its Context — during the
-  force evaluation of :class:`~openmm_dpd.integrator.DPDVerletIntegrator` those are the
-  predictor velocities ṽ — and calls the compiled kernel (the numba route, Reference and CPU),
-  or, chosen by platform (:mod:`openmm_dpd._native`), in the native plugin's Force (OpenCL and
-  CUDA).  The noise is keyed on the context parameters ``dpd_seed`` and ``dpd_step`` (so
+  cannot express (they depend on pair velocities and per-pair symmetric noise).  They run in
+  the native plugin's Force wherever it was built, or in an ``openmm.PythonForce`` that calls
+  the numba kernel (Reference and CPU; :mod:`openmm_dpd._native` says which).  Either reads
+  the live mid-step velocities of its Context — during the force evaluation of
+  :class:`~openmm_dpd.integrator.DPDVerletIntegrator` the predictor velocities ṽ, which the
+  native kernel forms itself where the integrator lets it.  The noise is keyed on the context parameters ``dpd_seed`` and ``dpd_step`` (so
   checkpoints carry the stream), σ on ``dpd_kT`` and the Δt^(-1/2) scaling on ``dpd_dt``,
   which the integrator sets.
 """

@@ -442,9 +442,10 @@ def create_simulation(
     update (see :class:`DPDVerletIntegrator`).
 
     ``platform`` also chooses the pair force's route (:func:`openmm_dpd._native.route_for`):
-    the numba kernel on Reference and CPU, the native plugin on OpenCL and CUDA, where
-    ``precision`` is ``"mixed"`` (default), ``"double"`` or ``"single"``.  ``route="native"``
-    runs the plugin's C++ kernel on Reference/CPU too (on CPU its threaded CPU kernel).
+    the native plugin wherever it was built (its threaded kernel on CPU, its common kernel on
+    OpenCL and CUDA, where ``precision`` is ``"mixed"`` (default), ``"double"`` or
+    ``"single"``), the numba kernel on Reference and CPU where it was not or with
+    ``route="numba"``.
     """
     # the precision is the caller's own input: refuse a wrong one before asking whether this
     # machine has the platform at all

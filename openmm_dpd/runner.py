@@ -429,9 +429,9 @@ def _reload_samples(path: Path, rows: int, recorder: ObservableReporter) -> None
 def _explained(error: Exception, simulation, checkpoints: _Checkpoints | None) -> Exception:
     """The error with the step it happened at, what to try, and the last good checkpoint."""
     message = str(error)
-    # OpenMM's NaN checks, and the native pair force's "not finite … the run blew up"
+    # OpenMM's NaN checks, and the native pair force's "not finite … the run has blown up"
     if isinstance(error, openmm.OpenMMException) and (
-        "nan" in message.lower() or "blew up" in message
+        "nan" in message.lower() or "blown up" in message
     ):
         message = (
             f"the run blew up near step {simulation.currentStep} ({message.strip()}): use a "

@@ -303,13 +303,14 @@ def test_a_platform_or_precision_the_build_lacks_says_what_to_install(monkeypatc
         dpd.create_simulation(_fluid(), platform="CPU", precision="double")
     note = "OpenCL plugin not built: no OpenCL headers/loader (apt-get install ocl-icd-opencl-dev)"
     lacking = dict(openmm_version="", plugins=["Reference"], notes=[note])
+    model = _fluid()
     monkeypatch.setattr(_native, "build_info", lambda: lacking)
     monkeypatch.setattr(_native, "_load", lambda: None)
     monkeypatch.setattr(_native, "_openmm_platforms", lambda: ["Reference", "CPU", "OpenCL"])
     with pytest.raises(
         ValueError, match=r"without its OpenCL kernel.*apt-get install ocl-icd-opencl-dev"
     ):
-        dpd.create_simulation(_fluid(), platform="OpenCL")
+        dpd.create_simulation(model, platform="OpenCL")
 
 
 def test_without_the_plugin_the_gpu_platforms_name_the_compiler(monkeypatch):
@@ -330,7 +331,7 @@ def test_without_the_plugin_the_gpu_platforms_name_the_compiler(monkeypatch):
 @needs_plugin
 def test_a_running_force_keeps_its_route():
     model = _fluid()
-    running = dpd.create_simulation(model, platform="Reference")
+    running = dpd.create_simulation(model, platform="Reference", route="numba")
     with pytest.raises(RuntimeError, match="build a fresh model"):
         dpd.create_simulation(model, platform="Reference", route="native")
     fresh = _fluid()

@@ -232,6 +232,7 @@ def test_a_nan_pair_force_names_its_step_and_a_blown_up_run_stops():
     simulation.context.setPositions(model.positions)
     simulation.context.setVelocities(v)
     simulation.context.setParameter("dpd_step", 40)
-    message = r"DPD pair force is not finite at step 40 \(dpd_step\): the run blew up"
+    simulation.context.setParameter("dpd_evaluation", 0)  # the failed step left its mark
+    message = r"DPD pair force is not finite at step 40 \(dpd_step\): the run has blown up"
     with pytest.raises(openmm.OpenMMException, match=message):
         simulation.context.getState(getForces=True)

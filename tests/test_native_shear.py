@@ -262,7 +262,7 @@ def test_a_nan_pair_force_on_the_reference_kernel_names_its_step_and_the_runner_
     model = _sheared_fluid()
     simulation = dpd.create_simulation(model, dt=0.01, platform="Reference", route="native")
     step = _blow_up(simulation, model)
-    message = rf"DPD pair force is not finite at step {step} \(dpd_step\): the run blew up"
+    message = rf"DPD pair force is not finite at step {step} \(dpd_step\): the run has blown up"
     with pytest.raises(openmm.OpenMMException, match=message) as caught:
         simulation.step(1)
     explained = runner._explained(caught.value, types.SimpleNamespace(currentStep=step), None)
@@ -276,7 +276,7 @@ def test_a_nan_pair_force_on_opencl_raises_instead_of_reaching_the_fixed_point_b
     model = SHEARED[scene]()
     simulation = _opencl(model, "mixed")
     step = _blow_up(simulation, model)
-    message = rf"DPD pair force is not finite at step {step} \(dpd_step\): the run blew up"
+    message = rf"DPD pair force is not finite at step {step} \(dpd_step\): the run has blown up"
     with pytest.raises(openmm.OpenMMException, match=message):
         simulation.step(1)
     # a fresh evaluation at finite positions with the NaN velocity: the same, at its step

@@ -49,6 +49,7 @@ def test_a_freed_models_pair_force_is_never_found_in_another_system(route):
 
 def test_a_copy_of_a_numba_route_system_is_refused_by_name():
     model = dpd.standard_fluid(box=3.0, seed=1)
+    model.pair.use_route(model.system, "numba")
     with pytest.raises(InputError, match=r"numba route .* copy .* build the model again"):
         dpd.DPDVerletIntegrator(copy.deepcopy(model.system), dt=0.04)
 

@@ -55,7 +55,7 @@ def test_total_momentum_conserved_with_bodies():
 
 def test_sites_carry_the_rigid_velocity_into_the_pair_force(monkeypatch):
     model = suspension(sphere(1.0, "W"), 1, box=6.0, seed=6)
-    simulation = create_simulation(model, dt=0.02, platform="Reference")
+    simulation = create_simulation(model, dt=0.02, platform="Reference", route="numba")
     simulation.step(10)
     seen = {}
     original = dpd_forces._kernels.pair_forces

@@ -163,7 +163,8 @@ def test_no_constraint_steps_and_no_bonds_without_bodies_and_polymers():
     assert model.system.getNumConstraints() == 0
     assert "constrain" not in _computations(DPDVerletIntegrator(model.system))
     kinds = {type(f).__name__ for f in model.system.getForces()}
-    assert kinds == {"CustomNonbondedForce", "PythonForce"}
+    pair = "PythonForce" if model.pair.route == "numba" else "Force"  # the plugin's, untyped
+    assert kinds == {"CustomNonbondedForce", pair}
     full = build(_everything()).model
     assert "constrain-x" in _computations(DPDVerletIntegrator(full.system))
     assert "HarmonicBondForce" in {type(f).__name__ for f in full.system.getForces()}

@@ -96,7 +96,8 @@ struct DPDStepAcceleration {
     void predict(std::vector<OpenMM::Vec3>& v, const DPDStepValues& values) const {
         if (!valid || step != values.step - 1)
             throw OpenMM::OpenMMException("DPDPairForce: a predicted evaluation without the a(t) of the step before "
-                                          "(dpd_evaluation = 2 outside DPDVerletIntegrator's step)");
+                                          "(dpd_evaluation = 2 outside DPDVerletIntegrator's step, as a step that stopped half-way "
+                                          "leaves it: set dpd_evaluation to 0, or go on from a checkpoint)");
         double lambdaDt = values.lambda * values.dt;
         for (size_t i = 0; i < v.size(); i++)
             v[i] += acceleration[i] * lambdaDt;
@@ -155,7 +156,7 @@ struct DPDBox {
 /* The exception of a pair force that is not finite. */
 inline OpenMM::OpenMMException notFinite(long long step) {
     return OpenMM::OpenMMException("the DPD pair force is not finite at step " + std::to_string(step) +
-                                   " (dpd_step): the run blew up; use a smaller dt");
+                                   " (dpd_step): the run has blown up; use a smaller dt");
 }
 
 /* sigma_ij = sqrt(2 gamma_ij kT), computed as numpy does in the Python route. */

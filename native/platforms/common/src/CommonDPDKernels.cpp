@@ -394,7 +394,9 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         if (values.predicts()) {
             if (!stepValid || stepOfAcceleration != values.step - 1)
                 throw OpenMMException("DPDPairForce: a predicted evaluation without the a(t) of the step before "
-                                      "(dpd_evaluation = 2 outside DPDVerletIntegrator's step)");
+                                      "(dpd_evaluation = 2 outside DPDVerletIntegrator's step, as a step that "
+                                      "stopped half-way leaves it: set dpd_evaluation to 0, or go on from a "
+                                      "checkpoint)");
             if (doubles)
                 predictKernel->setArg(3, values.lambda * values.dt);
             else
