@@ -1,6 +1,7 @@
 """openmm-dpd: dissipative particle dynamics for OpenMM, with the λ-predictor velocity Verlet."""
 
 from . import _native
+from .body_forces import ConstantForce, PeriodicPoiseuille
 from .forces import PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .model import (
@@ -37,6 +38,7 @@ from .units import kelvin, to_quantity, to_reduced
 __all__ = [
     "BodyKinematics",
     "BodyTemplate",
+    "ConstantForce",
     "DPDModel",
     "DPDParameters",
     "DPDVerletIntegrator",
@@ -44,6 +46,7 @@ __all__ = [
     "ObservableReporter",
     "PairForce",
     "PairParameters",
+    "PeriodicPoiseuille",
     "PlacedBody",
     "RigidBodies",
     "TrajectoryWriter",

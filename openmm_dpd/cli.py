@@ -416,6 +416,8 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _add_viscosity(commands) -> None:
+    from .studies.viscosity import METHODS, POISEUILLE_G
+
     p = commands.add_parser(
         "viscosity",
         help="the shear viscosity: Lees–Edwards shear at several rates, and from equilibrium",
@@ -426,7 +428,12 @@ def _add_viscosity(commands) -> None:
         "estimate from an unsheared run (the time-integrated stress of every step, random "
         "impulse included).  With --fractions: suspensions of spheres at those volume "
         "fractions at one rate, eta_r against Einstein, Batchelor and Krieger–Dougherty with "
-        "the spheres' hydrodynamic radius measured by rotational drag.  Without SCENE: the "
+        "the spheres' hydrodynamic radius measured by rotational drag.  With --method: one "
+        "table of eta +- stderr by method for the same scene and dt (lees-edwards: the "
+        "weighted mean over --rates; einstein-helfand; periodic-poiseuille: the field +-g "
+        "along x in the two halves of the box in y, eta from the curvature of the two "
+        "parabolas of the flow profile; all: those three; channel needs walls and is not "
+        "available yet).  Without SCENE: the "
         "built-in standard fluid (box 10, dt = 0.04, lambda = 0.65, fused pair path).  "
         "Writes PNGs of the flow curve and the profiles (and eta_r(phi)) into the output "
         "directory.",
@@ -455,6 +462,25 @@ def _add_viscosity(commands) -> None:
     )
     p.add_argument("--dt", type=float, help="override the scene's time step")
     p.add_argument("--lambda", dest="lambda_", type=float, help="override the scene's lambda")
+    p.add_argument(
+        "--method",
+        action="append",
+        choices=METHODS,
+        help="a table of eta by method (repeat for several; 'all': every available one); "
+        "without it: the flow curve over --rates, as before",
+    )
+    p.add_argument(
+        "--g",
+        type=float,
+        default=POISEUILLE_G,
+        help=f"periodic Poiseuille force per bead ({POISEUILLE_G})",
+    )
+    p.add_argument(
+        "--poiseuille-steps",
+        type=_integer_at_least(1000),
+        default=40000,
+        help="production steps of the periodic Poiseuille run (40000)",
+    )
     p.add_argument("--fractions", help="sphere volume fractions, e.g. 0.05,0.1,0.2,0.3")
     p.add_argument("--radius", type=float, default=2.0, help="sphere bead radius (2)")
     p.add_argument("--box", type=float, default=12.0, help="box of the suspensions (12)")
@@ -475,7 +501,12 @@ def _run_viscosity(args: argparse.Namespace) -> int:
     import dataclasses
 
     from .scene import load_scene
-    from .studies.viscosity import default_fluid_scene, suspension_study, viscosity_study
+    from .studies.viscosity import (
+        default_fluid_scene,
+        suspension_study,
+        viscosity_methods,
+        viscosity_study,
+    )
 
     _check_writable(args.json)
     scene = load_scene(args.scene) if args.scene else default_fluid_scene()
@@ -486,7 +517,26 @@ def _run_viscosity(args: argparse.Namespace) -> int:
             lambda_=scene.integrator.lambda_ if args.lambda_ is None else args.lambda_,
         )
         scene = dataclasses.replace(scene, integrator=integrator)
-    if args.fractions:
+    if args.method and (args.fractions or args.equilibrium):
+        raise InputError(
+            "--method makes its own table: leave out --fractions and --equilibrium (use "
+            "--method einstein-helfand for the equilibrium estimate)"
+        )
+    if args.method:
+        result = viscosity_methods(
+            scene,
+            args.method,
+            _floats(args.rates, "--rates"),
+            args.steps,
+            args.equilibrate,
+            args.equilibrium_steps,
+            args.g,
+            args.poiseuille_steps,
+            args.output_dir,
+            progress=not args.no_progress,
+        )
+        _print_methods(result)
+    elif args.fractions:
         fractions = _floats(args.fractions, "--fractions")
         if not all(0 < f < 0.5 for f in fractions):
             raise InputError(f"--fractions {args.fractions!r}: each must lie in (0, 0.5)")
@@ -516,11 +566,20 @@ def _run_viscosity(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
         )
         _print_viscosity(result)
-    for key, path in result["files"].items():
+    for key, path in result.get("files", {}).items():
         print(f"  {key}: {path}")
     if args.json:
         _write_json(args.json, result)
     return 0
+
+
+def _print_methods(result: dict) -> None:
+    print(f"{result['scene']}: dt = {result['dt']}, lambda = {result['lambda']}")
+    print(f"{'method':<22}{'eta':>9}{'stderr':>9}{'sigmas':>8}  how")
+    for r in result["methods"]:
+        apart = next((v for k, v in r.items() if k.startswith("sigmas_from_")), None)
+        sigmas = f"{apart:>8.2f}" if apart is not None else f"{'':>8}"
+        print(f"{r['method']:<22}{r['eta']:>9.4f}{r['eta_stderr']:>9.4f}{sigmas}  {r['how']}")
 
 
 def _print_viscosity(result: dict) -> None:

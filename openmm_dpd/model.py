@@ -15,6 +15,7 @@ from openmm import app, unit
 
 from . import _native
 from ._memory import check_bead_count
+from .body_forces import BodyForce, body_force, check_body_forces
 from .errors import InputError
 from .forces import PairForce, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
@@ -71,6 +72,7 @@ class DPDModel:
     bonds: list[tuple[int, int]] = field(default_factory=list)
     bond_spec: dict = field(default_factory=dict)
     shear_rate: float = 0.0
+    body_forces: list[BodyForce] = field(default_factory=list)
 
     @property
     def n_particles(self) -> int:
@@ -154,6 +156,7 @@ def build_system(
     polymers: Sequence[Sequence[int]] = (),
     fused: bool = False,
     shear_rate: float | unit.Quantity = 0.0,
+    body_forces: Sequence[BodyForce] = (),
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
@@ -166,7 +169,9 @@ def build_system(
     kernel's own pass instead of a ``CustomNonbondedForce`` (faster; no exclusions, and the
     System then reports no conservative energy).  ``shear_rate`` γ̇ ≠ 0 shears the box
     (Lees–Edwards, flow along x, gradient along y: :mod:`openmm_dpd.shear`); 0 builds the
-    unsheared System, with no shear code in it.
+    unsheared System, with no shear code in it.  ``body_forces`` (:class:`ConstantForce`,
+    :class:`PeriodicPoiseuille`) add one external force in its own group
+    (:mod:`openmm_dpd.body_forces`); none adds nothing.
     """
     bead_types = list(bead_types)
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
@@ -248,6 +253,12 @@ def build_system(
             params, bead_types, seed, rigid=rigid, conservative=fused, shear_rate=shear_rate or None
         )
         pair.add_to(system)
+    body_forces = list(body_forces)
+    if body_forces:
+        check_body_forces(body_forces, params, used, shear_rate)
+        external = body_force(body_forces, bead_types, box)
+        if external is not None:
+            system.addForce(external)
     return DPDModel(
         system=system,
         topology=_topology(bead_types, n_free, bonds, rigid, box, polymers),
@@ -262,6 +273,7 @@ def build_system(
         bonds=bonds,
         bond_spec=dict(kind=bond_kind, k=bond_k, r0=bond_r0, r_max=bond_r_max),
         shear_rate=shear_rate,
+        body_forces=body_forces,
     )
 
 

@@ -466,13 +466,14 @@ def _first_peak(r: np.ndarray, g: np.ndarray, within: float = 1.5) -> dict | Non
 
 class VelocityProfile:
     """An OpenMM reporter that bins the free beads' x-velocities by y every ``interval``
-    steps in a sheared run: the flow profile u_x(y), to set against γ̇ (y − L_y/2).
+    steps in a sheared run (the flow profile u_x(y), to set against γ̇ (y − L_y/2)) or a
+    periodic Poiseuille one (its two parabolas, :mod:`openmm_dpd.body_forces`).
 
-    A bead that has left the box through y is folded back with its velocity remapped
-    (the Lees–Edwards image it stands for); each sample's slope du_x/dy is the mass-weighted
-    least-squares slope of its beads' velocities against y, so ``slope()`` is an estimate
-    with the correlation time of those samples.  Frames and rigid-body sites are left out:
-    the profile is the fluid's.
+    A bead that has left the box through y is folded back, under shear with its velocity
+    remapped (the Lees–Edwards image it stands for); each sample's slope du_x/dy is the
+    mass-weighted least-squares slope of its beads' velocities against y, so ``slope()`` is
+    an estimate with the correlation time of those samples.  Frames and rigid-body sites are
+    left out: the profile is the fluid's.
     """
 
     def __init__(self, model, interval: int, bins: int) -> None:
@@ -499,6 +500,7 @@ class VelocityProfile:
         self.slopes: list[float] = []
         self._momentum: list[np.ndarray] = []
         self._mass = np.zeros(self.bins)
+        self._sheared = bool(model.shear_rate)  # else no shear parameter: no image remap
 
     def describeNextReport(self, simulation) -> dict:
         steps = self.interval - simulation.currentStep % self.interval
@@ -507,7 +509,7 @@ class VelocityProfile:
     def report(self, simulation, state) -> None:
         from .shear import SHEAR_RATE_PARAMETER
 
-        rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER)
+        rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER) if self._sheared else 0.0
         ly = self.length_y
         y = state.getPositions(asNumpy=True)._value[self._beads, 1]
         vx = state.getVelocities(asNumpy=True)._value[self._beads, 0]
@@ -526,16 +528,20 @@ class VelocityProfile:
         counted, from the per-sample slab velocities)."""
         from .observables import estimate
 
-        samples = len(self._momentum)
-        mass_per_sample = self._mass / samples
-        velocity = np.array(self._momentum) / mass_per_sample
-        centres = (np.arange(self.bins) + 0.5) * self.length_y / self.bins
+        centres, velocity, _ = self.samples()
         estimates = [estimate(velocity[:, k]) for k in range(self.bins)]
         return (
             centres,
             np.array([e.mean for e in estimates]),
             np.array([e.stderr for e in estimates]),
         )
+
+    def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Slab centres y, each sample's slab velocities u_x (samples, slabs), and the mean
+        mass of each slab per sample (what a fit that is linear in u_x needs)."""
+        mass_per_sample = self._mass / len(self._momentum)
+        centres = (np.arange(self.bins) + 0.5) * self.length_y / self.bins
+        return centres, np.array(self._momentum) / mass_per_sample, mass_per_sample
 
     def write(self, path: str | os.PathLike, rate: float) -> dict:
         """The profile as CSV and what the summary says of it (:func:`write_profile`)."""

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import openmm
 
+from .body_forces import periodic_poiseuille_fit
 from .errors import InputError
 from .model import Constraints, particle_masses
 from .observables import (
@@ -377,6 +378,11 @@ def run_scene(
             result["shear"]["profile"] = profile.write(
                 place("profile", out.profile_file), scene.shear_rate
             )
+    field = scene.poiseuille
+    if field is not None and profile is not None and len(profile.steps) >= 2:
+        result["poiseuille"] = _poiseuille_summary(
+            scene, model, profile, recorder.samples["kT"], place("profile", out.profile_file)
+        )
     if out.plot and done:
         from .plots import plot_run
 
@@ -398,6 +404,45 @@ def run_scene(
     if error is not None:
         raise error
     return RunResult(summary=result, files=files, samples=recorder.samples, steps=recorder.steps)
+
+
+def _poiseuille_summary(scene: Scene, model, profile: VelocityProfile, kT, path: Path) -> dict:
+    """η of a periodic Poiseuille run from its profile (:func:`periodic_poiseuille_fit`, every
+    bin, and again without the bins within one cutoff of a kink), the profile as CSV (y,
+    u_x, stderr, the fit), and the peculiar kT: kT less the mean flow's Σ M_slab u² / dof.
+    ``kinks_excluded`` is None where fewer than 3 bins per half lie a cutoff from a kink."""
+    from .observables import estimate
+
+    field = scene.poiseuille
+    y, velocities, slab_mass = profile.samples()
+    types = np.asarray(model.bead_types)
+    pushed = np.isin(types, field.bead_types) if field.bead_types else types != FRAME_TYPE
+    density = float(np.sum(pushed & (types != FRAME_TYPE))) / model.volume
+    fit = periodic_poiseuille_fit(y, velocities, profile.length_y, density, field.g)
+    r_cut = model.params.max_cutoff(set(types) - {FRAME_TYPE})
+    try:
+        excluded = periodic_poiseuille_fit(
+            y, velocities, profile.length_y, density, field.g, exclude=r_cut
+        )
+        excluded = {k: excluded[k] for k in ("eta", "eta_stderr", "exclude", "bins_fitted")}
+    except InputError:  # too few bins left away from the kinks: that check is skipped
+        excluded = None
+    _, u, u_stderr = profile.profile()
+    np.savetxt(path, np.column_stack([y, u, u_stderr, fit["fit"]]), delimiter=",",
+               header="y,u_x,u_x_stderr,fit", comments="", fmt="%.8g")  # fmt: skip
+    flow_kT = float(slab_mass @ u**2) / degrees_of_freedom(model.system)
+    measured = estimate(kT)
+    fit.pop("fit")
+    return {
+        **fit,
+        "kinks_excluded": excluded,
+        "kT": measured.mean,
+        "kT_stderr": measured.stderr,
+        "kT_flow": flow_kT,
+        "kT_peculiar": measured.mean - flow_kT,
+        "file": path.name,
+        "units": "y in nm, u_x in nm/ps, eta in reduced units",
+    }
 
 
 def _load_checkpoint(simulation, directory: Path) -> dict:

@@ -9,7 +9,8 @@ names the key and its line when one is wrong.
 What :func:`build` leaves out when the scene does not call for it: the dissipative/random pair
 force when every used γ is 0 (then the integrator has no predictor; rigid bodies keep the pair
 force only to place their sites, and it evaluates nothing), constraint steps without bodies,
-the bond force without polymers, the virial and constraint-force records unless an output
+the bond force without polymers, the body force without ``[[forces]]`` or a type's
+``force``, the virial and constraint-force records unless an output
 asks for pressure or stress, and every file that no output names.
 """
 
@@ -28,6 +29,12 @@ from typing import Any
 import numpy as np
 
 from ._memory import check_bead_count
+from .body_forces import (
+    BodyForce,
+    ConstantForce,
+    PeriodicPoiseuille,
+    check_body_forces,
+)
 from .errors import InputError
 from .integrator import SCHEMES
 from .model import DPDModel, build_system, create_simulation, outside_bodies
@@ -40,6 +47,7 @@ __all__ = [
     "BeadPlan",
     "BodySpec",
     "BuiltScene",
+    "ForceSpec",
     "IntegratorSpec",
     "OutputSpec",
     "PairSpec",
@@ -59,6 +67,10 @@ __all__ = [
 
 OBSERVABLES = ("kT", "pressure", "stress", "stress_parts", "bodies", "rdf", "profile")
 SHAPES = ("sphere", "shell", "spheroid", "rod")
+FORCE_KINDS = ("constant", "periodic-poiseuille")
+# g r_c / kT past which the periodic Poiseuille flow may leave linear response (Backer et
+# al. drive the standard fluid with 0.02-0.05)
+POISEUILLE_LINEAR = 0.1
 METHODS = ("rattle", "quaternion")
 TRAJECTORY_FORMATS = (".h5", ".dcd")
 _TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,3}$")
@@ -72,11 +84,25 @@ class SceneError(InputError):
 class TypeSpec:
     """A bead type: its mass, and how many free beads of it (``count``, or ``density`` per
     unit volume of the box, less those that rigid bodies displace); none: it appears only in
-    polymers or bodies."""
+    polymers or bodies.  ``force`` = [f_x, f_y, f_z]: a constant force on each of its beads
+    (the same as a ``[[forces]]`` entry of kind "constant" naming this type)."""
 
     mass: float = 1.0
     count: int | None = None
     density: float | None = None
+    force: list[float] | None = None
+
+
+@dataclass
+class ForceSpec:
+    """A body force (:mod:`openmm_dpd.body_forces`) on every bead of ``types`` (empty: every
+    type).  ``kind`` "constant": ``force`` = [f_x, f_y, f_z] per bead; "periodic-poiseuille":
+    ``g`` per bead along +x where y < L_y/2 and along −x above (Backer et al. 2005)."""
+
+    kind: str = "constant"
+    force: list[float] | None = None
+    g: float | None = None
+    types: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -224,6 +250,7 @@ class Scene:
     seed: int = 1
     polymers: list[PolymerSpec] = field(default_factory=list)
     bodies: list[BodySpec] = field(default_factory=list)
+    forces: list[ForceSpec] = field(default_factory=list)
     integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
     output: OutputSpec = field(default_factory=OutputSpec)
     shear: ShearSpec | None = None
@@ -270,6 +297,38 @@ class Scene:
     def shear_rate(self) -> float:
         """γ̇ of the scene's shear (0: none)."""
         return self.shear.rate if self.shear is not None else 0.0
+
+    def body_forces(self) -> list[BodyForce]:
+        """The scene's body forces: each type's ``force``, then ``[[forces]]`` in order."""
+        return [force for _, force in self._body_forces()]
+
+    def _body_forces(self) -> list[tuple[str, BodyForce]]:
+        """(key, force) pairs; a malformed entry raises a SceneError naming its key."""
+        out: list[tuple[str, BodyForce]] = []
+        for name, spec in self.types.items():
+            if spec.force is not None:
+                out.append((f"types.{name}.force", _made(ConstantForce, f"types.{name}.force",
+                                                         spec.force, (name,))))  # fmt: skip
+        for k, spec in enumerate(self.forces):
+            where = f"forces[{k}]"
+            if spec.kind == "constant":
+                out.append((where, _made(ConstantForce, where, spec.force, spec.types)))
+            else:
+                out.append((where, _made(PeriodicPoiseuille, where, spec.g, spec.types)))
+        return out
+
+    @property
+    def poiseuille(self) -> PeriodicPoiseuille | None:
+        """The scene's periodic Poiseuille field (None: none)."""
+        fields = [f for f in self.body_forces() if isinstance(f, PeriodicPoiseuille)]
+        return fields[0] if fields else None
+
+
+def _made(cls: type, where: str, value, types) -> BodyForce:
+    try:
+        return cls(value, tuple(types))
+    except InputError as error:
+        raise SceneError(f"{where}: {error}") from None
 
 
 def _validate(scene: Scene) -> None:
@@ -393,13 +452,59 @@ def _validate(scene: Scene) -> None:
         raise SceneError(f"output.plot = {output.plot!r}: the plot is a .png file")
     if output.profile_bins < 2:
         raise SceneError(f"output.profile_bins = {output.profile_bins}: must be >= 2")
-    if "profile" in output.observables and not scene.shear_rate:
-        raise SceneError(
-            "output.observables: 'profile' is the velocity profile of a sheared run; add a "
-            "[shear] table with a rate"
-        )
     if scene.shear is not None:
         _validate_shear(scene)
+    _validate_forces(scene)
+    poiseuille = scene.poiseuille
+    if "profile" in output.observables and not (scene.shear_rate or poiseuille):
+        raise SceneError(
+            "output.observables: 'profile' is the velocity profile of a sheared run or a "
+            "periodic Poiseuille one; add a [shear] table with a rate, or a [[forces]] "
+            'entry of kind = "periodic-poiseuille"'
+        )
+    if poiseuille and "profile" in output.observables and output.profile_bins % 2:
+        raise SceneError(
+            f"output.profile_bins = {output.profile_bins}: the periodic Poiseuille fit needs "
+            "an even number of bins, so that the kink at L_y/2 falls on a bin edge"
+        )
+
+
+def _validate_forces(scene: Scene) -> None:
+    """Each body force's keys, its types, and :func:`check_body_forces`' limits."""
+    for k, spec in enumerate(scene.forces):
+        where = f"forces[{k}]"
+        if spec.kind not in FORCE_KINDS:
+            raise SceneError(f"{where}.kind = {spec.kind!r}: use one of {', '.join(FORCE_KINDS)}")
+        wanted, other = ("force", "g") if spec.kind == "constant" else ("g", "force")
+        if getattr(spec, wanted) is None:
+            example = "[f_x, f_y, f_z]" if wanted == "force" else "0.05"
+            raise SceneError(f"{where}: kind = {spec.kind!r} needs {wanted} = {example}")
+        if getattr(spec, other) is not None:
+            raise SceneError(
+                f"{where}.{other}: belongs to the other kind of force; kind = {spec.kind!r} "
+                f"takes {wanted}"
+            )
+        for name in spec.types:
+            if name not in scene.types:
+                raise SceneError(
+                    f"{where}.types: unknown bead type {name!r}; declare it in [types] "
+                    f"(types: {', '.join(scene.types)})"
+                )
+    forces = scene._body_forces()
+    if sum(isinstance(f, PeriodicPoiseuille) for _, f in forces) > 1:
+        raise SceneError(
+            'forces: one [[forces]] entry of kind = "periodic-poiseuille" at most (give it '
+            "every type it pushes in types)"
+        )
+    if not forces:
+        return
+    params = scene.params()
+    for where, force in forces:
+        try:
+            check_body_forces([force], params, list(scene.types), scene.shear_rate)
+        except InputError as error:
+            fix = "; remove [shear] or this force" if scene.shear_rate else ""
+            raise SceneError(f"{where}: {error}{fix}") from None
 
 
 def _validate_shear(scene: Scene) -> None:
@@ -533,7 +638,8 @@ def scene_from_dict(data: Mapping[str, Any], lines: Mapping[str, int] | None = N
     """A Scene from parsed TOML (``lines``: key → line number, for messages)."""
     lines = lines or {}
     data = dict(data)
-    top = {"name", "box", "kT", "seed", "types", "pairs", "polymers", "bodies", *_SECTIONS}
+    top = {"name", "box", "kT", "seed", "types", "pairs", "polymers", "bodies", "forces",
+           *_SECTIONS}  # fmt: skip
     for key in data:
         if key not in top:
             raise SceneError(
@@ -550,7 +656,8 @@ def scene_from_dict(data: Mapping[str, Any], lines: Mapping[str, int] | None = N
         raise SceneError(f"{_where('pairs', lines)}: expected a table of type pairs")
     polymers = data.get("polymers", [])
     bodies = data.get("bodies", [])
-    for key, value in (("polymers", polymers), ("bodies", bodies)):
+    forces = data.get("forces", [])
+    for key, value in (("polymers", polymers), ("bodies", bodies), ("forces", forces)):
         if not isinstance(value, list):
             raise SceneError(f"{_where(key, lines)}: write each entry as [[{key}]]")
     scalars = {}
@@ -565,6 +672,7 @@ def scene_from_dict(data: Mapping[str, Any], lines: Mapping[str, int] | None = N
                 _record(PolymerSpec, v, f"polymers[{k}]", lines) for k, v in enumerate(polymers)
             ],
             bodies=[_record(BodySpec, v, f"bodies[{k}]", lines) for k, v in enumerate(bodies)],
+            forces=[_record(ForceSpec, v, f"forces[{k}]", lines) for k, v in enumerate(forces)],
             **{
                 key: _record(cls, data[key], key, lines)
                 for key, cls in _SECTIONS.items()
@@ -622,6 +730,8 @@ def scene_to_toml(scene: Scene) -> str:
         data["polymers"] = [_plain(p) for p in scene.polymers]
     if scene.bodies:
         data["bodies"] = [_plain(b) for b in scene.bodies]
+    if scene.forces:
+        data["forces"] = [_plain(f) for f in scene.forces]
     data["integrator"] = _plain(scene.integrator)
     data["output"] = _plain(scene.output)
     if scene.shear is not None:
@@ -802,6 +912,7 @@ def build(scene: Scene) -> BuiltScene:
         polymers=polymers,
         fused=scene.integrator.fused_pairs,
         shear_rate=scene.shear_rate,
+        body_forces=scene.body_forces(),
     )
     present = set(model.bead_types)
     warnings = list(plan.warnings) + [
@@ -810,7 +921,40 @@ def build(scene: Scene) -> BuiltScene:
         for name, spec in scene.types.items()
         if spec.density and plan.counts[name] and name not in present
     ]
+    warnings += _force_warnings(scene, model)
     return BuiltScene(scene=scene, model=model, warnings=warnings)
+
+
+def _force_warnings(scene: Scene, model: DPDModel) -> list[str]:
+    """A net force, which no wall balances, and a periodic Poiseuille field past the
+    linear range."""
+    out = []
+    counts = {name: model.bead_types.count(name) for name in scene.types}
+    net = np.zeros(3)
+    for force in scene.body_forces():
+        if isinstance(force, ConstantForce):
+            pushed = sum(counts[t] for t in force.bead_types or scene.types)
+            net += pushed * np.asarray(force.force)
+    if np.any(net):
+        mass = sum(counts[t] * spec.mass for t, spec in scene.types.items())
+        out.append(
+            f"the body forces add up to a net force {net.round(6).tolist()} on the box: with "
+            "no wall to hold it the whole fluid accelerates by net/M = "
+            f"{(net / mass).round(6).tolist()} per unit time, and the kT observable (of the "
+            "full velocities) grows with that drift; balance it with an opposite force on "
+            "another type for a steady state"
+        )
+    field = scene.poiseuille
+    if field is not None:
+        r_cut = scene.params().max_cutoff(list(scene.types))
+        if scene.kT > 0 and abs(field.g) * r_cut / scene.kT > POISEUILLE_LINEAR:
+            out.append(
+                f"periodic Poiseuille g = {field.g:g}: g r_c/kT = "
+                f"{abs(field.g) * r_cut / scene.kT:.3g} exceeds {POISEUILLE_LINEAR}, past the "
+                "linear range (Backer et al. use 0.02-0.05): the viscosity from its profile "
+                "may be that of a faster, heated flow"
+            )
+    return out
 
 
 def simulation_for(built: BuiltScene, record_constraint_forces: bool | None = None):

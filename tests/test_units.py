@@ -30,9 +30,11 @@ from openmm import unit
 import openmm_dpd
 from openmm_dpd import (
     BodyTemplate,
+    ConstantForce,
     DPDParameters,
     DPDVerletIntegrator,
     PairForce,
+    PeriodicPoiseuille,
     PlacedBody,
     bond_force,
     build_system,
@@ -81,6 +83,8 @@ DIMENSION = {
     "shear_rate": "rate",
     "k": "stiffness",
     "bond_k": "stiffness",
+    "force": "force",  # ConstantForce: per bead
+    "g": "force",  # PeriodicPoiseuille: per bead
 }
 # (callable, parameter) whose name alone does not tell
 DIMENSION_OVERRIDES = {("DPDParameters.kT", "value"): "kT"}
@@ -92,6 +96,7 @@ NOT_PHYSICAL = {
     "record_constraint_forces", "deterministic", "scheme", "constraint_tolerance",
     "self_consistent_tolerance", "max_iterations", "precision", "route", "system",
     "max_attempts", "body_of", "rigid", "conservative", "first", "second", "pair", "rotation",
+    "body_forces",
 }  # fmt: skip
 
 NOT_BUILDERS = {
@@ -339,6 +344,13 @@ BUILDERS: dict[str, list[Case]] = {
         Case(lambda **kw: bond_force([(0, 1)], kind="fene", **kw), dict(k=30.0, r_max=2.0), xml),
     ],
     "conservative_force": [],  # no dimensioned parameter: the walk checks that
+    "ConstantForce": [
+        Case(lambda **kw: ConstantForce(bead_types="W", **kw), dict(force=[0.0, 0.1, -0.2]),
+             lambda f: (plain(list(f.force)), f.bead_types)),  # fmt: skip
+    ],
+    "PeriodicPoiseuille": [
+        Case(lambda **kw: PeriodicPoiseuille(**kw), dict(g=0.05), lambda f: plain(f.g)),
+    ],
     "sphere": [
         Case(
             lambda **kw: sphere(bead_type="W", **kw),

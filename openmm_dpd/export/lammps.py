@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..body_forces import ConstantForce
 from ..errors import InputError
 from ..model import POLYMER_RESIDUE
 from ..reporters import rdf_selections
@@ -290,6 +291,19 @@ def export_lammps(
             exclude_bonded=polymer.exclude_bonded,
         )
     max_kT = spec.max_kT or (4.0 * scene.kT if scene.kT > 0 else None)
+    body_forces = [
+        (
+            "constant" if isinstance(force, ConstantForce) else "periodic-poiseuille",
+            tuple(type_of[t] for t in force.bead_types) if force.bead_types else None,
+            force.force if isinstance(force, ConstantForce) else force.g,
+        )
+        for force in model.body_forces
+    ]
+    poiseuille = None
+    if scene.poiseuille is not None:
+        pushed = scene.poiseuille.bead_types
+        n = sum(1 for i in beads if not pushed or model.bead_types[i] in pushed)
+        poiseuille = {"g": scene.poiseuille.g, "density": n / model.volume}
     deck = Deck(
         scene_name=scene.name,
         name=name,
@@ -321,6 +335,7 @@ def export_lammps(
         shear_rate=scene.shear_rate,
         box_y=float(model.box_lengths[1]),
         profile_bins=out.profile_bins,
+        body_forces=body_forces,
     )
     (directory / files["input"]).write_text(input_script(deck))
     (directory / files["scene"]).write_text(scene_to_toml(scene))
@@ -345,6 +360,7 @@ def export_lammps(
         "shear_rate": scene.shear_rate,
         "box": [float(x) for x in model.box_lengths],
         "profile_bins": out.profile_bins,
+        "poiseuille": poiseuille,
         "files": files,
         "rdf": {
             "curves": list(rdf_pairs),

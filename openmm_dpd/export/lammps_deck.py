@@ -23,7 +23,8 @@ class Deck:
     ``{"kind", "k", "r0", "r_max", "exclude_bonded"}`` in this package's conventions;
     ``body_molecules`` the (first, last) molecule ID of the rigid bodies or None;
     ``rdf_pairs`` maps each g(r) curve to its LAMMPS type pair ("*" for all);
-    ``files`` the names of what the run writes (the scene's own names).
+    ``files`` the names of what the run writes (the scene's own names); ``body_forces``
+    rows are (kind, LAMMPS types or None for all, (f_x, f_y, f_z) or g) in the scene's order.
     """
 
     scene_name: str
@@ -56,6 +57,7 @@ class Deck:
     shear_rate: float = 0.0
     box_y: float = 0.0
     profile_bins: int = 20
+    body_forces: list[tuple[str, tuple[int, ...] | None, object]] = field(default_factory=list)
 
 
 def _differences(deck: Deck) -> list[str]:
@@ -212,6 +214,38 @@ def _bodies(deck: Deck) -> list[str]:
     ]
 
 
+def _body_forces(deck: Deck) -> list[str]:
+    """``fix addforce`` per body force: a constant one with its three components, the
+    periodic Poiseuille field through an atom-style variable of y (folded into the box, as
+    openmm-dpd folds it).  No virial (fix_modify virial no, the default), as openmm-dpd's
+    stress has none of an external field; fix rigid sums them over a body's beads."""
+    if not deck.body_forces:
+        return []
+    out = [
+        "",
+        "# -- body forces: a constant force per bead of the types named (fix addforce adds no",
+        "#    virial by default, and openmm-dpd's stress has none either)",
+    ]
+    ly = deck.box_y
+    for k, (kind, types, value) in enumerate(deck.body_forces):
+        group = "all"
+        if types is not None:
+            group = f"pushed{k}"
+            out.append(f"group {group} type {' '.join(str(t) for t in types)}")
+        if kind == "constant":
+            fx, fy, fz = value
+            out.append(f"fix push{k} {group} addforce {fx!r} {fy!r} {fz!r}")
+        else:
+            out += [
+                f"# periodic Poiseuille: +{value!r} along x where y (folded) < L_y/2 = "
+                f"{ly / 2!r}, -{value!r} above",
+                f'variable poiseuille{k} atom "{value!r}*(1-2*((y-{ly!r}*floor(y/{ly!r}))'
+                f'>={ly / 2!r}))"',
+                f"fix push{k} {group} addforce v_poiseuille{k} 0.0 0.0",
+            ]
+    return out
+
+
 def _integration(deck: Deck) -> list[str]:
     if deck.shear_rate:
         return [
@@ -350,6 +384,7 @@ def input_script(deck: Deck) -> str:
         f"read_data {deck.data_file}",
     ]
     lines += _pairs(deck) + _bonds(deck) + _bodies(deck) + _integration(deck)
+    lines += _body_forces(deck)
     lines += [
         "",
         "# -- equilibration: nothing is recorded",

@@ -122,6 +122,24 @@ def _profile(directory: Path, meta: dict, start: int) -> dict:
                          rate, length_y)  # fmt: skip
 
 
+def _poiseuille(directory: Path, meta: dict, start: int) -> dict:
+    """η of a periodic Poiseuille run from its profile frames, fitted as openmm-dpd fits its
+    own (:func:`openmm_dpd.body_forces.periodic_poiseuille_fit`, every bin)."""
+    from ..body_forces import periodic_poiseuille_fit
+
+    path = directory / meta["files"]["profile_frames"]
+    if not path.is_file():
+        raise _not_run(directory, meta, path.name)
+    coordinates, _, velocities = read_profile_frames(path, start)
+    length_y = meta["box"][1]
+    field = meta["poiseuille"]
+    fit = periodic_poiseuille_fit(
+        coordinates * length_y, velocities, length_y, field["density"], field["g"]
+    )
+    fit.pop("fit")
+    return fit
+
+
 def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -> dict:
     """Turn the outputs of an exported deck's LAMMPS run (run in ``directory``) into this
     package's summary, written to ``summary`` (default: the scene's summary file in
@@ -177,6 +195,8 @@ def summarize_lammps(directory: str | Path, summary: str | Path | None = None) -
         if "profile" in meta["observables"]:
             result["shear"]["profile"] = _profile(directory, meta, start)
             written["profile"] = str(directory / result["shear"]["profile"]["file"])
+    if meta.get("poiseuille") and "profile" in meta["observables"]:
+        result["poiseuille"] = _poiseuille(directory, meta, start)
     if "rdf" in meta["observables"]:
         frames_file = directory / files["rdf_frames"]
         if not frames_file.is_file():

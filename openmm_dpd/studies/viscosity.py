@@ -12,6 +12,13 @@ equilibrium, and the relative viscosity of suspensions against the classical cur
   stress is white noise ∝ Δt^(−1/2), the dissipative one has a δ-correlated part).  The slope
   is taken between two lags past the stress relaxation, averaged over the three off-diagonal
   components; its standard error is the spread of independent blocks of the run.
+* **Periodic Poiseuille** (:func:`periodic_poiseuille_viscosity`): the field of Backer et
+  al. (2005), +g x̂ per bead in the lower half of the box in y and −g x̂ in the upper,
+  drives two opposite Poiseuille flows without walls; η from the curvature of the two
+  parabolas of the measured profile (:func:`openmm_dpd.body_forces.periodic_poiseuille_fit`).
+* **By method** (:func:`viscosity_methods`): one table of η ± stderr by Lees–Edwards (the
+  weighted mean over the rates), Einstein–Helfand and periodic Poiseuille for one scene, one
+  Δt; the channel (walls) is named and refused until walls exist.
 * **Suspensions** (:func:`suspension_series`): η_r = η_suspension/η_fluid for spheres at
   several volume fractions at one rate, with the constraint part's share of σ_xy, against
   Einstein (1 + 2.5φ), Batchelor (1 + 2.5φ + 6.2φ²) and Krieger–Dougherty
@@ -36,6 +43,7 @@ from ..observables import STRESS_PARTS, estimate
 from ..runner import RunResult, run_scene
 from ..scene import (
     BodySpec,
+    ForceSpec,
     OutputSpec,
     PairSpec,
     Scene,
@@ -48,6 +56,7 @@ from ..units import particle_masses
 
 __all__ = [
     "DEFAULT_RATES",
+    "METHODS",
     "batchelor",
     "default_fluid_scene",
     "einstein",
@@ -55,14 +64,22 @@ __all__ = [
     "equilibrium_viscosity",
     "hydrodynamic_radius",
     "krieger_dougherty",
+    "periodic_poiseuille_viscosity",
     "shear_viscosity",
     "suspension_series",
     "suspension_study",
+    "viscosity_methods",
     "viscosity_study",
     "with_hydrodynamic_radius",
 ]
 
 DEFAULT_RATES = (0.05, 0.1, 0.2)
+# the methods of viscosity_methods; "channel" (Poiseuille flow between walls) is refused
+# until walls exist, and "all" means every available one
+METHODS = ("lees-edwards", "einstein-helfand", "periodic-poiseuille", "channel", "all")
+AVAILABLE_METHODS = ("lees-edwards", "einstein-helfand", "periodic-poiseuille")
+# the periodic Poiseuille field's force per bead: g r_c/kT = 0.05, in Backer et al.'s range
+POISEUILLE_G = 0.05
 # lags (time units) between which the Einstein–Helfand slope is taken: past the stress
 # relaxation of the DPD fluid (measured: η(τ) flat to 1 % from τ ≈ 1), short against a block
 EH_LAGS = (1.0, 4.0)
@@ -252,6 +269,114 @@ def equilibrium_viscosity(
         ms_per_step=result.summary["ms_per_step"],
     )
     return out
+
+
+def periodic_poiseuille_viscosity(
+    scene: Scene,
+    g: float = POISEUILLE_G,
+    steps: int = 40000,
+    equilibration: int = 2000,
+    interval: int = 10,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> dict:
+    """η of ``scene`` (unsheared) under the periodic Poiseuille field ±g, from its profile
+    sampled every ``interval`` steps (the run's ``poiseuille`` summary, see
+    :mod:`openmm_dpd.body_forces`), with the steps and time it took.  A periodic Poiseuille
+    force of the scene is replaced by this one; its other body forces stay."""
+    if scene.shear is not None:
+        raise InputError("the periodic Poiseuille viscosity is measured at rest: remove [shear]")
+    forces = [f for f in scene.forces if f.kind != "periodic-poiseuille"]
+    pushed = dataclasses.replace(
+        scene, forces=[*forces, ForceSpec(kind="periodic-poiseuille", g=float(g))]
+    )
+    directory = Path(output_dir) / "periodic_poiseuille"
+    measuring = _measuring(
+        pushed, 0.0, steps, equilibration, interval, directory, ["kT", "profile"]
+    )
+    result = run_scene(measuring, progress=progress)
+    out = dict(result.summary["poiseuille"])
+    out.update(
+        steps=result.summary["steps"],
+        equilibration=equilibration,
+        interval=interval,
+        profile_bins=measuring.output.profile_bins,
+        ms_per_step=result.summary["ms_per_step"],
+        file=str(Path("periodic_poiseuille") / out["file"]),  # relative to output_dir
+    )
+    return out
+
+
+def _weighted_mean(rows: Sequence[dict]) -> tuple[float, float]:
+    weights = np.array([1.0 / r["eta_stderr"] ** 2 for r in rows])
+    etas = np.array([r["eta"] for r in rows])
+    return float(weights @ etas / weights.sum()), float(1.0 / math.sqrt(weights.sum()))
+
+
+def viscosity_methods(
+    scene: Scene | None = None,
+    methods: Sequence[str] = ("all",),
+    rates: Sequence[float] = DEFAULT_RATES,
+    steps: int = 2500,
+    equilibration: int = 1000,
+    equilibrium_steps: int = 20000,
+    g: float = POISEUILLE_G,
+    poiseuille_steps: int = 40000,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> dict:
+    """What ``openmm-dpd viscosity --method`` does: η ± stderr of one scene at one Δt by each
+    method of ``methods`` (:data:`METHODS`): "lees-edwards" (the inverse-variance weighted
+    mean of :func:`shear_viscosity` over ``rates``, each rate's row kept), "einstein-helfand"
+    (:func:`equilibrium_viscosity`), "periodic-poiseuille"
+    (:func:`periodic_poiseuille_viscosity`); "all": those three.  Each row after the first
+    says how many combined standard errors it lies from the first."""
+    wanted = list(methods)
+    for method in wanted:
+        if method not in METHODS:
+            raise InputError(f"--method {method!r}: use one of {', '.join(METHODS)}")
+        if method == "channel":
+            raise InputError(
+                "--method channel: Poiseuille flow between walls is not available yet (this "
+                "version builds no walls); use periodic-poiseuille, the same flow without "
+                "walls, or lees-edwards / einstein-helfand"
+            )
+    if "all" in wanted:
+        wanted = list(AVAILABLE_METHODS)
+    scene = default_fluid_scene() if scene is None else scene
+    directory = Path(output_dir)
+    directory.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for method in dict.fromkeys(wanted):
+        if method == "lees-edwards":
+            by_rate, _ = shear_viscosity(
+                scene, rates, steps, equilibration, output_dir=directory, progress=progress
+            )
+            eta, stderr = _weighted_mean(by_rate)
+            how = "<sigma_xy>/rate at each rate, inverse-variance weighted mean"
+            row = {"eta": eta, "eta_stderr": stderr, "rates": by_rate, "how": how}
+        elif method == "einstein-helfand":
+            row = equilibrium_viscosity(
+                scene, equilibrium_steps, equilibration, directory, progress
+            )
+            row["how"] = row.pop("method")
+        else:
+            row = periodic_poiseuille_viscosity(
+                scene, g, poiseuille_steps, equilibration, output_dir=directory, progress=progress
+            )
+            row["how"] = row.pop("method")
+        rows.append({"method": method, **row})
+    first = rows[0]
+    for row in rows[1:]:
+        combined = math.hypot(row["eta_stderr"], first["eta_stderr"])
+        row[f"sigmas_from_{first['method']}"] = (row["eta"] - first["eta"]) / combined
+    return {
+        "scene": scene.name,
+        "dt": scene.integrator.dt,
+        "lambda": scene.integrator.lambda_,
+        "box": [float(x) for x in scene.box_lengths],
+        "methods": rows,
+    }
 
 
 def _suspension_scene(
