@@ -310,3 +310,28 @@ def test_viscosity_method_periodic_poiseuille_writes_its_row(tmp_path):
     assert row["method"] == "periodic-poiseuille" and row["g"] == 0.1
     assert row["eta"] > 0 and row["eta_stderr"] > 0 and row["steps"] == 1000
     assert (tmp_path / "out" / row["file"]).is_file()
+
+
+def _lammps_missing() -> str | None:
+    from openmm_dpd.export import LammpsNotFoundError, find_lammps
+
+    try:
+        find_lammps()
+    except LammpsNotFoundError as missing:
+        return str(missing)
+    return None
+
+
+@pytest.mark.skipif(_lammps_missing() is not None, reason="LAMMPS is not installed")
+def test_lammps_runs_the_forces_and_its_summary_fits_the_field(tmp_path):
+    """Short (LAMMPS, 1 rank): the deck with the field runs, and the summary fits the W
+    beads' profile as openmm-dpd fits its own."""
+    from openmm_dpd.export import export_lammps, run_lammps, summarize_lammps
+
+    scene = mixture([ForceSpec(kind="periodic-poiseuille", g=0.1, types=["W"])], box=6.0)
+    scene.integrator.steps, scene.integrator.equilibration = 600, 200
+    scene.output.observables, scene.output.profile_bins = ["kT", "profile"], 12
+    export = export_lammps(scene, tmp_path / "deck")
+    run_lammps(export.directory, export.files["input"], ranks=1, timeout=300)
+    fit = summarize_lammps(export.directory)["poiseuille"]
+    assert fit["eta"] > 0 and fit["eta_stderr"] > 0 and fit["density"] == pytest.approx(3.0)
