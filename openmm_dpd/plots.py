@@ -1,6 +1,7 @@
 """Pictures (matplotlib, written as PNG): of a run (the observables over time, g(r), a snapshot
 of a slab of the final configuration coloured by bead type), of an accuracy sweep, and of a
-viscosity study (flow curve, velocity profiles, relative viscosity of suspensions).  Every
+viscosity study (flow curve, velocity profiles, the periodic Poiseuille profile and its fit,
+relative viscosity of suspensions).  Every
 function takes data; none imports a study."""
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ __all__ = [
     "pareto_front",
     "plot_accuracy",
     "plot_flow_curve",
+    "plot_poiseuille",
     "plot_profiles",
     "plot_relative_viscosity",
     "plot_run",
@@ -237,6 +239,26 @@ def plot_profiles(path: str | os.PathLike, title: str, profiles: dict, length_y:
         _draw_profile(axis, profile, rate, length_y, f"C{k}", f"γ̇ = {rate:g}")
     axis.set_xlabel("y")
     axis.set_ylabel("u_x(y); lines: γ̇ (y − L_y/2)")
+    axis.set_title(title, fontsize=9)
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_poiseuille(
+    path: str | os.PathLike, title: str, profile: np.ndarray, eta: float, eta_stderr: float
+) -> None:
+    """A periodic Poiseuille profile (columns y, u_x, stderr, fit: its CSV) ± 2 stderr, with
+    the two fitted parabolas."""
+    plt = _pyplot()
+    figure, axis = plt.subplots(figsize=(5.0, 3.8))
+    y, u, stderr, fit = np.asarray(profile, dtype=float).T
+    axis.errorbar(y, u, yerr=2 * stderr, fmt="o", ms=3, capsize=2, label="measured, ±2 stderr")
+    axis.plot(y, fit, "k-", lw=0.8, label=f"two parabolas: η = {eta:.3f} ± {eta_stderr:.3f}")
+    axis.axhline(0.0, color="0.7", lw=0.5)
+    axis.set_xlabel("y")
+    axis.set_ylabel("u_x(y)")
     axis.set_title(title, fontsize=9)
     axis.legend(fontsize=7)
     figure.tight_layout()

@@ -310,6 +310,7 @@ def test_viscosity_method_periodic_poiseuille_writes_its_row(tmp_path):
     assert row["method"] == "periodic-poiseuille" and row["g"] == 0.1
     assert row["eta"] > 0 and row["eta_stderr"] > 0 and row["steps"] == 1000
     assert (tmp_path / "out" / row["file"]).is_file()
+    assert (tmp_path / "out" / row["picture"]).stat().st_size > 0
 
 
 def _lammps_missing() -> str | None:

@@ -283,7 +283,10 @@ def periodic_poiseuille_viscosity(
     """η of ``scene`` (unsheared) under the periodic Poiseuille field ±g, from its profile
     sampled every ``interval`` steps (the run's ``poiseuille`` summary, see
     :mod:`openmm_dpd.body_forces`), with the steps and time it took.  A periodic Poiseuille
-    force of the scene is replaced by this one; its other body forces stay."""
+    force of the scene is replaced by this one; its other body forces stay.  Writes the
+    profile with its fit as ``periodic_poiseuille/periodic_poiseuille.png``."""
+    from ..plots import plot_poiseuille
+
     if scene.shear is not None:
         raise InputError("the periodic Poiseuille viscosity is measured at rest: remove [shear]")
     forces = [f for f in scene.forces if f.kind != "periodic-poiseuille"]
@@ -296,6 +299,10 @@ def periodic_poiseuille_viscosity(
     )
     result = run_scene(measuring, progress=progress)
     out = dict(result.summary["poiseuille"])
+    picture = directory / "periodic_poiseuille.png"
+    label = f"{scene.name}: periodic Poiseuille g = {g:g}, dt = {scene.integrator.dt:g}"
+    profile = np.loadtxt(result.files["profile"], delimiter=",", skiprows=1)
+    plot_poiseuille(picture, label, profile, out["eta"], out["eta_stderr"])
     out.update(
         steps=result.summary["steps"],
         equilibration=equilibration,
@@ -303,6 +310,7 @@ def periodic_poiseuille_viscosity(
         profile_bins=measuring.output.profile_bins,
         ms_per_step=result.summary["ms_per_step"],
         file=str(Path("periodic_poiseuille") / out["file"]),  # relative to output_dir
+        picture=str(Path("periodic_poiseuille") / picture.name),
     )
     return out
 
