@@ -135,6 +135,31 @@ def test_a_force_on_a_rigid_bodys_beads_reaches_its_frame_whole():
     assert not np.any(forces[: len(x) - len(frame) - len(sites)])  # the solvent: no force
 
 
+@pytest.mark.parametrize("method", ["rattle", "quaternion"])
+def test_a_force_on_a_bodys_beads_adds_exactly_its_momentum_on_either_route(method):
+    scene = Scene(
+        box=[8.0],
+        types={"W": TypeSpec(density=1.0), "C": TypeSpec(force=[0.1, 0.0, 0.0])},
+        pairs={"default": PairSpec()},
+        bodies=[BodySpec(shape="sphere", type="C", radius=1.5, method=method)],
+        integrator=IntegratorSpec(platform="Reference", dt=0.02),
+    )
+    built = build(scene)
+    simulation = simulation_for(built)
+    masses = dpd.particle_masses(built.model.system)
+
+    def total():  # the quaternion route holds its own velocities (the Context's are scratch)
+        if method == "quaternion":
+            return masses @ simulation.route.velocities
+        return momentum(simulation, masses)
+
+    before = total()
+    simulation.step(10)
+    sites = len(built.model.bodies.site_particles)
+    expected = before + np.array([sites * 0.1 * 10 * 0.02, 0.0, 0.0])
+    np.testing.assert_allclose(total(), expected, atol=1e-9 * masses.size)
+
+
 def test_the_scene_keys_round_trip_through_toml(tmp_path):
     scene = mixture(
         [ForceSpec(kind="periodic-poiseuille", g=0.04, types=["W"])], force=[0.0, 0.0, -0.5]
