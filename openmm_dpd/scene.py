@@ -307,8 +307,8 @@ class Scene:
         out: list[tuple[str, BodyForce]] = []
         for name, spec in self.types.items():
             if spec.force is not None:
-                out.append((f"types.{name}.force", _made(ConstantForce, f"types.{name}.force",
-                                                         spec.force, (name,))))  # fmt: skip
+                where = f"types.{name}.force"
+                out.append((where, _made(ConstantForce, where, spec.force, (name,))))
         for k, spec in enumerate(self.forces):
             where = f"forces[{k}]"
             if spec.kind == "constant":
