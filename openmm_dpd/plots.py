@@ -32,6 +32,15 @@ def _pyplot():
     return plt
 
 
+def _save(plt, figure, axis, path: str | os.PathLike, title: str) -> None:
+    """Title and legend on ``axis``, then the figure as a PNG at ``path``, closed."""
+    axis.set_title(title, fontsize=9)
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
 def _snapshot(axis, model, positions: np.ndarray) -> None:
     from .rigid import FRAME_TYPE
 
@@ -213,11 +222,7 @@ def plot_flow_curve(
     axis.set_xscale("log")
     axis.set_xlabel("shear rate γ̇")
     axis.set_ylabel("η = ⟨σ_xy⟩ / γ̇")
-    axis.set_title(title, fontsize=9)
-    axis.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    _save(plt, figure, axis, path, title)
 
 
 def _draw_profile(axis, profile: dict, rate: float, length_y: float, color: str, label: str,
@@ -239,11 +244,7 @@ def plot_profiles(path: str | os.PathLike, title: str, profiles: dict, length_y:
         _draw_profile(axis, profile, rate, length_y, f"C{k}", f"γ̇ = {rate:g}")
     axis.set_xlabel("y")
     axis.set_ylabel("u_x(y); lines: γ̇ (y − L_y/2)")
-    axis.set_title(title, fontsize=9)
-    axis.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    _save(plt, figure, axis, path, title)
 
 
 def plot_poiseuille(
@@ -259,11 +260,7 @@ def plot_poiseuille(
     axis.axhline(0.0, color="0.7", lw=0.5)
     axis.set_xlabel("y")
     axis.set_ylabel("u_x(y)")
-    axis.set_title(title, fontsize=9)
-    axis.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    _save(plt, figure, axis, path, title)
 
 
 def plot_relative_viscosity(path: str | os.PathLike, series: dict, curves: dict) -> None:
