@@ -323,19 +323,29 @@ def test_viscosity_method_channel_is_refused_by_name(capsys, tmp_path):
     assert code == 2 and "leave out" in capsys.readouterr().err
 
 
-def test_viscosity_method_periodic_poiseuille_writes_its_row(tmp_path):
+def test_viscosity_methods_make_one_table(tmp_path):
+    """Short (box 6): Lees–Edwards at one rate, then periodic Poiseuille; each row has η ±
+    stderr, the second says how far it lies from the first, the profile and picture exist."""
     scene = poiseuille_scene(tmp_path)
+    scene.forces = []  # the study adds the field itself
+    scene.output.observables = ["kT"]
     path = tmp_path / "fluid.toml"
     path.write_text(scene_to_toml(scene))
-    argv = ["viscosity", str(path), "--method", "periodic-poiseuille", "--g", "0.1",
-            "--poiseuille-steps", "1000", "--equilibrate", "300", "--no-progress",
-            "--output-dir", str(tmp_path / "out"), "--json", str(tmp_path / "m.json")]  # fmt: skip
+    argv = ["viscosity", str(path), "--method", "lees-edwards", "--rates", "0.4", "--steps",
+            "300", "--method", "periodic-poiseuille", "--g", "0.1", "--poiseuille-steps",
+            "1000", "--equilibrate", "300", "--no-progress", "--output-dir",
+            str(tmp_path / "out"), "--json", str(tmp_path / "m.json")]  # fmt: skip
     assert main(argv) == 0
-    (row,) = json.loads((tmp_path / "m.json").read_text())["methods"]
-    assert row["method"] == "periodic-poiseuille" and row["g"] == 0.1
-    assert row["eta"] > 0 and row["eta_stderr"] > 0 and row["steps"] == 1000
-    assert (tmp_path / "out" / row["file"]).is_file()
-    assert (tmp_path / "out" / row["picture"]).stat().st_size > 0
+    first, second = json.loads((tmp_path / "m.json").read_text())["methods"]
+    assert first["method"] == "lees-edwards" and [r["rate"] for r in first["rates"]] == [0.4]
+    assert second["method"] == "periodic-poiseuille" and second["g"] == 0.1
+    for row in (first, second):
+        assert row["eta"] > 0 and row["eta_stderr"] > 0
+    combined = math.hypot(first["eta_stderr"], second["eta_stderr"])
+    apart = (second["eta"] - first["eta"]) / combined
+    assert second["sigmas_from_lees-edwards"] == pytest.approx(apart)
+    assert second["steps"] == 1000 and (tmp_path / "out" / second["file"]).is_file()
+    assert (tmp_path / "out" / second["picture"]).stat().st_size > 0
 
 
 def _lammps_missing() -> str | None:
