@@ -8,9 +8,9 @@
   the numba kernel (Reference and CPU; :mod:`openmm_dpd._native` says which).  Either reads
   the live mid-step velocities of its Context — during the force evaluation of
   :class:`~openmm_dpd.integrator.DPDVerletIntegrator` the predictor velocities ṽ, which the
-  native kernel forms itself where the integrator lets it.  The noise is keyed on the context parameters ``dpd_seed`` and ``dpd_step`` (so
-  checkpoints carry the stream), σ on ``dpd_kT`` and the Δt^(-1/2) scaling on ``dpd_dt``,
-  which the integrator sets.
+  native kernel forms itself where the integrator lets it.  The noise is keyed on the context
+  parameters ``dpd_seed`` and ``dpd_step`` (so checkpoints carry the stream), σ on ``dpd_kT``
+  and the Δt^(-1/2) scaling on ``dpd_dt``, which the integrator sets.
 """
 
 from __future__ import annotations

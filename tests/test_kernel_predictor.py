@@ -64,36 +64,35 @@ def _twin_with_script_predictor(simulation, model, platform, **properties):
     return context, integrator
 
 
+def _gap_to_the_script_predictor(platform, shear_rate, **properties):
+    """The lattice gap between 100 steps at Δt = 0.01 with the kernel predictor and with the
+    script's, from one state, relative to the box."""
+    model = _fluid(shear_rate)
+    precision = {"precision": properties["Precision"]} if properties else {}
+    simulation = dpd.create_simulation(model, dt=0.01, platform=platform, **precision)
+    context, integrator = _twin_with_script_predictor(simulation, model, platform, **properties)
+    simulation.step(100)
+    integrator.step(100)
+    box = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+    twin = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    return _lattice_gap(state_arrays(simulation)[0], twin, box)
+
+
 @needs_plugin
 @pytest.mark.parametrize("platform", ["Reference", "CPU"])
 @pytest.mark.parametrize("shear_rate", [0.0, 0.3])
 def test_the_kernel_predictor_runs_the_script_predictors_trajectory_to_rounding(
     platform, shear_rate
 ):
-    """100 steps at Δt = 0.01 (measured: 1e-14 of the box apart; the fluid's chaos grows a
-    rounding-level gap e-fold every ~25 steps at this Δt, tests/test_native.py)."""
-    model = _fluid(shear_rate)
-    simulation = dpd.create_simulation(model, dt=0.01, platform=platform)
-    context, integrator = _twin_with_script_predictor(simulation, model, platform)
-    simulation.step(100)
-    integrator.step(100)
-    box = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
-    twin = context.getState(getPositions=True).getPositions(asNumpy=True)._value
-    assert _lattice_gap(state_arrays(simulation)[0], twin, box) < 1e-12
+    """Measured: 1e-14 of the box apart (the fluid's chaos grows a rounding-level gap e-fold
+    every ~25 steps at this Δt, tests/test_native.py)."""
+    assert _gap_to_the_script_predictor(platform, shear_rate) < 1e-12
 
 
 @needs_opencl
 def test_the_kernel_predictor_on_opencl_runs_the_script_predictors_trajectory():
-    model = _fluid(0.3)
-    simulation = dpd.create_simulation(model, dt=0.01, platform="OpenCL", precision="double")
-    context, integrator = _twin_with_script_predictor(
-        simulation, model, "OpenCL", Precision="double"
-    )
-    simulation.step(100)
-    integrator.step(100)
-    box = simulation.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
-    twin = context.getState(getPositions=True).getPositions(asNumpy=True)._value
-    assert _lattice_gap(state_arrays(simulation)[0], twin, box) < 1e-9
+    """Measured: 7e-11 of the box (OpenCL sums forces in fixed point)."""
+    assert _gap_to_the_script_predictor("OpenCL", 0.3, Precision="double") < 1e-9
 
 
 @needs_plugin

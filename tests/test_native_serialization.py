@@ -400,6 +400,22 @@ def test_an_older_version_without_shear_reads_back_as_not_shearing():
         openmm.XmlSerializer.deserialize(xml.replace('version="2"', 'version="3"'))
 
 
+def _assert_the_same_runs(simulation, twin, leans):
+    """50 steps of each, compared every 10 (the wraps' interval): state bit for bit, and the
+    same box, leaning where the System shears."""
+    for _ in range(5):
+        simulation.step(10)
+        twin.integrator.step(10)
+        for got, want in zip(state_arrays(twin), state_arrays(simulation), strict=True):
+            np.testing.assert_array_equal(got, want)
+        boxes = [
+            s.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+            for s in (twin, simulation)
+        ]
+        np.testing.assert_array_equal(boxes[0], boxes[1])
+        assert (boxes[0][1, 0] != 0.0) == leans
+
+
 @needs_plugin
 @pytest.mark.parametrize("platform", ["Reference", "CPU"])
 def test_a_deserialized_sheared_fluid_runs_the_same_trajectory_bit_for_bit(platform):
@@ -418,17 +434,7 @@ def test_a_deserialized_sheared_fluid_runs_the_same_trajectory_bit_for_bit(platf
     np.testing.assert_array_equal(
         restored.integrator.shear.lengths, simulation.integrator.shear.lengths
     )
-    for _ in range(5):  # 50 steps, the box compared every 10 (the wraps' interval)
-        simulation.step(10)
-        restored.step(10)
-        for got, want in zip(state_arrays(restored), state_arrays(simulation), strict=True):
-            np.testing.assert_array_equal(got, want)
-        boxes = [
-            s.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
-            for s in (restored, simulation)
-        ]
-        np.testing.assert_array_equal(boxes[0], boxes[1])
-        assert boxes[0][1, 0] != 0.0  # it leans
+    _assert_the_same_runs(simulation, restored, leans=True)
     _assert_the_same_next_evaluation(simulation, restored, model.pair, pair)
 
 
@@ -448,7 +454,11 @@ def _driven_from_xml(model, simulation, platform, precision=None):
         openmm.XmlSerializer.serialize(simulation.integrator)
     )
     assert type(integrator) is openmm.CustomIntegrator
-    properties = {} if precision is None else {"Precision": precision}
+    # the original's properties: a deterministic run gives the split path's CPU
+    # CustomNonbondedForce one thread
+    properties = _platform_properties(system, platform) | (
+        {} if precision is None else {"Precision": precision}
+    )
     context = openmm.Context(
         system, integrator, openmm.Platform.getPlatformByName(platform), properties
     )
@@ -470,17 +480,7 @@ def test_a_system_and_integrator_from_xml_run_the_same_trajectory_under_the_cpp_
     through 5 wraps, the sheared box leaning the same."""
     model, simulation = _native_simulation(DRIVEN[scene], platform=platform)
     driven = _driven_from_xml(model, simulation, platform)
-    for _ in range(5):
-        simulation.step(10)
-        driven.integrator.step(10)
-        for got, want in zip(state_arrays(driven), state_arrays(simulation), strict=True):
-            np.testing.assert_array_equal(got, want)
-        boxes = [
-            s.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
-            for s in (driven, simulation)
-        ]
-        np.testing.assert_array_equal(boxes[0], boxes[1])
-        assert (boxes[0][1, 0] != 0.0) == (model.shear_rate != 0.0)
+    _assert_the_same_runs(simulation, driven, leans=model.shear_rate != 0.0)
 
 
 @needs_opencl

@@ -282,6 +282,7 @@ def test_a_nan_pair_force_on_opencl_raises_instead_of_reaching_the_fixed_point_b
     # a fresh evaluation at finite positions with the NaN velocity: the same, at its step
     simulation.context.setPositions(model.positions)
     simulation.context.setParameter("dpd_step", 40)
+    simulation.context.setParameter("dpd_evaluation", 0)  # the failed step left its mark
     with pytest.raises(openmm.OpenMMException, match=r"not finite at step 40 \(dpd_step\)"):
         simulation.context.getState(getForces=True)
 

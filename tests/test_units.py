@@ -96,7 +96,7 @@ NOT_PHYSICAL = {
     "record_constraint_forces", "deterministic", "scheme", "constraint_tolerance",
     "self_consistent_tolerance", "max_iterations", "precision", "route", "system",
     "max_attempts", "body_of", "rigid", "conservative", "first", "second", "pair", "rotation",
-    "body_forces",
+    "body_forces", "predictor",
 }  # fmt: skip
 
 NOT_BUILDERS = {
@@ -345,8 +345,11 @@ BUILDERS: dict[str, list[Case]] = {
     ],
     "conservative_force": [],  # no dimensioned parameter: the walk checks that
     "ConstantForce": [
-        Case(lambda **kw: ConstantForce(bead_types="W", **kw), dict(force=[0.0, 0.1, -0.2]),
-             lambda f: (plain(list(f.force)), f.bead_types)),  # fmt: skip
+        Case(
+            lambda **kw: ConstantForce(bead_types="W", **kw),
+            dict(force=[0.0, 0.1, -0.2]),
+            lambda f: (plain(list(f.force)), f.bead_types),
+        ),
     ],
     "PeriodicPoiseuille": [
         Case(lambda **kw: PeriodicPoiseuille(**kw), dict(g=0.05), lambda f: plain(f.g)),

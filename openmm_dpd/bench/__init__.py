@@ -12,10 +12,11 @@ the pure fluid.  All engines of a size stay alive and are timed in turn, ``--rep
 rounds, each keeping its best round, so that a slow spell of a shared machine cannot favour
 one engine.  ``--platform`` (CPU default; OpenCL, CUDA through the native plugin, with
 ``--precision``) runs the package and OpenMM's peers on that platform (LAMMPS rows only on the
-CPU); ``--routes`` adds, on Reference/CPU, the native plugin's C++ kernel beside the default
-numba route (``openmm-dpd/native``, ``openmm-dpd/fused-native``).  Every engine runs with OpenMM's
-default CPU threads (``deterministic=False``): ``create_simulation``'s deterministic default
-gives the split path's ``CustomNonbondedForce`` one thread; ``--deterministic`` adds that
+CPU); ``--routes`` adds, on Reference/CPU, the numba route (the fallback where no compiler was
+found) beside the default native plugin (``openmm-dpd/numba``, ``openmm-dpd/fused-numba``).
+Every engine runs with OpenMM's default CPU threads (``deterministic=False``):
+``create_simulation``'s deterministic default gives the split path's ``CustomNonbondedForce``
+one thread; ``--deterministic`` adds that
 split path (``openmm-dpd/deterministic``) beside the rest, so the row's ratio to
 ``openmm-dpd`` is what determinism costs.
 
@@ -127,7 +128,7 @@ def _bench_size(
     for engine, fused, route in (
         ("openmm-dpd", False, None),
         ("openmm-dpd/fused", True, None),
-        *((("openmm-dpd/native", False, "native"), ("openmm-dpd/fused-native", True, "native"))
+        *((("openmm-dpd/numba", False, "numba"), ("openmm-dpd/fused-numba", True, "numba"))
           if routes else ()),
         *((("openmm-dpd/deterministic", False, None),) if deterministic else ()),
     ):  # fmt: skip
@@ -344,6 +345,11 @@ def _step_command(args: argparse.Namespace) -> int:
     if args.routes and args.platform not in _native.NUMBA_PLATFORMS:
         raise InputError(
             f"--routes compares the two routes on Reference or CPU, not {args.platform}"
+        )
+    if args.routes and _native.default_route() != "native":
+        raise InputError(
+            "--routes times the numba route beside the native plugin, which this install has "
+            f"not built: {_native.availability(args.platform)}"
         )
     where = args.platform
     if args.platform in _native.NATIVE_PLATFORMS:
@@ -625,7 +631,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     step.add_argument(
         "--routes",
         action="store_true",
-        help="also time the native plugin's C++ kernel on Reference/CPU beside numba",
+        help="also time the numba route on Reference/CPU beside the native plugin",
     )
     step.add_argument(
         "--deterministic",
