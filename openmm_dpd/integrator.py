@@ -10,10 +10,15 @@ One step, with a(t) kept from the previous step in the per-DOF variable ``a``::
     a ← F(x, ṽ)/m                             the DPD pair force reads ṽ as the live velocity
     v ← v(t + Δt/2) + Δt/2 · a                half kick, then RATTLE velocity half
 
-λ = ½ is plain velocity Verlet.  a(t) is recomputed at the start of a step only when the
-positions differ from where the last step left them (first step, ``setPositions``, a
-minimiser); queries between steps never change the trajectory, and a checkpoint restores a
-and the noise counter, so a restart continues the uninterrupted run bit for bit.
+λ = ½ is plain velocity Verlet.  Where the native pair force owns every force (the fused fluid),
+its kernel forms ṽ itself and the step is three per-DOF passes (``predictor`` below).  a(t) is
+recomputed at the start of a step only when the positions differ from where the last step
+left them (first step, ``setPositions``, a minimiser); queries between steps never change the
+trajectory, and a checkpoint restores a and the noise counter, so a restart continues the
+uninterrupted run bit for bit.  On the native route the System and this script hold the whole
+step (the force leans and wraps a sheared box in its update step), so a copy from
+``XmlSerializer`` runs under OpenMM's own C++ ``step``; :meth:`DPDVerletIntegrator.step` adds
+the check for positions moved from outside, which a force cannot pass to the script.
 """
 
 from __future__ import annotations
