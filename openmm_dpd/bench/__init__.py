@@ -491,11 +491,13 @@ def _effects_command(args: argparse.Namespace) -> int:
 
 
 def _profile_command(args: argparse.Namespace) -> int:
-    """Where one step's time goes: the pair kernel alone (split: D + R; fused: C + D + R),
+    """Where one step's time goes: the pair kernel alone (split: D + R; fused: C + D + R) on
+    the route the whole step runs (the native plugin where it was built, else numba),
     OpenMM's conservative force alone and its conservative-only step, and the whole step; the
-    rest is the integrator script's per-DOF passes and the PythonForce round trip (for the
+    rest is the integrator script's per-DOF passes and OpenMM's other per-step work (for the
     split path: beyond the conservative-only step)."""
     from .. import _kernels
+    from ..forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
 
     box = round((args.n / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, args.seed)
@@ -504,8 +506,9 @@ def _profile_command(args: argparse.Namespace) -> int:
     sigma = np.sqrt(2.0 * tables["gamma"] * model.params.kT)
     types = np.zeros(n, np.int64)
     bodies = np.full(n, -1, np.int64)
+    route = _native.default_route()
 
-    def kernel(fused: bool):
+    def numba_kernel(fused: bool):
         def run(k: int) -> None:
             for _ in range(k):
                 _kernels.pair_forces(positions, velocities, types, bodies, model.box_lengths,
@@ -513,6 +516,26 @@ def _profile_command(args: argparse.Namespace) -> int:
                                      1, 1, args.dt, False, fused)  # fmt: skip
 
         return run
+
+    def native_kernel(fused: bool):
+        # a new dpd_step each call, so each is a full evaluation; energy only, so no force
+        # array crosses into Python
+        built = build_system(model.params, model.bead_types, model.box_lengths, args.seed,
+                             positions=positions, fused=fused)  # fmt: skip
+        context = create_simulation(built, dt=args.dt, deterministic=False).context
+        context.setVelocities(velocities)
+        context.setParameter(DT_PARAMETER, args.dt)
+        calls = [0]
+
+        def run(k: int) -> None:
+            for _ in range(k):
+                calls[0] += 1
+                context.setParameter(STEP_PARAMETER, calls[0])
+                context.getState(getEnergy=True, groups={PAIR_FORCE_GROUP})
+
+        return run
+
+    kernel = native_kernel if route == "native" else numba_kernel
 
     verlet = openmm.VerletIntegrator(args.dt)
     context = _peer_context(model, verlet, positions, velocities)
@@ -548,15 +571,15 @@ def _profile_command(args: argparse.Namespace) -> int:
         - timings["OpenMM conservative-only step (VerletIntegrator)"]
     )
     fused_rest = timings["whole step, fused"] - timings["pair kernel, fused (C + D + R)"]
-    timings["rest of the split step (integrator script, Python round trip)"] = split_rest
-    timings["rest of the fused step (integrator script, Python round trip)"] = fused_rest
-    print(f"standard DPD fluid, N = {n}, dt = {args.dt}, CPU platform; {_machine()}")
+    timings["rest of the split step (integrator script, OpenMM's per-step work)"] = split_rest
+    timings["rest of the fused step (integrator script, OpenMM's per-step work)"] = fused_rest
+    print(f"standard DPD fluid, N = {n}, dt = {args.dt}, CPU platform, {route} route; {_machine()}")
     for label, ms in timings.items():
         print(f"{label:<64}{ms:>9.2f} ms")
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"machine": _machine(), "n_particles": n, "repeats": args.repeats,
-                       "ms": timings}, handle, indent=2)  # fmt: skip
+            json.dump({"machine": _machine(), "n_particles": n, "route": route,
+                       "repeats": args.repeats, "ms": timings}, handle, indent=2)  # fmt: skip
     return 0
 
 
