@@ -91,19 +91,25 @@ def test_the_kernel_predictor_runs_the_script_predictors_trajectory_to_rounding(
 
 @needs_opencl
 def test_the_kernel_predictor_on_opencl_runs_the_script_predictors_trajectory():
-    """Measured: 7e-11 of the box (OpenCL sums forces in fixed point)."""
-    assert _gap_to_the_script_predictor("OpenCL", 0.3, Precision="double") < 1e-9
+    """Measured: 3e-12 of the box (the two forms' v updates round differently; the chaos
+    grows it)."""
+    assert _gap_to_the_script_predictor("OpenCL", 0.3, Precision="double") < 1e-10
 
 
 @needs_plugin
-@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+@pytest.mark.parametrize(
+    "platform", ["Reference", "CPU", pytest.param("OpenCL", marks=needs_opencl)]
+)
 def test_a_checkpoint_loaded_into_a_new_context_continues_bit_for_bit(platform):
+    """The new Context's kernel takes the integrator's a(t), which equals the one it would have
+    kept (on OpenCL: computed as OpenMM's CustomIntegrator computes f/m)."""
+    extra = {"precision": "double"} if platform == "OpenCL" else {}
     model = _fluid(0.3)
-    simulation = dpd.create_simulation(model, dt=0.01, platform=platform)
+    simulation = dpd.create_simulation(model, dt=0.01, platform=platform, **extra)
     simulation.step(30)
     checkpoint = simulation.context.createCheckpoint()
     simulation.step(30)
-    resumed = dpd.create_simulation(_fluid(0.3), dt=0.01, platform=platform)
+    resumed = dpd.create_simulation(_fluid(0.3), dt=0.01, platform=platform, **extra)
     resumed.context.loadCheckpoint(checkpoint)
     resumed.step(30)
     for got, want in zip(state_arrays(resumed), state_arrays(simulation), strict=True):

@@ -297,16 +297,21 @@ KERNEL void dpdPredict(GLOBAL const mixed4* RESTRICT velm, GLOBAL const int* RES
 }
 
 /* a(t) = F/m of the last evaluation (lastForce, by original index) and the positions it
-   belongs to, for the next predicted evaluation. */
+   belongs to, for the next predicted evaluation.  F/m as OpenMM's CustomIntegrator computes the
+   script's f31/m (its force scale 1/0xFFFFFFFF, its mass 1/w), so that an a(t) taken from the
+   integrator after a checkpoint is the one the kernel would have kept. */
 KERNEL void dpdKeepAcceleration(GLOBAL const mm_long* RESTRICT lastForce, GLOBAL const mixed4* RESTRICT velm,
         GLOBAL const int* RESTRICT atomIndex, GLOBAL mixed4* RESTRICT acceleration, GLOBAL const real4* RESTRICT posq,
         GLOBAL real4* RESTRICT stepPosq) {
-    const mixed scale = 1 / (mixed) 0x100000000;
+    const mixed forceScale = ((mixed) 1) / 0xFFFFFFFF;
     for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
         int orig = atomIndex[i];
-        mixed w = velm[i].w * scale;
-        acceleration[orig] = make_mixed4(lastForce[orig] * w, lastForce[orig + PADDED_NUM_ATOMS] * w,
-                                         lastForce[orig + 2 * PADDED_NUM_ATOMS] * w, 0);
+        mixed w = velm[i].w;
+        mixed mass = RECIP(w);
+        acceleration[orig] = w == 0 ? make_mixed4(0, 0, 0, 0)
+                                    : make_mixed4(forceScale * lastForce[orig] / mass,
+                                                  forceScale * lastForce[orig + PADDED_NUM_ATOMS] / mass,
+                                                  forceScale * lastForce[orig + 2 * PADDED_NUM_ATOMS] / mass, 0);
         stepPosq[orig] = posq[i];
     }
 }
