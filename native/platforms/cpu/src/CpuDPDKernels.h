@@ -25,6 +25,11 @@
  *     whatever thread runs which slab;
  *  5. the sums checked for NaN/inf, then added to the Context's forces through the inverse of
  *     the sort (sequential writes).
+ * The cells are rebuilt every evaluation, not kept as a Verlet list with a skin: in the
+ * standard fluid (kT = 1, dt = 0.04, N = 24000) the fastest bead moves 0.20 r_c in one step,
+ * beyond half of LAMMPS's DPD skin (0.3 r_c), so such a list would be rebuilt every step; a
+ * skin wide enough to last three steps (1.1 r_c) would hold ~9x the pairs in range.  The pair
+ * order must also stay the numba kernel's, which a list kept across steps would not keep.
  * Every buffer is kept between calls.  Phases 1, 3 and 4 are compiled for the baseline and,
  * on x86-64 with GCC, for AVX2 and AVX-512 (CpuDPDWalk.h, with explicit SIMD candidate
  * scans); all compute the same numbers, and a Context takes the CPU's best unless the
