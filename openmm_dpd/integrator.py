@@ -46,9 +46,9 @@ from .shear import (
     SHEAR_RATE_PARAMETER,
     WRAP_INTERVAL,
     LeesEdwards,
+    box_vectors,
     next_tilt,
 )
-from .shear import box_vectors as shear_box
 from .units import particle_masses, to_reduced, warn_if_unusual
 
 __all__ = ["PREDICTORS", "SCHEMES", "DPDVerletIntegrator"]
@@ -484,7 +484,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 context.setPositions(positions)
                 context.setVelocities(velocities)
             tilt = next_tilt(float(box[1][0]), rate, lx, ly, dt)
-            context.setPeriodicBoxVectors(*shear_box(shear.lengths, tilt))
+            context.setPeriodicBoxVectors(*box_vectors(shear.lengths, tilt))
             super().step(1)
 
     @property
