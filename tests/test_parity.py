@@ -80,11 +80,9 @@ FEATURES = {
 def _present():
     present = [("numba", "Reference"), ("numba", "CPU")]
     for platform in ("Reference", "CPU", "OpenCL"):
-        missing = _native.availability(platform)
-        if missing is None:
+        # in CI a missing platform is kept, and fails naming what is missing
+        if IN_CI or _native.availability(platform) is None:
             present.append(("native", platform))
-        elif IN_CI:
-            present.append(("native", platform))  # fails there, naming what is missing
     return present
 
 

@@ -256,7 +256,7 @@ void DPDPairForceImpl::shear(ContextImpl& context) {
     Vec3 a, b, c;
     context.getPeriodicBoxVectors(a, b, c);
     double rate = context.getParameter(DPDPairForce::shearRateParameter());
-    long long step = (long long) context.getParameter(DPDPairForce::stepParameter());
+    long long step = DPDStepValues::stepOf(context);
     if (step > 0 && step % DPDPairForce::wrapInterval() == 0)
         wrap(context, rate, a, b, c);
     double tilt = b[0] + rate * b[1] * context.getParameter(DPDPairForce::dtParameter());

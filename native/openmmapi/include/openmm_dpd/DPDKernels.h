@@ -25,7 +25,7 @@ struct DPDStepValues {
     double lambda;
     static DPDStepValues read(OpenMM::ContextImpl& context, const DPDPairForce& force) {
         DPDStepValues v;
-        v.step = (long long) context.getParameter(DPDPairForce::stepParameter());
+        v.step = stepOf(context);
         v.iteration = (long long) context.getParameter(DPDPairForce::iterationParameter());
         v.seed = (unsigned long long) context.getParameter(DPDPairForce::seedParameter());
         v.kT = context.getParameter(DPDPairForce::kTParameter());
@@ -35,10 +35,23 @@ struct DPDStepValues {
         v.lambda = context.getParameter(DPDPairForce::lambdaParameter());
         return v;
     }
+    /* The Context's dpd_step. */
+    static long long stepOf(OpenMM::ContextImpl& context) {
+        return (long long) context.getParameter(DPDPairForce::stepParameter());
+    }
     /* Whether the evaluation forms the predictor velocity itself. */
     bool predicts() const { return evaluation == 2; }
     /* Whether its F/m is the integrator's next a(t). */
     bool keepsAcceleration() const { return evaluation == 1 || evaluation == 2; }
+    /* The a(t) a predicted evaluation forms its velocities from: the one kept (`valid`) at
+       `keptStep`, the step before; else the exception naming the stale mark. */
+    void checkPredictorAcceleration(bool valid, long long keptStep) const {
+        if (!valid || keptStep != step - 1)
+            throw OpenMM::OpenMMException(
+                "DPDPairForce: a predicted evaluation without the a(t) of the step before (dpd_evaluation = 2 "
+                "outside DPDVerletIntegrator's step, as a step that stopped half-way leaves it: set "
+                "dpd_evaluation to 0, or go on from a checkpoint)");
+    }
     /* Whether an evaluation with `other` computes the same forces at the same state (what an
        evaluation is for does not enter: a query after the step gets the step's forces). */
     bool same(const DPDStepValues& other) const {
@@ -82,22 +95,23 @@ struct DPDStepAcceleration {
             acceleration[i] = masses[i] > 0 ? OpenMM::Vec3(forces[i][0] / masses[i], forces[i][1] / masses[i],
                                                            forces[i][2] / masses[i])
                                             : OpenMM::Vec3();
-        take(now, x);
-    }
-    void take(long long now, const std::vector<OpenMM::Vec3>& x) {
         valid = true;
         step = now;
         positions = x;
     }
-    bool current(long long now, const std::vector<OpenMM::Vec3>& x) const {
-        return valid && step == now && x == positions;
+    /* The integrator's a(t), at the Context's step and positions x. */
+    void take(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& a, const std::vector<OpenMM::Vec3>& x) {
+        acceleration = a;
+        valid = true;
+        step = DPDStepValues::stepOf(context);
+        positions = x;
+    }
+    bool current(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& x) const {
+        return valid && step == DPDStepValues::stepOf(context) && x == positions;
     }
     /* v + lambda dt a(t), with lambda dt a(t) rounded as the integrator's script does. */
     void predict(std::vector<OpenMM::Vec3>& v, const DPDStepValues& values) const {
-        if (!valid || step != values.step - 1)
-            throw OpenMM::OpenMMException("DPDPairForce: a predicted evaluation without the a(t) of the step before "
-                                          "(dpd_evaluation = 2 outside DPDVerletIntegrator's step, as a step that stopped half-way "
-                                          "leaves it: set dpd_evaluation to 0, or go on from a checkpoint)");
+        values.checkPredictorAcceleration(valid, step);
         double lambdaDt = values.lambda * values.dt;
         for (size_t i = 0; i < v.size(); i++)
             v[i] += acceleration[i] * lambdaDt;

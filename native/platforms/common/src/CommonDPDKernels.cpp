@@ -392,11 +392,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         }
         pairKernel->setArg(12, (int) computeVirial);
         if (values.predicts()) {
-            if (!stepValid || stepOfAcceleration != values.step - 1)
-                throw OpenMMException("DPDPairForce: a predicted evaluation without the a(t) of the step before "
-                                      "(dpd_evaluation = 2 outside DPDVerletIntegrator's step, as a step that "
-                                      "stopped half-way leaves it: set dpd_evaluation to 0, or go on from a "
-                                      "checkpoint)");
+            values.checkPredictorAcceleration(stepValid, stepOfAcceleration);
             if (doubles)
                 predictKernel->setArg(3, values.lambda * values.dt);
             else
@@ -445,7 +441,7 @@ void CommonCalcDPDPairForceKernel::keepAcceleration(long long step) {
 bool CommonCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
     ContextSelector selector(cc);
     return compiled && stepValid &&
-           stepOfAcceleration == (long long) context.getParameter(DPDPairForce::stepParameter()) &&
+           stepOfAcceleration == DPDStepValues::stepOf(context) &&
            !positionsDiffer(stepPosq);
 }
 
@@ -468,7 +464,7 @@ void CommonCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, con
     }
     saveKernel->execute(cc.getNumAtoms());
     stepValid = true;
-    stepOfAcceleration = (long long) context.getParameter(DPDPairForce::stepParameter());
+    stepOfAcceleration = DPDStepValues::stepOf(context);
 }
 
 bool CommonCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {

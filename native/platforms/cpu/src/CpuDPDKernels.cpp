@@ -539,14 +539,13 @@ void CpuCalcDPDPairForceKernel::keepAcceleration(long long step, const vector<Ve
 bool CpuCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
     const ReferencePlatform::PlatformData& data =
         *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
-    return stepAcceleration.current((long long) context.getParameter(DPDPairForce::stepParameter()), *data.positions);
+    return stepAcceleration.current(context, *data.positions);
 }
 
 void CpuCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const vector<Vec3>& acceleration) {
     const ReferencePlatform::PlatformData& data =
         *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
-    stepAcceleration.acceleration = acceleration;
-    stepAcceleration.take((long long) context.getParameter(DPDPairForce::stepParameter()), *data.positions);
+    stepAcceleration.take(context, acceleration, *data.positions);
 }
 
 bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* out) {

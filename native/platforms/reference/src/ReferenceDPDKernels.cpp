@@ -231,14 +231,11 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
 }
 
 bool ReferenceCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
-    return stepAcceleration.current((long long) context.getParameter(DPDPairForce::stepParameter()),
-                                    *platformData(context).positions);
+    return stepAcceleration.current(context, *platformData(context).positions);
 }
 
 void ReferenceCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const vector<Vec3>& acceleration) {
-    stepAcceleration.acceleration = acceleration;
-    stepAcceleration.take((long long) context.getParameter(DPDPairForce::stepParameter()),
-                          *platformData(context).positions);
+    stepAcceleration.take(context, acceleration, *platformData(context).positions);
 }
 
 bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {
