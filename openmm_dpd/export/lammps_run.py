@@ -86,13 +86,15 @@ def run_lammps(
 def open_lammps(cmdargs: list[str]):
     """A LAMMPS instance of the Python module (``lammps.lammps(cmdargs=...)``), or None
     where the module is not installed.  The PyPI wheel links MPI; the ``mpich`` wheel puts
-    libmpi in the environment's lib folder, which the loader does not search, so it is
-    preloaded from there when present."""
+    libmpi in the lib folder of the environment it was installed in, which the loader does not
+    search, so it is preloaded from there when present: this environment's, or the base one's
+    for a venv over the system's packages."""
     import ctypes
     import glob
 
-    for path in glob.glob(os.path.join(sys.prefix, "lib", "libmpi.so.12")):
-        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    for prefix in dict.fromkeys((sys.prefix, sys.base_prefix)):
+        for path in glob.glob(os.path.join(prefix, "lib", "libmpi.so.12")):
+            ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
     try:
         from lammps import lammps
 
