@@ -34,6 +34,7 @@ from .rigid import (
     spheroid,
 )
 from .units import kelvin, to_quantity, to_reduced
+from .walls import Walls
 
 __all__ = [
     "BodyKinematics",
@@ -50,6 +51,7 @@ __all__ = [
     "PlacedBody",
     "RigidBodies",
     "TrajectoryWriter",
+    "Walls",
     "bond_force",
     "build_system",
     "conservative_force",

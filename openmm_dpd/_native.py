@@ -278,6 +278,25 @@ class NativePairForce:
         Before a Context is made."""
         self.force.setShearing(True, float(rate))
 
+    def set_walls(self, layers) -> None:
+        """Planar walls (a :class:`openmm_dpd.walls.WallLayers`): the force moves their beads
+        and bounces back the beads that cross them.  Before a Context is made."""
+        self.force.setWalls(
+            float(layers.planes[0]), float(layers.planes[1]), _int_list(layers.lower),
+            _int_list(layers.upper), *(float(u) for u in layers.walls.speeds),
+            _float_list(layers.body_reach),
+        )  # fmt: skip
+
+    def wall_momentum(self, context: openmm.Context) -> np.ndarray:
+        """(2, 3): the momentum the bounce-backs gave the lower and the upper wall in
+        ``context`` since it was made."""
+        return np.asarray(self.force.getWallMomentum(context), dtype=float).reshape(2, 3)
+
+    @property
+    def walls(self) -> bool:
+        """Whether the force holds walls (``setWalls``)."""
+        return bool(self.force.getWalls())
+
     @property
     def shear_rate(self) -> float | None:
         """The default of ``dpd_shear_rate`` where the force shears, else None."""

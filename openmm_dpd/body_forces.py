@@ -33,6 +33,7 @@ from openmm import unit
 from .errors import InputError, UnknownNameError
 from .params import DPDParameters
 from .rigid import FRAME_TYPE
+from .statistics import estimate
 from .units import to_reduced, to_reduced_array
 
 __all__ = [
@@ -228,8 +229,6 @@ def periodic_poiseuille_fit(
     that error, ``eta_stderr_blocks`` is the spread of η over ``blocks`` consecutive blocks
     of the samples (σ/sqrt(blocks)), which needs no correlation model.
     """
-    from .observables import estimate
-
     y = np.asarray(y, dtype=float)
     velocities = np.atleast_2d(np.asarray(velocities, dtype=float))
     d = 0.5 * float(length_y)

@@ -171,7 +171,13 @@ def _run_scene(args: argparse.Namespace) -> int:
     print(f"{scene.name}: {args.scene or 'built-in'}", flush=True)
     plan = bead_plan(scene)
     kinds = ", ".join(f"{name} {n:,}" for name, n in plan.counts.items() if n)
-    print(f"building N = {plan.total:,} beads ({kinds})", flush=True)
+    walls = ""
+    if scene.walls is not None:
+        spec = scene.walls
+        box = scene.box_lengths
+        walls = f" and about {round(2 * spec.thickness * box[0] * box[2] * spec.density):,} "
+        walls += f"frozen beads of two walls ({spec.type})"
+    print(f"building N = {plan.total:,} beads ({kinds}){walls}", flush=True)
     for warning in plan.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     result = run_scene(
@@ -416,7 +422,7 @@ def _run_crosscheck(args: argparse.Namespace) -> int:
 
 
 def _add_viscosity(commands) -> None:
-    from .studies.viscosity import METHODS, POISEUILLE_G
+    from .studies.viscosity import CHANNEL_G, METHODS, POISEUILLE_G
 
     p = commands.add_parser(
         "viscosity",
@@ -432,8 +438,9 @@ def _add_viscosity(commands) -> None:
         "table of eta +- stderr by method for the same scene and dt (lees-edwards: the "
         "weighted mean over --rates; einstein-helfand; periodic-poiseuille: the field +-g "
         "along x in the two halves of the box in y, eta from the curvature of the two "
-        "parabolas of the flow profile; all: those three; channel needs walls and is not "
-        "available yet).  Without SCENE: the "
+        "parabolas of the flow profile; channel: the fluid between walls at rest pushed by "
+        "--channel-g along x, eta and the slip length from the parabola; all: those four).  "
+        "Without SCENE: the "
         "built-in standard fluid (box 10, dt = 0.04, lambda = 0.65, fused pair path).  "
         "Writes PNGs of the flow curve and the profiles (and eta_r(phi)) into the output "
         "directory.",
@@ -476,10 +483,16 @@ def _add_viscosity(commands) -> None:
         help=f"periodic Poiseuille force per bead ({POISEUILLE_G})",
     )
     p.add_argument(
+        "--channel-g",
+        type=float,
+        default=CHANNEL_G,
+        help=f"channel flow's force per bead ({CHANNEL_G})",
+    )
+    p.add_argument(
         "--poiseuille-steps",
         type=_integer_at_least(1000),
         default=40000,
-        help="production steps of the periodic Poiseuille run (40000)",
+        help="production steps of the periodic Poiseuille run and of the channel's (40000)",
     )
     p.add_argument("--fractions", help="sphere volume fractions, e.g. 0.05,0.1,0.2,0.3")
     p.add_argument("--radius", type=float, default=2.0, help="sphere bead radius (2)")
@@ -490,6 +503,20 @@ def _add_viscosity(commands) -> None:
         type=_integer_at_least(1000),
         default=20000,
         help="steps of the rotational-drag run for the hydrodynamic radius (20000)",
+    )
+    p.add_argument(
+        "--sedimentation",
+        action="store_true",
+        help="the hydrodynamic radius of one sphere of --radius in --box two ways: its "
+        "rotational drag and its settling speed under a body force (Stokes with Hasimoto's "
+        "periodic correction), each --drag-steps long, with eta from --eta",
+    )
+    p.add_argument(
+        "--eta",
+        type=float,
+        default=0.870,
+        help="the fluid's viscosity for --sedimentation (0.870: docs/rheology.md's "
+        "Lees–Edwards value of the standard fluid)",
     )
     p.add_argument("--output-dir", metavar="DIR", default="viscosity", help="(./viscosity)")
     p.add_argument("--json", metavar="FILE", help="also write everything as JSON")
@@ -522,7 +549,35 @@ def _run_viscosity(args: argparse.Namespace) -> int:
             "--method makes its own table: leave out --fractions and --equilibrium (use "
             "--method einstein-helfand for the equilibrium estimate)"
         )
-    if args.method:
+    if args.sedimentation and (args.method or args.fractions or args.equilibrium):
+        raise InputError(
+            "--sedimentation makes its own table: leave out --method, --fractions and --equilibrium"
+        )
+    if args.sedimentation:
+        from .studies.viscosity import hydrodynamic_radius, sedimentation_radius
+
+        runs = {"radius": args.radius, "box": args.box, "eta": args.eta}
+        progress = not args.no_progress
+        result = {
+            **runs,
+            "rotational": hydrodynamic_radius(scene, args.radius, args.box, args.eta,
+                                              steps=args.drag_steps, progress=progress),
+            "sedimentation": sedimentation_radius(scene, args.radius, args.box, args.eta,
+                                                  steps=args.drag_steps, progress=progress),
+        }  # fmt: skip
+        for name in ("rotational", "sedimentation"):
+            r = result[name]
+            print(f"{name:<14} R_h = {r['hydrodynamic_radius']:.3f} +- "
+                  f"{r['hydrodynamic_radius_stderr']:.3f}  ({r['method']})")  # fmt: skip
+        apart = (
+            result["sedimentation"]["hydrodynamic_radius"]
+            - result["rotational"]["hydrodynamic_radius"]
+        )
+        combined = math.hypot(result["sedimentation"]["hydrodynamic_radius_stderr"],
+                              result["rotational"]["hydrodynamic_radius_stderr"])  # fmt: skip
+        result["sigmas_apart"] = apart / combined
+        print(f"apart by {apart:+.3f}, {apart / combined:+.2f} combined standard errors")
+    elif args.method:
         result = viscosity_methods(
             scene,
             args.method,
@@ -534,6 +589,7 @@ def _run_viscosity(args: argparse.Namespace) -> int:
             args.poiseuille_steps,
             args.output_dir,
             progress=not args.no_progress,
+            channel_g=args.channel_g,
         )
         _print_methods(result)
     elif args.fractions:

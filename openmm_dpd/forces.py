@@ -27,6 +27,7 @@ from .params import DPDParameters
 from .rigid import FRAME_TYPE, RigidBodies
 from .shear import SHEAR_RATE_PARAMETER
 from .units import to_reduced
+from .walls import WallLayers
 
 __all__ = ["PairForce", "bond_force", "conservative_force", "pair_force_of"]
 
@@ -344,6 +345,9 @@ class PairForce:
         Lees–Edwards shear at rate γ̇ (flow x, gradient y; :mod:`openmm_dpd.shear`): the
         box may lean along x and the image one box up moves with γ̇ L_y.  The rate is the
         context parameter ``dpd_shear_rate``.
+    walls : WallLayers, optional
+        Planar walls normal to y (:mod:`openmm_dpd.walls`), native route only: the force
+        moves their frozen beads and bounces back the beads that cross them.
 
     ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
     have each evaluation also store the conservative and dissipative + random pair virials in
@@ -360,6 +364,7 @@ class PairForce:
         rigid: RigidBodies | None = None,
         conservative: bool = False,
         shear_rate: float | openmm.unit.Quantity | None = None,
+        walls: WallLayers | None = None,
     ) -> None:
         bead_types = list(bead_types)
         if shear_rate is not None:
@@ -403,6 +408,7 @@ class PairForce:
         self._seed = int(seed)
         self._kT = float(params.kT)
         self._shear_rate = shear_rate
+        self._walls = walls
         self.force = self._python_force()
 
     def _python_force(self) -> openmm.PythonForce:
@@ -454,6 +460,13 @@ class PairForce:
                 "a Context; build a fresh model (e.g. openmm_dpd.build_system) for another "
                 "platform"
             )
+        if route == "numba" and self._walls is not None:
+            raise InputError(
+                "walls act in the native plugin's DPDPairForce (it moves the wall beads and "
+                "bounces back the beads that cross them between a step's drift and its force "
+                "evaluation); the numba route has no walls: run on the native route (it is "
+                "built where a C++ compiler was present at install: install one and reinstall)"
+            )
         index = _pair_force_index(system)
         system.removeForce(index)
         if route == "native":
@@ -463,6 +476,8 @@ class PairForce:
             native.set_compute_virial(self._computation.compute_virial)
             if self._shear_rate is not None:
                 native.set_shearing(self._shear_rate)
+            if self._walls is not None:
+                native.set_walls(self._walls)
             self._computation.native = native
             self.force = native.force
             self._label(self.force)
@@ -501,6 +516,18 @@ class PairForce:
         if self._computation.native is not None:
             return self._computation.native.shear_rate
         return float(dict(self.force.getGlobalParameters())[SHEAR_RATE_PARAMETER])
+
+    @property
+    def walls(self) -> bool:
+        """Whether the force holds planar walls (:mod:`openmm_dpd.walls`); read from the
+        native force, so a System from XmlSerializer says so too."""
+        native = self._computation.native
+        return native.walls if native is not None else getattr(self, "_walls", None) is not None
+
+    def wall_momentum(self) -> np.ndarray:
+        """(2, 3): the momentum the bounce-backs gave the lower and the upper wall since
+        the bound Context was made (the kinetic part of the walls' stress)."""
+        return self._computation.native.wall_momentum(self._computation._context())
 
     @property
     def rigid(self) -> RigidBodies | None:

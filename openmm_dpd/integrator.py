@@ -18,7 +18,10 @@ trajectory, and a checkpoint restores a and the noise counter, so a restart cont
 uninterrupted run bit for bit.  On the native route the System and this script hold the whole
 step (the force leans and wraps a sheared box in its update step), so a copy from
 ``XmlSerializer`` runs under OpenMM's own C++ ``step``; :meth:`DPDVerletIntegrator.step` adds
-the check for positions moved from outside, which a force cannot pass to the script.
+the check for positions moved from outside, which a force cannot pass to the script.  With
+walls (:mod:`openmm_dpd.walls`) the script's one update step sits after the drift (and the
+RATTLE position half), before the predictor: there the force moves the walls' beads and
+bounces back, on the mid-step velocity, the beads that crossed them.
 """
 
 from __future__ import annotations
@@ -159,6 +162,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 "move the other forces to groups 0-30"
             )
         self._shear = self._lees_edwards(system, dt)
+        # walls act between the drift and the force evaluation: the update step goes there
+        self._walls = self._pair is not None and self._pair.walls
         self._updates, self._moves = self._context_state_forces(system)
         self._kernel_predictor = (
             predictor == "auto"
@@ -168,6 +173,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             and not self._constrained
             and not self._iterate
             and not self._moves
+            and not self._walls
         )
         # the integration groups: what f means, and what a minimiser minimises (the
         # conservative energy, not the pair force's dissipative and random parts)
@@ -254,6 +260,13 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"{barostats[0]} with Lees–Edwards shear: the shear sets the box every step; "
                 "run the barostat without [shear] (or shear at a fixed volume)"
             )
+        if self._walls and (barostats or "CMMotionRemover" in names):
+            what = barostats[0] if barostats else "CMMotionRemover"
+            raise InputError(
+                f"{what} with walls: the walls hold the box's height and take up the fluid's "
+                "momentum (they are its frame of rest); remove the "
+                f"{what} from a System with walls"
+            )
         if barostats and self._pair is not None and self._pair.conservative:
             raise InputError(
                 f"{barostats[0]} on the fused pair path: its Monte Carlo moves need the "
@@ -270,7 +283,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         if self._kernel_predictor:
             self.addComputeGlobal(LAMBDA_PARAMETER, "lambda_")
             self.addComputeGlobal(EVALUATION_PARAMETER, "1")  # a recomputed a(t) is kept
-        if self._updates or self._native:
+        if (self._updates or self._native) and not self._walls:
             # barostats, CMMotionRemover and the native pair force (the shear's box and wrap)
             # act here; a Monte Carlo move that was accepted moved the particles, and then
             # a(t) belongs to the old positions
@@ -296,7 +309,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputePerDof("a", pair)
             self.addComputeGlobal(EVALUATION_PARAMETER, "0")
             return
-        if self._constrained:
+        if self._walls and not self._constrained:
+            # the walls move on and bounce back the beads that crossed them (v is then the
+            # mid-step velocity, which a bounce-back reverses) before the predictor
+            self.addComputePerDof("v", "v + 0.5*dt*a")
+            self.addComputePerDof("x", "x + dt*v")
+            self.addUpdateContextState()
+            self.addComputePerDof("v", "v + (lambda_ - 0.5)*dt*a")
+        elif self._constrained:
             self.addComputePerDof("v", "v + 0.5*dt*a")
             self.addComputePerDof("x", "x + dt*v")
             self.addComputePerDof("x1", "x")
@@ -304,9 +324,18 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             # the correction makes v the average velocity of the constrained step,
             # (x(t+dt) - x(t))/dt; the predictor adds (lambda - 1/2) dt a(t) to it
             predictor = " + (lambda_ - 0.5)*dt*a" if has_pair else ""
-            self.addComputePerDof("v", f"v + (x - x1)/dt{predictor}")
-            if self._record:
-                self.addComputePerDof("dx_constraint", "x - x1")
+            if self._walls:
+                # the walls act on the constrained positions and that velocity (OpenCL and
+                # CUDA hold the drift as a pending delta until the constraint step)
+                self.addComputePerDof("v", "v + (x - x1)/dt")
+                if self._record:
+                    self.addComputePerDof("dx_constraint", "x - x1")
+                self.addUpdateContextState()
+                self.addComputePerDof("v", f"v{predictor}")
+            else:
+                self.addComputePerDof("v", f"v + (x - x1)/dt{predictor}")
+                if self._record:
+                    self.addComputePerDof("dx_constraint", "x - x1")
         else:
             self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
             # v(t) + lambda dt a(t): the predictor, equal to (x(t+dt) - x(t))/dt + (lambda -
@@ -318,11 +347,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
             if self._iterate:
                 self.addComputeGlobal(ITERATION_PARAMETER, "0")
-            rest = self._non_pair_forces()
             acceleration = pair
             if self._keeps_pair_acceleration:
+                # first: on Reference and CPU the pair force places the rigid bodies' sites
+                # for the step (OpenMM's CustomIntegrator places them at its end only), which
+                # the other groups' forces on the sites need
                 self.addComputePerDof("a_pair", pair)
                 acceleration = "a_pair"
+            rest = self._non_pair_forces()
             if self._iterate:
                 self._self_consistent_velocity(pair, rest)
             else:

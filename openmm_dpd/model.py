@@ -32,13 +32,17 @@ from .rigid import (
 )
 from .shear import START_TILT, check_shear
 from .units import kelvin, particle_masses, to_reduced, to_reduced_array
+from .walls import WallLayers, Walls, check_walls, frozen_parameters, structure_parameters
 
 BODY_RESIDUE = "BDY"
 POLYMER_RESIDUE = "PLY"
+WALL_RESIDUE = "WAL"
+WALL_STRUCTURE_STEPS = 400  # of the slab run that gives the walls a fluid's structure
 
 __all__ = [
     "BODY_RESIDUE",
     "POLYMER_RESIDUE",
+    "WALL_RESIDUE",
     "Constraints",
     "DPDModel",
     "build_system",
@@ -55,8 +59,9 @@ class DPDModel:
     """A built DPD System with what belongs to it.
 
     Particles are ordered: free beads (as given), then each rigid body's frame particles
-    followed by its bead sites.  ``bead_types`` names every particle (``FRAME_TYPE`` for
-    frames); ``positions`` holds initial positions for all of them.
+    followed by its bead sites, then the walls' frozen beads (lower wall, upper wall).
+    ``bead_types`` names every particle (``FRAME_TYPE`` for frames); ``positions`` holds
+    initial positions for all of them; ``walls`` the walls' indices (None: no walls).
     """
 
     system: openmm.System
@@ -73,6 +78,7 @@ class DPDModel:
     bond_spec: dict = field(default_factory=dict)
     shear_rate: float = 0.0
     body_forces: list[BodyForce] = field(default_factory=list)
+    walls: WallLayers | None = None
 
     @property
     def n_particles(self) -> int:
@@ -105,10 +111,12 @@ def _topology(
     bodies: RigidBodies | None,
     box_lengths: np.ndarray,
     polymers: Sequence[Sequence[int]] = (),
+    walls: WallLayers | None = None,
 ) -> app.Topology:
     """Chains in particle order: each polymer a chain "polymer<k>" of one residue "PLY", runs
     of other free beads a chain "beads" (one residue per bead, named by type), each body a
-    chain "body<k>" of one residue "BDY" (three letters, so PDB files keep them too)."""
+    chain "body<k>" of one residue "BDY" (three letters, so PDB files keep them too), each
+    wall a chain "wall_lower"/"wall_upper" of one residue "WAL"."""
     topology = app.Topology()
     polymer_of = {i: k for k, members in enumerate(polymers) for i in members}
     residues: dict[int, app.Residue] = {}
@@ -132,6 +140,11 @@ def _topology(
                 atoms.append(topology.addAtom(FRAME_ATOM_NAME, None, residue))
             for site in bodies.site_particles[bodies.site_body == k]:
                 atoms.append(topology.addAtom(bead_types[site], None, residue))
+    if walls is not None:
+        for side, members in (("lower", walls.lower), ("upper", walls.upper)):
+            residue = topology.addResidue(WALL_RESIDUE, topology.addChain(f"wall_{side}"))
+            for i in members:
+                atoms.append(topology.addAtom(bead_types[i], None, residue))
     for i, j in bonds:
         topology.addBond(atoms[i], atoms[j])
     topology.setPeriodicBoxVectors(np.diag(box_lengths) * openmm.unit.nanometer)
@@ -157,6 +170,7 @@ def build_system(
     fused: bool = False,
     shear_rate: float | unit.Quantity = 0.0,
     body_forces: Sequence[BodyForce] = (),
+    walls: Walls | None = None,
 ) -> DPDModel:
     """A periodic System of DPD beads with the conservative and (if γ > 0) pair forces.
 
@@ -171,7 +185,10 @@ def build_system(
     (Lees–Edwards, flow along x, gradient along y: :mod:`openmm_dpd.shear`); 0 builds the
     unsheared System, with no shear code in it.  ``body_forces`` (:class:`ConstantForce`,
     :class:`PeriodicPoiseuille`) add one external force in its own group
-    (:mod:`openmm_dpd.body_forces`); none adds nothing.
+    (:mod:`openmm_dpd.body_forces`); none adds nothing.  ``walls`` (:class:`Walls`) puts
+    planar walls normal to y at the box faces (:mod:`openmm_dpd.walls`): every free bead and
+    body must lie between them; their frozen beads are made here, cut from a fluid
+    equilibrated at the walls' density, and appended last (native route only).
     """
     bead_types = list(bead_types)
     all_types = bead_types + [t for body in bodies for t in body.template.bead_types]
@@ -192,6 +209,9 @@ def build_system(
     if shear_rate:
         heaviest = max(params.mass(t) for t in used)
         check_shear(shear_rate, box, params.max_cutoff(used), params.kT, heaviest)
+    if walls is not None:
+        check_walls(walls, params, box, sorted(used), shear_rate)
+        box = _box(box_lengths, params.max_cutoff(used | {walls.type}))
     n_free = len(bead_types)
     bonds = [(int(i), int(j)) for i, j in bonds]
     for i, j in bonds:
@@ -230,6 +250,22 @@ def build_system(
             chunks += [frame_positions, body.bead_positions()]
             bead_types += [FRAME_TYPE] * len(frame_positions) + list(body.template.bead_types)
         everything = np.concatenate(chunks)
+    layers = None
+    if walls is not None:
+        planes = walls.planes(box[1])
+        reach = _body_reach(rigid, everything)
+        _refuse_in_walls(planes, box, None if positions is None else everything[:n_free],
+                         bodies, reach)  # fmt: skip
+        lower, upper = _wall_beads(walls, params, box, seed)
+        first, middle = len(bead_types), len(bead_types) + len(lower)
+        layers = WallLayers(
+            walls, planes, np.arange(first, middle), np.arange(middle, middle + len(upper)), reach
+        )
+        bead_types += [walls.type] * (len(lower) + len(upper))
+        everything = np.concatenate([everything, lower, upper])
+        for _ in range(len(lower) + len(upper)):
+            system.addParticle(0.0)  # frozen: the walls move their beads themselves
+        params = frozen_parameters(params, walls.type)
     exclusions = list(exclusions) + (bonds if exclude_bonded else [])
     if fused and exclusions:
         raise InputError(
@@ -248,21 +284,28 @@ def build_system(
     pair = None
     # bodies always need it: besides the thermostat it places their sites mid-step; shear
     # needs it for the rate it holds and the box it leans
-    if np.any(params.tables(used)["gamma"] > 0) or rigid is not None or fused or shear_rate:
+    thermostat = np.any(params.tables(used)["gamma"] > 0)
+    if thermostat or rigid is not None or fused or shear_rate or layers is not None:
         pair = PairForce(
-            params, bead_types, seed, rigid=rigid, conservative=fused, shear_rate=shear_rate or None
-        )
+            params, bead_types, seed, rigid=rigid, conservative=fused,
+            shear_rate=shear_rate or None, walls=layers,
+        )  # fmt: skip
         pair.add_to(system)
         pair.use_route(system, _native.default_route())
     body_forces = list(body_forces)
     if body_forces:
         check_body_forces(body_forces, params, used, shear_rate)
-        external = body_force(body_forces, bead_types, box)
+        # the walls' frozen beads feel no body force (it would move nothing, and count in
+        # the forces on the walls)
+        free_of_walls = bead_types[
+            : len(bead_types) - (0 if layers is None else len(layers.particles))
+        ]
+        external = body_force(body_forces, free_of_walls, box)
         if external is not None:
             system.addForce(external)
     return DPDModel(
         system=system,
-        topology=_topology(bead_types, n_free, bonds, rigid, box, polymers),
+        topology=_topology(bead_types, n_free, bonds, rigid, box, polymers, layers),
         params=params,
         bead_types=bead_types,
         box_lengths=box,
@@ -275,7 +318,73 @@ def build_system(
         bond_spec=dict(kind=bond_kind, k=bond_k, r0=bond_r0, r_max=bond_r_max),
         shear_rate=shear_rate,
         body_forces=body_forces,
+        walls=layers,
     )
+
+
+def _body_reach(rigid: RigidBodies | None, positions: np.ndarray) -> list[float]:
+    """Each body's reach: the distance from its frame's centre to its farthest bead."""
+    if rigid is None:
+        return []
+    reach = []
+    for k, frame in enumerate(rigid.frames):
+        centre = positions[frame.particles].mean(axis=0)
+        sites = positions[rigid.site_particles[rigid.site_body == k]]
+        reach.append(float(np.max(np.linalg.norm(sites - centre, axis=1))))
+    return reach
+
+
+def _refuse_in_walls(
+    planes: tuple[float, float],
+    box: np.ndarray,
+    free: np.ndarray | None,
+    bodies: Sequence[PlacedBody],
+    reach: Sequence[float],
+) -> None:
+    """A free bead or a body placed into a wall is refused, naming it."""
+    where = f"the fluid lives in {planes[0]:g} <= y <= {planes[1]:g} between the walls"
+    if free is not None and len(free):
+        y = np.mod(free[:, 1], box[1])
+        outside = np.flatnonzero((y < planes[0]) | (y > planes[1]))
+        if len(outside):
+            i = int(outside[0])
+            raise InputError(
+                f"free bead {i} at y = {y[i]:.4g} lies in a wall ({len(outside)} beads do); "
+                f"{where}: place the beads there"
+            )
+    for k, (body, r) in enumerate(zip(bodies, reach, strict=True)):
+        y = float(np.mod(body.center[1], box[1]))
+        if y - r < planes[0] or y + r > planes[1]:
+            raise InputError(
+                f"body {k} (centre y = {y:.4g}, reach {r:.4g}) is placed into a wall; {where}: "
+                "place its centre at least its reach inside them"
+            )
+
+
+def _wall_beads(walls: Walls, params: DPDParameters, box: np.ndarray, seed: int):
+    """The two walls' frozen beads, cut from a fluid of the wall type at the walls' density:
+    a periodic slab L_x × 2t × L_z equilibrated for WALL_STRUCTURE_STEPS steps and cut at
+    y = t, the lower half kept where it is (0 <= y < t), the upper moved to L_y − t <= y <
+    L_y, so the walls meet across the box face as the bulk does."""
+    if _native.default_route() != "native":
+        raise InputError(
+            "walls act in the native plugin's DPDPairForce, which this installation lacks "
+            "(it is built where a C++ compiler was present at install): install a compiler "
+            "and reinstall openmm-dpd to use walls"
+        )
+    t = float(walls.thickness)
+    slab = np.array([box[0], 2.0 * t, box[2]])
+    n = check_bead_count(walls.density * float(np.prod(slab)), "walls.density", "lower it")
+    rng = np.random.default_rng([int(seed), 0x3A11])
+    model = build_system(structure_parameters(params, walls.type), [walls.type] * n, slab,
+                         int(seed), positions=rng.random((n, 3)) * slab, fused=True)  # fmt: skip
+    simulation = create_simulation(model, dt=0.02, platform="CPU")
+    simulation.step(WALL_STRUCTURE_STEPS)
+    x = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    x = np.mod(x, slab)
+    lower = x[x[:, 1] < t]
+    upper = x[x[:, 1] >= t] + np.array([0.0, box[1] - 2.0 * t, 0.0])
+    return lower, upper
 
 
 def outside_bodies(
@@ -506,6 +615,9 @@ def create_simulation(
     if integrator.shear is not None:  # start in the steady flow, peculiar momentum zero
         positions = state.getPositions(asNumpy=True)._value
         velocities = integrator.shear.with_flow(positions, velocities, model.shear_rate)
+    if model.walls is not None:  # the walls' own velocity, which their beads keep
+        walls = model.walls.particles
+        velocities[walls] = model.walls.velocities(len(velocities))[walls]
     context.setVelocities(velocities)
     return simulation
 

@@ -8,18 +8,13 @@ evaluation; it is switched on only when a pressure is asked for.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import math
-import warnings
-from dataclasses import dataclass
-
 import numpy as np
 import openmm
 
 from .errors import InputError
 from .model import DPDModel, particle_masses
 from .shear import peculiar_velocities
+from .statistics import Estimate, estimate
 from .stress import (
     VOIGT,
     hand_over_virial,
@@ -54,49 +49,17 @@ UNITS = {
 
 
 def degrees_of_freedom(system: openmm.System) -> int:
-    """3 per massive particle, less constraints, less 3 for the conserved total momentum."""
-    massive = int(np.count_nonzero(particle_masses(system)))
-    return 3 * massive - system.getNumConstraints() - 3
+    """3 per massive particle, less constraints, less 3 for the conserved total momentum;
+    a System with frozen particles (massless and not virtual sites: walls) conserves no
+    momentum, and keeps those 3."""
+    masses = particle_masses(system)
+    frozen = any(m == 0 and not system.isVirtualSite(i) for i, m in enumerate(masses))
+    return 3 * int(np.count_nonzero(masses)) - system.getNumConstraints() - (0 if frozen else 3)
 
 
 def kinetic_temperature(velocities: np.ndarray, masses: np.ndarray, dof: int) -> float:
     """k_BT = Σ m v² / dof [energy]."""
     return float(np.einsum("i,ij,ij->", masses, velocities, velocities) / dof)
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A time average with its standard error and the statistical inefficiency g it used."""
-
-    mean: float
-    stderr: float
-    inefficiency: float
-    n_samples: int
-
-
-def _timeseries():
-    # pymbar prints a banner about JAX on import; keep the CLI's output clean
-    sink = io.StringIO()
-    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            from pymbar import timeseries
-    return timeseries
-
-
-def estimate(samples) -> Estimate:
-    """Mean and standard error sqrt(g · var / n), g = 1 + 2τ from pymbar's timeseries."""
-    x = np.asarray(samples, dtype=float)
-    n = len(x)
-    if n < 2:
-        raise InputError("an error estimate needs at least 2 samples; run more steps")
-    if np.ptp(x) == 0.0:
-        return Estimate(float(x[0]), 0.0, 1.0, n)
-    timeseries = _timeseries()
-    sink = io.StringIO()
-    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-        g = float(timeseries.statistical_inefficiency(x, fft=False))
-    return Estimate(float(x.mean()), math.sqrt(g * x.var(ddof=1) / n), g, n)
 
 
 def _units(name: str) -> str:

@@ -263,6 +263,29 @@ def plot_poiseuille(
     _save(plt, figure, axis, path, title)
 
 
+def plot_walls(
+    path: str | os.PathLike, title: str, profile: np.ndarray, planes, label: str
+) -> None:
+    """A flow between walls (columns y, u_x, stderr, density, fit: its CSV): u_x ± 2 stderr
+    with its fit (``label``) above, the free beads' density below, the wall planes dashed."""
+    plt = _pyplot()
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(5.0, 5.6), sharex=True)
+    y, u, stderr, density, fit = np.asarray(profile, dtype=float).T
+    inside = density > 0
+    top.errorbar(y[inside], u[inside], yerr=2 * stderr[inside], fmt="o", ms=3, capsize=2,
+                 label="measured, ±2 stderr")  # fmt: skip
+    top.plot(y, fit, "k-", lw=0.8, label=label)
+    top.set_ylabel("u_x(y)")
+    bottom.plot(y[inside], density[inside], "o-", ms=3, lw=0.8, label="free beads")
+    bottom.set_ylabel("number density")
+    bottom.set_xlabel("y")
+    for axis in (top, bottom):
+        for plane in planes:
+            axis.axvline(plane, color="0.5", ls="--", lw=0.8)
+    bottom.legend(fontsize=7)
+    _save(plt, figure, top, path, title)
+
+
 def plot_relative_viscosity(path: str | os.PathLike, series: dict, curves: dict) -> None:
     """η_r ± 2 stderr against the hydrodynamic φ, with the classical curves (name → f(φ))."""
     plt = _pyplot()

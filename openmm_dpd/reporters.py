@@ -19,6 +19,8 @@ __all__ = [
     "StateRecorder",
     "TrajectoryWriter",
     "VelocityProfile",
+    "WallCrossings",
+    "WallStress",
     "finite_json",
     "load_state_record",
     "rdf_selections",
@@ -503,6 +505,8 @@ class VelocityProfile:
         self.slopes: list[float] = []
         self._momentum: list[np.ndarray] = []
         self._mass = np.zeros(self.bins)
+        self._count = np.zeros(self.bins)
+        self._slab_volume = float(np.prod(model.box_lengths)) / self.bins
         self._sheared = bool(model.shear_rate)  # else no shear parameter: no image remap
 
     def describeNextReport(self, simulation) -> dict:
@@ -524,6 +528,7 @@ class VelocityProfile:
         slab = np.minimum((y / ly * self.bins).astype(np.int64), self.bins - 1)
         self._momentum.append(np.bincount(slab, m * vx, self.bins))
         self._mass += np.bincount(slab, m, self.bins)
+        self._count += np.bincount(slab, None, self.bins)
         self.steps.append(simulation.currentStep)
 
     def profile(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -544,12 +549,104 @@ class VelocityProfile:
         mass of each slab per sample (what a fit that is linear in u_x needs)."""
         mass_per_sample = self._mass / len(self._momentum)
         centres = (np.arange(self.bins) + 0.5) * self.length_y / self.bins
-        return centres, np.array(self._momentum) / mass_per_sample, mass_per_sample
+        # a slab with no free bead (inside a wall) has no flow velocity: NaN, not 0/0
+        velocity = np.full((len(self._momentum), self.bins), np.nan)
+        np.divide(np.array(self._momentum), mass_per_sample, out=velocity,
+                  where=mass_per_sample > 0)  # fmt: skip
+        return centres, velocity, mass_per_sample
+
+    def density(self) -> np.ndarray:
+        """The mean number density of the free beads in each slab."""
+        return self._count / (len(self.steps) * self._slab_volume)
 
     def write(self, path: str | os.PathLike, rate: float) -> dict:
         """The profile as CSV and what the summary says of it (:func:`write_profile`)."""
         y, u, stderr = self.profile()
         return write_profile(path, y, u, stderr, self.slopes, rate, self.length_y)
+
+
+class WallStress:
+    """An OpenMM reporter of the shear stress the fluid exerts on the walls of a channel or
+    Couette cell, τ = (F_x,lower − F_x,upper)/(2 L_x L_z), one sample per ``interval`` steps.
+
+    A wall's force F has two parts: its beads' x-forces in each step's own force evaluation
+    (the pair force's, with the conservative force in it on the fused path, else OpenMM's
+    conservative force group at the same positions; the walls' beads do not interact with
+    one another, so this is the fluid's alone), and the momentum the bounce-backs gave it
+    over the interval divided by its length (the kinetic part of the stress, carried across
+    the plane by the beads themselves, which no pair force carries).  The pair forces are
+    read every step, since their random part is white noise of size σ/√Δt and every step
+    counts, and averaged over each interval, so there is one τ per profile sample; the first
+    interval only starts the clock and records nothing.
+    """
+
+    def __init__(self, model, interval: int) -> None:
+        if model.walls is None or model.pair is None:
+            raise InputError("the wall stress needs a model with walls (build it with walls=)")
+        self.model = model
+        self.interval = int(interval)
+        self._area = float(model.box_lengths[0] * model.box_lengths[2])
+        self._group = None if model.pair.conservative else model.conservative.getForceGroup()
+        self.steps: list[int] = []
+        self.samples: list[float] = []
+        self.kinetic: list[float] = []  # the bounce-backs' part of each sample
+        self._last: tuple[int, np.ndarray] | None = None  # step and momentum at the cut
+        self._pair: list[float] = []  # F_x,lower − F_x,upper of each step since the cut
+
+    def describeNextReport(self, simulation) -> dict:
+        return {"steps": 1, "periodic": False, "include": []}
+
+    def report(self, simulation, state) -> None:
+        step = simulation.currentStep
+        if self._last is not None:
+            forces = np.array(self.model.pair.last_forces)
+            if self._group is not None:
+                state = simulation.context.getState(getForces=True, groups={self._group})
+                forces += state.getForces(asNumpy=True)._value
+            walls = self.model.walls
+            self._pair.append(float(forces[walls.lower, 0].sum() - forces[walls.upper, 0].sum()))
+        if step % self.interval:
+            return
+        momentum = self.model.pair.wall_momentum()[:, 0]
+        last, self._last = self._last, (step, momentum)
+        pair, self._pair = self._pair, []
+        if last is None or not pair:
+            return
+        dt = simulation.integrator.getStepSize().value_in_unit(openmm.unit.picosecond)
+        bounced = (momentum - last[1]) / ((step - last[0]) * dt)
+        kinetic = float(bounced[0] - bounced[1]) / (2.0 * self._area)
+        self.samples.append(float(np.mean(pair)) / (2.0 * self._area) + kinetic)
+        self.kinetic.append(kinetic)
+        self.steps.append(step)
+
+
+class WallCrossings:
+    """An OpenMM reporter that checks every step that no bead (free beads and the rigid
+    bodies' beads) lies past a wall's plane: ``crossings`` counts the beads found outside
+    the channel, summed over the ``steps`` checked."""
+
+    def __init__(self, model) -> None:
+        from .rigid import FRAME_TYPE
+
+        if model.walls is None:
+            raise InputError("wall crossings need a model with walls (build it with walls=)")
+        walls = set(model.walls.particles.tolist())
+        self._beads = np.array(
+            [i for i, t in enumerate(model.bead_types) if t != FRAME_TYPE and i not in walls],
+            dtype=np.int64,
+        )
+        self._walls = model.walls
+        self._length_y = float(model.box_lengths[1])
+        self.crossings = 0
+        self.steps = 0
+
+    def describeNextReport(self, simulation) -> dict:
+        return {"steps": 1, "periodic": False, "include": ["positions"]}
+
+    def report(self, simulation, state) -> None:
+        y = state.getPositions(asNumpy=True)._value[self._beads, 1]
+        self.crossings += int(np.count_nonzero(~self._walls.inside(y, self._length_y)))
+        self.steps += 1
 
 
 def write_profile(path, y, u, stderr, slopes, rate: float, length_y: float) -> dict:

@@ -333,19 +333,35 @@ def place_bodies(
     seed: int,
     gap: float | unit.Quantity = 0.0,
     max_attempts: int = 20000,
+    region: tuple[np.ndarray | unit.Quantity, np.ndarray | unit.Quantity] | None = None,
 ) -> list[PlacedBody]:
     """Random, non-overlapping positions and orientations for ``templates`` in the box.
 
     Bounding spheres are kept ``gap`` apart; fails with a clear error when they do not fit.
+    ``region`` = (low, high) corners: where the region is narrower than the box (between
+    walls), each body's bounding sphere lies within it, a tenth of a length unit clear.
     """
     box = np.broadcast_to(to_reduced_array(box_lengths, "length", "box_lengths"), (3,))
     gap = to_reduced(gap, "length", "gap")
     rng = np.random.default_rng(seed)
+    if region is None:
+        low, high = np.zeros(3), box
+    else:
+        low, high = (np.broadcast_to(to_reduced_array(corner, "length", "region"), (3,))
+                     for corner in region)  # fmt: skip
+    bounded = (low > 0) | (high < box)
     placed: list[PlacedBody] = []
     for k, template in enumerate(templates):
         check_bodies_fit([PlacedBody(template, np.zeros(3))], box)
+        margin = np.where(bounded, template.extent + 0.1, 0.0)
+        if np.any(high - low < 2 * margin):
+            raise InputError(
+                f"body {k} (bounding radius {template.extent:.3g}) does not fit between the "
+                f"walls ({float(np.min((high - low)[bounded])):.3g} apart); use smaller bodies "
+                "or a wider channel"
+            )
         for _ in range(max_attempts):
-            centre = rng.random(3) * box
+            centre = low + margin + rng.random(3) * (high - low - 2 * margin)
             if all(
                 np.linalg.norm(minimum_image(centre - p.center, box))
                 >= template.extent + p.template.extent + gap

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import openmm
 
-from .body_forces import periodic_poiseuille_fit
+from .body_forces import ConstantForce, periodic_poiseuille_fit
 from .errors import InputError
 from .model import Constraints, particle_masses
 from .observables import (
@@ -36,6 +36,8 @@ from .reporters import (
     RDFCollector,
     TrajectoryWriter,
     VelocityProfile,
+    WallCrossings,
+    WallStress,
     finite_json,
     read_csv_samples,
     write_topology,
@@ -43,6 +45,7 @@ from .reporters import (
 from .rigid import FRAME_TYPE
 from .scene import Scene, build, simulation_for
 from .shear import peculiar_velocities
+from .walls import channel_poiseuille_fit, couette_fit
 
 __all__ = ["UNITS", "RunResult", "run_scene", "simulation_for"]
 
@@ -323,7 +326,11 @@ def run_scene(
     if out.checkpoint_interval:
         checkpoints = _Checkpoints(directory, out.checkpoint_interval, production_start)
         files["checkpoint"] = str(checkpoints.path)
-    simulation.reporters += [r for r in (recorder, trajectory, rdf, profile) if r is not None]
+    measures_walls = profile is not None and model.walls is not None
+    wall_stress = WallStress(model, out.interval) if measures_walls else None
+    crossings = WallCrossings(model) if measures_walls else None
+    reporters = (recorder, trajectory, rdf, profile, wall_stress, crossings)
+    simulation.reporters += [r for r in reporters if r is not None]
     first = simulation.currentStep
     interrupted, error = False, None
     clock = time.perf_counter()
@@ -383,6 +390,11 @@ def run_scene(
         result["poiseuille"] = _poiseuille_summary(
             scene, model, profile, recorder.samples["kT"], place("profile", out.profile_file)
         )
+    if model.walls is not None and profile is not None and len(profile.steps) >= 2:
+        result["walls"] = _walls_summary(
+            scene, model, profile, wall_stress, place("profile", out.profile_file)
+        )
+        result["walls"].update(crossings=crossings.crossings, steps_checked=crossings.steps)
     if out.plot and done:
         from .plots import plot_run
 
@@ -443,6 +455,60 @@ def _poiseuille_summary(scene: Scene, model, profile: VelocityProfile, kT, path:
         "file": path.name,
         "units": "y in nm, u_x in nm/ps, eta in reduced units",
     }
+
+
+def _walls_summary(
+    scene: Scene, model, profile: VelocityProfile, wall_stress: WallStress, path: Path
+) -> dict:
+    """What a flow between walls says: the planes, the density profile (written with u_x),
+    and where the walls move, the Couette fit (η from the wall stress over the bulk rate,
+    the slip lengths); where they rest and a constant force along x pushes the fluid, the
+    channel Poiseuille fit (η, the slip length), each over every bin in the channel and
+    again without the bins within one cutoff of a wall (its layering)."""
+    layers = model.walls
+    y, velocities, _ = profile.samples()
+    _, u, u_stderr = profile.profile()
+    density = profile.density()
+    r_cut = model.params.max_cutoff(set(model.bead_types) - {FRAME_TYPE})
+    out: dict = {
+        "planes": list(layers.planes),
+        "speeds": list(layers.walls.speeds),
+        "thickness": layers.walls.thickness,
+        "wall_density": layers.walls.density,
+        "wall_beads": len(layers.particles),
+        "file": path.name,
+        "units": "y in nm, u_x in nm/ps, density in 1/nm^3, eta in reduced units",
+    }
+    fit = np.full(len(y), np.nan)
+    speeds = layers.walls.speeds
+    pushes = [f for f in scene.body_forces() if isinstance(f, ConstantForce) and f.force[0]]
+    if speeds[0] != speeds[1]:
+        samples = min(len(wall_stress.samples), len(velocities))
+        for key, exclude in (("couette", 0.0), ("couette_bulk", r_cut)):
+            out[key] = couette_fit(y, velocities[-samples:], layers.planes, speeds,
+                                   wall_stress.samples[-samples:], exclude)  # fmt: skip
+        fit = np.asarray(out["couette"].pop("fit"))
+        out["couette_bulk"].pop("fit")
+        # the bounce-backs' share of the wall stress: the kinetic part no pair force carries
+        out["couette"]["wall_stress_kinetic"] = float(np.mean(wall_stress.kinetic))
+    elif len(pushes) == 1 and not any(speeds):
+        (push,) = pushes
+        types = np.asarray(model.bead_types)
+        pushed = np.isin(types, push.bead_types) if push.bead_types else types != FRAME_TYPE
+        pushed &= ~np.isin(np.arange(len(types)), layers.particles)
+        n = float(np.sum(pushed & (types != FRAME_TYPE)))
+        channel_volume = layers.width * float(model.box_lengths[0] * model.box_lengths[2])
+        for key, exclude in (("channel", 0.0), ("channel_bulk", r_cut)):
+            out[key] = channel_poiseuille_fit(
+                y, velocities, layers.planes, n / channel_volume, push.force[0], exclude
+            )
+        fit = np.asarray(out["channel"].pop("fit"))
+        out["channel_bulk"].pop("fit")
+    inside = layers.inside(y, float(model.box_lengths[1]))
+    fit[~inside] = np.nan
+    np.savetxt(path, np.column_stack([y, u, u_stderr, density, fit]), delimiter=",",
+               header="y,u_x,u_x_stderr,density,fit", comments="", fmt="%.8g")  # fmt: skip
+    return out
 
 
 def _load_checkpoint(simulation, directory: Path) -> dict:

@@ -3,14 +3,15 @@ compiles only the effects the scene asks for.
 
 A :class:`Scene` is the same thing in Python and as a TOML file (``docs/scene-format.md``):
 box, kT, seed, bead types with masses and counts or densities, type-pair a, γ, r_c, polymers,
-rigid bodies, the integrator and the outputs.  Reading a file checks every key and type and
-names the key and its line when one is wrong.
+rigid bodies, body forces, Lees–Edwards shear or walls, the integrator and the outputs.
+Reading a file checks every key and type and names the key and its line when one is wrong.
 
 What :func:`build` leaves out when the scene does not call for it: the dissipative/random pair
 force when every used γ is 0 (then the integrator has no predictor; rigid bodies keep the pair
 force only to place their sites, and it evaluates nothing), constraint steps without bodies,
 the bond force without polymers, the body force without ``[[forces]]`` or a type's
-``force``, the virial and constraint-force records unless an output
+``force``, the walls and their update step without ``[walls]``, the virial and
+constraint-force records unless an output
 asks for pressure or stress, and every file that no output names.
 """
 
@@ -41,6 +42,7 @@ from .model import DPDModel, build_system, create_simulation, outside_bodies
 from .params import DPDParameters
 from .rigid import BodyTemplate, place_bodies, rod, sphere, spheroid
 from .shear import MAX_STRAIN_PER_STEP, check_shear
+from .walls import Walls, check_walls
 
 __all__ = [
     "OBSERVABLES",
@@ -56,6 +58,7 @@ __all__ = [
     "SceneError",
     "ShearSpec",
     "TypeSpec",
+    "WallsSpec",
     "bead_plan",
     "build",
     "load_scene",
@@ -205,6 +208,24 @@ class ShearSpec:
 
 
 @dataclass
+class WallsSpec:
+    """Planar walls normal to y at the box faces (:mod:`openmm_dpd.walls`): frozen beads of
+    ``type`` (a type of its own, with no count or density: its pairs with the fluid types
+    set how the walls act, its own pair the structure they are cut from), ``thickness`` each,
+    at ``density``; ``lower_speed`` and ``upper_speed`` move them along x (a Couette cell).
+    The free beads fill the channel between them, at their density per unit volume of it."""
+
+    type: str = ""
+    thickness: float = 1.0
+    density: float = 3.0
+    lower_speed: float = 0.0
+    upper_speed: float = 0.0
+
+    def walls(self) -> Walls:
+        return Walls(self.type, self.thickness, self.density, self.lower_speed, self.upper_speed)
+
+
+@dataclass
 class OutputSpec:
     """What the run writes (file names relative to ``directory``; empty: not written).
 
@@ -254,6 +275,7 @@ class Scene:
     integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
     output: OutputSpec = field(default_factory=OutputSpec)
     shear: ShearSpec | None = None
+    walls: WallsSpec | None = None
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -261,6 +283,22 @@ class Scene:
     @property
     def box_lengths(self) -> np.ndarray:
         return np.broadcast_to(np.asarray(self.box, float), (3,)).copy()
+
+    @property
+    def fluid_region(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) corners of where free beads and bodies go: the box, or between the
+        walls' planes."""
+        box = self.box_lengths
+        low = np.zeros(3)
+        if self.walls is not None:
+            low[1], box[1] = self.walls.walls().planes(box[1])
+        return low, box
+
+    @property
+    def fluid_types(self) -> list[str]:
+        """Every declared type but the walls'."""
+        wall = self.walls.type if self.walls is not None else None
+        return [name for name in self.types if name != wall]
 
     def method(self) -> str:
         """The rigid-body route: "quaternion" if any body group asks for it."""
@@ -455,12 +493,14 @@ def _validate(scene: Scene) -> None:
     if scene.shear is not None:
         _validate_shear(scene)
     _validate_forces(scene)
+    if scene.walls is not None:
+        _validate_walls(scene)
     poiseuille = scene.poiseuille
-    if "profile" in output.observables and not (scene.shear_rate or poiseuille):
+    if "profile" in output.observables and not (scene.shear_rate or poiseuille or scene.walls):
         raise SceneError(
-            "output.observables: 'profile' is the velocity profile of a sheared run or a "
-            "periodic Poiseuille one; add a [shear] table with a rate, or a [[forces]] "
-            'entry of kind = "periodic-poiseuille"'
+            "output.observables: 'profile' is the velocity profile of a sheared run, a "
+            "periodic Poiseuille one or a flow between walls; add a [shear] table with a "
+            'rate, a [[forces]] entry of kind = "periodic-poiseuille", or [walls]'
         )
     if poiseuille and "profile" in output.observables and output.profile_bins % 2:
         raise SceneError(
@@ -507,6 +547,38 @@ def _validate_forces(scene: Scene) -> None:
             raise SceneError(f"{where}: {error}{fix}") from None
 
 
+def _validate_walls(scene: Scene) -> None:
+    """The wall type (declared, of the walls only) and :func:`check_walls`' limits."""
+    spec = scene.walls
+    if spec.type not in scene.types:
+        raise SceneError(
+            f"walls.type = {spec.type!r}: name a declared bead type for the walls' beads "
+            f"(types: {', '.join(scene.types)})"
+        )
+    own = scene.types[spec.type]
+    if own.count is not None or own.density is not None or own.force is not None:
+        raise SceneError(
+            f"types.{spec.type}: the walls' type has no count, density or force of its own "
+            "(the walls' beads are made at walls.density); declare another type for the fluid"
+        )
+    users = [f"polymers[{k}]" for k, p in enumerate(scene.polymers) if spec.type in p.sequence]
+    users += [f"bodies[{k}]" for k, b in enumerate(scene.bodies) if b.type == spec.type]
+    if users:
+        raise SceneError(
+            f"{users[0]}: uses the walls' type {spec.type!r}; give it a type of its own"
+        )
+    if scene.method() == "quaternion":
+        raise SceneError(
+            "walls: the quaternion method steps the bodies in NumPy without walls; use "
+            "method = 'rattle'"
+        )
+    try:
+        check_walls(spec.walls(), scene.params(), scene.box_lengths, scene.fluid_types,
+                    scene.shear_rate)  # fmt: skip
+    except InputError as error:
+        raise SceneError(f"walls: {error}") from None
+
+
 def _validate_shear(scene: Scene) -> None:
     """The rate and the box against :func:`openmm_dpd.shear.check_shear`, the strain per
     step, and the features that cannot shear."""
@@ -543,6 +615,7 @@ _SECTIONS: dict[str, type] = {
     "integrator": IntegratorSpec,
     "output": OutputSpec,
     "shear": ShearSpec,
+    "walls": WallsSpec,
 }
 _RENAMED = {"lambda": "lambda_"}  # TOML key -> field name
 
@@ -736,6 +809,8 @@ def scene_to_toml(scene: Scene) -> str:
     data["output"] = _plain(scene.output)
     if scene.shear is not None:
         data["shear"] = _plain(scene.shear)
+    if scene.walls is not None:
+        data["walls"] = _plain(scene.walls)
     return tomli_w.dumps(data)
 
 
@@ -759,16 +834,27 @@ class BuiltScene:
         return self.needs_virial and self.model.system.getNumConstraints() > 0
 
 
-def _random_walk(rng: np.random.Generator, length: int, step: float, box: np.ndarray) -> np.ndarray:
+def _random_walk(
+    rng: np.random.Generator, length: int, step: float, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
     directions = rng.normal(size=(length - 1, 3))
     directions *= step / np.linalg.norm(directions, axis=1, keepdims=True)
-    start = rng.random(3) * box
+    start = low + rng.random(3) * (high - low)
     return np.concatenate([start[None], start + np.cumsum(directions, axis=0)])
 
 
 def _free_beads(scene: Scene, placed, rng: np.random.Generator):
-    """Free beads: types, positions (unwrapped polymers), bonds and the polymers' indices."""
+    """Free beads: types, positions (unwrapped polymers), bonds and the polymers' indices;
+    between the walls where there are walls."""
     box = scene.box_lengths
+    low, high = scene.fluid_region
+
+    def inside(x: np.ndarray) -> np.ndarray:
+        folded = x % box
+        return outside_bodies(folded, placed, box) & np.all(
+            (folded >= low) & (folded <= high), axis=1
+        )
+
     types: list[str] = []
     chunks: list[np.ndarray] = []
     bonds: list[tuple[int, int]] = []
@@ -777,8 +863,8 @@ def _free_beads(scene: Scene, placed, rng: np.random.Generator):
         step = 0.7 if polymer.bond == "harmonic" else min(0.7, 0.8 * polymer.r_max)
         for _ in range(polymer.count):
             for _attempt in range(1000):
-                walk = _random_walk(rng, len(polymer.sequence), step, box)
-                if outside_bodies(walk % box, placed, box).all():
+                walk = _random_walk(rng, len(polymer.sequence), step, low, high)
+                if inside(walk).all():
                     break
             else:
                 raise SceneError(
@@ -791,18 +877,17 @@ def _free_beads(scene: Scene, placed, rng: np.random.Generator):
             polymers.append(indices)
             types += polymer.sequence
             chunks.append(walk)
-    volume = float(np.prod(box))
+    volume = float(np.prod(high - low))
     for name, spec in scene.types.items():
         if spec.density is not None:
-            candidates = rng.random((round(spec.density * volume), 3)) * box
-            positions = candidates[outside_bodies(candidates, placed, box)]
+            candidates = low + rng.random((round(spec.density * volume), 3)) * (high - low)
+            positions = candidates[inside(candidates)]
         elif spec.count:
             positions = np.zeros((0, 3))
             while len(positions) < spec.count:
-                candidates = rng.random((2 * (spec.count - len(positions)) + 8, 3)) * box
-                positions = np.concatenate(
-                    [positions, candidates[outside_bodies(candidates, placed, box)]]
-                )
+                size = (2 * (spec.count - len(positions)) + 8, 3)
+                candidates = low + rng.random(size) * (high - low)
+                positions = np.concatenate([positions, candidates[inside(candidates)]])
             positions = positions[: spec.count]
         else:
             continue
@@ -831,10 +916,12 @@ def bead_plan(scene: Scene) -> BeadPlan:
     """Count the scene's beads, refusing before any allocation a size that this machine's
     memory cannot hold (the message names the key that set it) and a ``count`` or
     ``density`` that gives a type no bead at all."""
-    volume = float(np.prod(scene.box_lengths))
-    counts = dict.fromkeys(scene.types, 0)
+    low, high = scene.fluid_region
+    volume = float(np.prod(high - low))
+    counts = dict.fromkeys(scene.fluid_types, 0)
     causes: dict[str, float] = {}
-    for name, spec in scene.types.items():
+    for name in scene.fluid_types:
+        spec = scene.types[name]
         if spec.density is not None:
             key = f"types.{name}.density = {spec.density:g} (box volume {volume:g})"
             n = check_bead_count(spec.density * volume, key, "lower the density or the box")
@@ -893,7 +980,8 @@ def build(scene: Scene) -> BuiltScene:
     rng = np.random.default_rng(scene.seed)
     templates = [t for t, body in zip(plan.templates, scene.bodies, strict=True)
                  for _ in range(body.count)]  # fmt: skip
-    placed = place_bodies(templates, box, scene.seed) if templates else []
+    low, high = scene.fluid_region
+    placed = place_bodies(templates, box, scene.seed, region=(low, high)) if templates else []
     types, positions, bonds, polymers = _free_beads(scene, placed, rng)
     bond = scene.polymers[0] if scene.polymers else PolymerSpec(["_", "_"])
     model = build_system(
@@ -913,6 +1001,7 @@ def build(scene: Scene) -> BuiltScene:
         fused=scene.integrator.fused_pairs,
         shear_rate=scene.shear_rate,
         body_forces=scene.body_forces(),
+        walls=scene.walls.walls() if scene.walls is not None else None,
     )
     present = set(model.bead_types)
     warnings = list(plan.warnings) + [
@@ -931,7 +1020,7 @@ def _force_warnings(scene: Scene, model: DPDModel) -> list[str]:
     out = []
     counts = {name: model.bead_types.count(name) for name in scene.types}
     net = np.zeros(3)
-    for force in scene.body_forces():
+    for force in [] if scene.walls is not None else scene.body_forces():
         if isinstance(force, ConstantForce):
             pushed = sum(counts[t] for t in force.bead_types or scene.types)
             net += pushed * np.asarray(force.force)

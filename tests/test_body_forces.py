@@ -315,10 +315,7 @@ def test_the_lammps_deck_adds_the_forces(tmp_path):
     assert meta["poiseuille"] == {"g": 0.05, "density": pytest.approx(3.0)}
 
 
-def test_viscosity_method_channel_is_refused_by_name(capsys, tmp_path):
-    code = main(["viscosity", "--method", "channel", "--output-dir", str(tmp_path)])
-    err = capsys.readouterr().err
-    assert code == 2 and "not available yet" in err and "periodic-poiseuille" in err, err
+def test_viscosity_method_with_equilibrium_is_refused_by_name(capsys):
     code = main(["viscosity", "--method", "all", "--equilibrium"])
     assert code == 2 and "leave out" in capsys.readouterr().err
 

@@ -384,20 +384,24 @@ def test_xml_serializer_keeps_a_sheared_forces_shearing_and_rate():
 
 
 @needs_plugin
-def test_an_older_version_without_shear_reads_back_as_not_shearing():
-    assert _plugin().serializationVersion() == 2
+def test_older_versions_read_back_without_shear_or_walls():
+    """Version 1 predates shear, version 2 walls: each reads back without them; a version
+    newer than this build's is refused by number."""
+    assert _plugin().serializationVersion() == 3
     model, _ = _native_simulation(_fluid)
     xml = openmm.XmlSerializer.serialize(_native_force(model.system))
-    assert 'version="2"' in xml and 'shearing="0"' in xml
-    old = xml.replace('version="2"', 'version="1"').replace(' shearing="0"', "")
-    old = old.replace(' shearRate="0"', "")
-    assert "shear" not in old
-    force = openmm.XmlSerializer.deserialize(old)
-    force = _plugin().DPDPairForce.cast(force)
-    assert not force.getShearing() and force.getDefaultShearRate() == 0.0
-    assert force.getNumParticles() == model.n_particles
-    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 3"):
-        openmm.XmlSerializer.deserialize(xml.replace('version="2"', 'version="3"'))
+    assert 'version="3"' in xml and 'shearing="0"' in xml and 'walls="0"' in xml
+    two = xml.replace('version="3"', 'version="2"').replace(' walls="0"', "")
+    one = two.replace('version="2"', 'version="1"').replace(' shearing="0"', "")
+    one = one.replace(' shearRate="0"', "")
+    assert "shear" not in one and "walls" not in two
+    for old in (one, two):
+        force = _plugin().DPDPairForce.cast(openmm.XmlSerializer.deserialize(old))
+        assert not force.getShearing() and force.getDefaultShearRate() == 0.0
+        assert not force.getWalls()
+        assert force.getNumParticles() == model.n_particles
+    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 4"):
+        openmm.XmlSerializer.deserialize(xml.replace('version="3"', 'version="4"'))
 
 
 def _assert_the_same_runs(simulation, twin, leans):

@@ -2,7 +2,9 @@
 
 Features: the fused fluid, a two-type mixture (split path), bead-spring chains with their
 bonded pairs excluded, a suspension of rigid bodies with its constraint stress, a sheared
-fluid and a sheared suspension (Lees–Edwards), each run 40 steps at Δt = 0.01 with kT,
+fluid and a sheared suspension (Lees–Edwards), a pushed channel with a moving wall and a sphere
+pushed onto a wall (:mod:`openmm_dpd.walls`; the numba route refuses walls by name), each run
+40 steps at Δt = 0.01 with kT,
 the pressure and σ_xy by part sampled every step, and a resume from a checkpoint.  Routes:
 numba on Reference and CPU; the native plugin on Reference, CPU and OpenCL (double precision)
 where built (CI has all five: a missing one fails there, see tests/test_native.py).
@@ -19,12 +21,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _walls_models import channel, walled_suspension
 from conftest import state_arrays
 from test_native import IN_CI, _mixture
 from test_native_shear import _lattice_gap
 
 import openmm_dpd as dpd
 from openmm_dpd import _native
+from openmm_dpd.errors import InputError
 from openmm_dpd.model import build_system
 
 STEPS = 40
@@ -66,6 +70,21 @@ def _fused_suspension():
     return dpd.suspension(dpd.sphere(1.2, "W"), n_bodies=2, box=6.0, seed=1, fused=True)
 
 
+def _pushed_suspension():
+    """A force on the sphere's beads (virtual sites): a third force group, read after the
+    pair force has placed the sites for the step (OpenCL places them at the constraint step,
+    Reference and CPU only at the step's end)."""
+    return walled_suspension(push=0.5, walls=False)
+
+
+def _channel():
+    return channel(speeds=(0.0, 0.5), push=0.1)
+
+
+def _walled_suspension():
+    return walled_suspension(push=0.5, centre_y=2.6)
+
+
 FEATURES = {
     "fluid": _fluid,
     "mixture": _mixture,
@@ -74,7 +93,11 @@ FEATURES = {
     "sheared fluid": _sheared_fluid,
     "sheared suspension": _sheared_suspension,
     "fused suspension": _fused_suspension,
+    "pushed suspension": _pushed_suspension,
+    "channel": _channel,
+    "walled suspension": _walled_suspension,
 }
+WALLED = {"channel", "walled suspension"}  # the numba route has no walls: refused by name
 
 
 def _present():
@@ -90,6 +113,8 @@ ROUTES = _present()
 
 
 def _simulation(feature, route, platform):
+    if feature in WALLED and _native.availability("Reference") is not None:
+        pytest.skip("walls act in the native plugin's DPDPairForce, which is not built")
     model = FEATURES[feature]()
     extra = {"precision": "double"} if platform == "OpenCL" else {}
     simulation = dpd.create_simulation(
@@ -131,6 +156,10 @@ def _oracle(feature):
 def test_every_feature_runs_the_same_on_every_route(feature, route, platform):
     if (route, platform) == ("native", "Reference"):
         pytest.skip("the oracle itself")
+    if feature in WALLED and route == "numba":
+        with pytest.raises(InputError, match="the numba route has no walls"):
+            _simulation(feature, route, platform)
+        return
     x_ref, box_ref, means_ref = _oracle(feature)
     x, box, means = _run(feature, route, platform)
     np.testing.assert_allclose(box, box_ref, rtol=0, atol=1e-12)
@@ -142,11 +171,14 @@ def test_every_feature_runs_the_same_on_every_route(feature, route, platform):
 
 
 @pytest.mark.parametrize(("route", "platform"), ROUTES, ids=[f"{r}-{p}" for r, p in ROUTES])
-@pytest.mark.parametrize("feature", ["fused suspension", "sheared suspension"])
+@pytest.mark.parametrize("feature", ["fused suspension", "sheared suspension", "channel"])
 def test_a_resume_from_a_checkpoint_repeats_the_run_bit_for_bit(feature, route, platform):
     """On the fused path: OpenMM's CPU CustomNonbondedForce (the split path) sums its pairs
     in the order of a neighbour list that a checkpoint does not restore (measured: a split
-    suspension resumed on CPU differs by 3e-8 after 20 steps, on either route)."""
+    suspension resumed on CPU differs by 3e-8 after 20 steps, on either route).  The
+    walls' positions are in the checkpoint: a moving wall resumes where it was."""
+    if feature in WALLED and route == "numba":
+        pytest.skip("the numba route has no walls (refused: the test above)")
     _, simulation = _simulation(feature, route, platform)
     simulation.step(20)
     checkpoint = simulation.context.createCheckpoint()

@@ -36,6 +36,7 @@ from openmm_dpd import (
     PairForce,
     PeriodicPoiseuille,
     PlacedBody,
+    Walls,
     bond_force,
     build_system,
     create_simulation,
@@ -85,6 +86,11 @@ DIMENSION = {
     "bond_k": "stiffness",
     "force": "force",  # ConstantForce: per bead
     "g": "force",  # PeriodicPoiseuille: per bead
+    "thickness": "length",  # Walls
+    "lower_speed": "velocity",
+    "upper_speed": "velocity",
+    "length_y": "length",  # Walls.planes
+    "region": "length",  # place_bodies: (low, high) corners
 }
 # (callable, parameter) whose name alone does not tell
 DIMENSION_OVERRIDES = {("DPDParameters.kT", "value"): "kT"}
@@ -96,7 +102,7 @@ NOT_PHYSICAL = {
     "record_constraint_forces", "deterministic", "scheme", "constraint_tolerance",
     "self_consistent_tolerance", "max_iterations", "precision", "route", "system",
     "max_attempts", "body_of", "rigid", "conservative", "first", "second", "pair", "rotation",
-    "body_forces", "predictor",
+    "body_forces", "predictor", "walls", "type",
 }  # fmt: skip
 
 NOT_BUILDERS = {
@@ -120,6 +126,8 @@ NOT_BUILDERS = {
     "ObservableReporter.report": "OpenMM's reporter protocol",
     "ObservableReporter.summary": "a result",
     "PairForce.use_route": "a route name",
+    "PairForce.wall_momentum": "a measurement in a bound Context",
+    "Walls.planes": "a query of the reduced box height build_system passes",
     "PairForce.compute_virial": "a switch",
     "PairForce.bind": "ties to a Context",
     "PairForce.add_to": "puts the force into a System",
@@ -354,6 +362,13 @@ BUILDERS: dict[str, list[Case]] = {
     "PeriodicPoiseuille": [
         Case(lambda **kw: PeriodicPoiseuille(**kw), dict(g=0.05), lambda f: plain(f.g)),
     ],
+    "Walls": [
+        Case(
+            lambda **kw: Walls("S", **kw),
+            dict(thickness=1.2, density=3.0, lower_speed=-0.5, upper_speed=0.25),
+            lambda w: (w.type, plain(w.thickness), plain(w.density), plain(w.speeds)),
+        ),
+    ],
     "sphere": [
         Case(
             lambda **kw: sphere(bead_type="W", **kw),
@@ -410,6 +425,11 @@ BUILDERS: dict[str, list[Case]] = {
         Case(
             lambda **kw: place_bodies([triangle()], seed=4, **kw),
             dict(box_lengths=[3.0, 3.5, 4.0]),
+            placed_summary,
+        ),
+        Case(  # between walls: the centres' y range
+            lambda **kw: place_bodies([triangle()], 3.0, 4, **kw),
+            dict(region=(np.array([0.0, 0.5, 0.0]), np.array([3.0, 2.5, 3.0]))),
             placed_summary,
         ),
     ],

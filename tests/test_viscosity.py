@@ -161,3 +161,32 @@ def test_the_suspension_series_runs_end_to_end(tmp_path, small_fluid):
         4 / 3 * math.pi * h["hydrodynamic_radius"] ** 3 / 512.0
     )
     assert (tmp_path / "relative_viscosity.png").stat().st_size > 0
+
+
+def test_the_stokes_radius_inverts_hasimotos_drag():
+    """R from 6 π η R / K(R/L) = ζ, exactly where ζ came from a known R; K(0) = 1 and the
+    cubic array's first correction −2.837 R/L."""
+    assert viscosity.hasimoto(0.0) == 1.0
+    assert viscosity.hasimoto(0.01) == pytest.approx(1 - 0.02837, abs=1e-5)
+    for radius, box in ((1.5, 12.0), (2.0, 10.0), (0.5, 20.0)):
+        drag = 6 * math.pi * 0.87 * radius / viscosity.hasimoto(radius / box)
+        assert viscosity._stokes_radius(drag, 0.87, box) == pytest.approx(radius, rel=1e-9)
+
+
+def test_the_sedimentation_command_puts_both_radii_side_by_side(tmp_path, small_fluid):
+    """Short (a sphere of R = 1.5 in a box of 8): both radii positive, how far apart they lie
+    in combined standard errors, the settling velocity downwards; their agreement is the
+    docs' long run (docs/rheology.md, *Walls*)."""
+    path = tmp_path / "fluid.toml"
+    from openmm_dpd.scene import scene_to_toml
+
+    path.write_text(scene_to_toml(small_fluid))
+    out = str(tmp_path / "s.json")
+    code = main(["viscosity", str(path), "--sedimentation", "--radius", "1.5", "--box", "8",
+                 "--drag-steps", "1000", "--json", out, "--no-progress"])  # fmt: skip
+    assert code == 0
+    result = json.loads((tmp_path / "s.json").read_text())
+    for name in ("rotational", "sedimentation"):
+        assert result[name]["hydrodynamic_radius"] > 0
+    assert result["sedimentation"]["settling_velocity"] < 0
+    assert math.isfinite(result["sigmas_apart"])

@@ -186,7 +186,7 @@ openmm_dpd._kernels.  Changes of particles, tables, frames, the ziggurat or the 
 flag reach an existing Context through updateParametersInContext(context); the default seed,
 kT and shear rate are the defaults of the Context parameters dpd_seed, dpd_kT and
 dpd_shear_rate (change a live Context with Context.setParameter); computeVirial acts at once;
-shearing (setShearing) is fixed when a Context is created.";
+shearing (setShearing) and walls (setWalls) are fixed when a Context is created.";
 
 class DPDPairForce : public OpenMM::Force {
 public:
@@ -244,6 +244,26 @@ refuses a change of it); setShearing(False) forgets the rate.";
     void setShearing(bool shearing, double defaultRate = 0.0);
     bool getShearing() const;
     double getDefaultShearRate() const;
+    %feature("docstring") setWalls "Planar walls normal to y: the fluid lives in lowerY <= y <= upperY; lowerParticles
+and upperParticles are the walls' frozen (massless) beads, moving along x at lowerSpeed and
+upperSpeed; bodyReach, one per body frame, is the distance from a frame's centre to its
+farthest bead.  Between a step's drift and its force evaluation the force moves the walls'
+beads and bounces back (v -> 2U - v) a bead that crossed a plane; a rigid body is kept off the
+walls whole.  Walls exclude shearing; set before a Context is created.";
+    void setWalls(double lowerY, double upperY, const std::vector<int>& lowerParticles,
+                  const std::vector<int>& upperParticles, double lowerSpeed = 0.0, double upperSpeed = 0.0,
+                  const std::vector<double>& bodyReach = std::vector<double>());
+    bool getWalls() const;
+    double getWallLowerY() const;
+    double getWallUpperY() const;
+    double getWallLowerSpeed() const;
+    double getWallUpperSpeed() const;
+    const std::vector<int>& getWallLowerParticles() const;
+    const std::vector<int>& getWallUpperParticles() const;
+    const std::vector<double>& getWallBodyReach() const;
+    %feature("docstring") getWallMomentum "The momentum (x, y, z of the lower wall, then of the upper) the bounce-backs have
+given each wall in context since it was created: the kinetic part of a wall's stress.";
+    std::vector<double> getWallMomentum(OpenMM::Context& context);
     void check(int numParticles) const;
     void updateParametersInContext(OpenMM::Context& context);
     bool usesPeriodicBoundaryConditions() const;

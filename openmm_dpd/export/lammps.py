@@ -71,6 +71,13 @@ def _refusals(scene: Scene) -> list[str]:
             'output.observables "stress_parts": LAMMPS\'s compute pressure gives the total '
             "stress only; leave it out of the exported scene (stress is exported)"
         )
+    if scene.walls is not None:
+        refused.append(
+            "walls: LAMMPS would hold the frozen beads (a group left out of fix mvv/dpd, fix "
+            "move for a moving wall), but its fix wall/reflect reflects specularly (v_y only), "
+            "not by bounce-back as these walls do, so the exported channel would slip at its "
+            "walls and measure another flow; run walls here, or export the bulk fluid"
+        )
     if scene.integrator.scheme != "lambda":
         refused.append(
             f'integrator.scheme = "{scene.integrator.scheme}": LAMMPS has the lambda '

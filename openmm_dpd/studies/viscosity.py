@@ -16,9 +16,12 @@ equilibrium, and the relative viscosity of suspensions against the classical cur
   al. (2005), +g x̂ per bead in the lower half of the box in y and −g x̂ in the upper,
   drives two opposite Poiseuille flows without walls; η from the curvature of the two
   parabolas of the measured profile (:func:`openmm_dpd.body_forces.periodic_poiseuille_fit`).
+* **Channel** (:func:`channel_viscosity`): the fluid between two walls at rest
+  (:mod:`openmm_dpd.walls`), pushed along x by g per bead; η and the slip length from the
+  parabola of the measured profile (:func:`openmm_dpd.walls.channel_poiseuille_fit`).
 * **By method** (:func:`viscosity_methods`): one table of η ± stderr by Lees–Edwards (the
-  weighted mean over the rates), Einstein–Helfand and periodic Poiseuille for one scene, one
-  Δt; the channel (walls) is named and refused until walls exist.
+  weighted mean over the rates), Einstein–Helfand, periodic Poiseuille and channel flow for
+  one fluid, one Δt.
 * **Suspensions** (:func:`suspension_series`): η_r = η_suspension/η_fluid for spheres at
   several volume fractions at one rate, with the constraint part's share of σ_xy, against
   Einstein (1 + 2.5φ), Batchelor (1 + 2.5φ + 6.2φ²) and Krieger–Dougherty
@@ -37,6 +40,7 @@ import numpy as np
 import openmm
 from tqdm import tqdm
 
+from .. import _native
 from ..errors import InputError
 from ..model import create_simulation
 from ..observables import STRESS_PARTS, estimate
@@ -58,13 +62,16 @@ __all__ = [
     "DEFAULT_RATES",
     "METHODS",
     "batchelor",
+    "channel_viscosity",
     "default_fluid_scene",
     "einstein",
     "einstein_helfand",
     "equilibrium_viscosity",
+    "hasimoto",
     "hydrodynamic_radius",
     "krieger_dougherty",
     "periodic_poiseuille_viscosity",
+    "sedimentation_radius",
     "shear_viscosity",
     "suspension_series",
     "suspension_study",
@@ -74,10 +81,14 @@ __all__ = [
 ]
 
 DEFAULT_RATES = (0.05, 0.1, 0.2)
-# the methods of viscosity_methods; "channel" (Poiseuille flow between walls) is refused
-# until walls exist, and "all" means every available one
+# the methods of viscosity_methods; "all" means every one
 METHODS = ("lees-edwards", "einstein-helfand", "periodic-poiseuille", "channel", "all")
-AVAILABLE_METHODS = ("lees-edwards", "einstein-helfand", "periodic-poiseuille")
+AVAILABLE_METHODS = ("lees-edwards", "einstein-helfand", "periodic-poiseuille", "channel")
+# the channel's force per bead: a peak speed of ~0.9 and a wall shear rate of ~0.35 in the
+# standard fluid between walls 10 apart, inside the rates Lees–Edwards measures
+CHANNEL_G = 0.02
+CHANNEL_WALL = 1.0  # each wall's thickness (one cutoff)
+PROFILE_BIN = 0.5  # the channel profile's slab width
 # the periodic Poiseuille field's force per bead: g r_c/kT = 0.05, in Backer et al.'s range
 POISEUILLE_G = 0.05
 # lags (time units) between which the Einstein–Helfand slope is taken: past the stress
@@ -315,6 +326,88 @@ def periodic_poiseuille_viscosity(
     return out
 
 
+def _channel_scene(scene: Scene, g: float) -> Scene:
+    """``scene``'s fluid (one bead type, cubic box L) between two walls at rest, L apart: the
+    box L × (L + 2t) × L, the walls of a type "Wl" that meets the fluid as the fluid meets
+    itself, a force g along x on every fluid bead."""
+    from ..scene import WallsSpec
+
+    if len(scene.types) != 1 or scene.bodies or scene.polymers:
+        raise InputError(
+            "the channel viscosity takes a fluid of one bead type (no bodies or polymers); "
+            "give such a scene, or use lees-edwards for mixtures and suspensions"
+        )
+    if scene.shear is not None or scene.forces:
+        raise InputError("the channel viscosity is measured at rest with its own force: "
+                         "remove [shear] and [[forces]]")  # fmt: skip
+    (fluid,) = scene.types
+    pair = scene._pair(fluid, fluid)
+    length = float(scene.box_lengths[0])
+    box = [length, length + 2 * CHANNEL_WALL, length]
+    types = {fluid: scene.types[fluid], "Wl": TypeSpec(mass=scene.types[fluid].mass)}
+    pairs = {"default": PairSpec(a=pair.a, gamma=pair.gamma, r_cut=pair.r_cut)}
+    density = scene.types[fluid].density or 3.0
+    output = dataclasses.replace(scene.output, profile_bins=round(box[1] / PROFILE_BIN))
+    return dataclasses.replace(
+        scene, name=f"{scene.name} in a channel", box=box, types=types, pairs=pairs,
+        walls=WallsSpec(type="Wl", thickness=CHANNEL_WALL, density=density),
+        forces=[ForceSpec(kind="constant", force=[float(g), 0.0, 0.0], types=[fluid])],
+        output=output,
+    )  # fmt: skip
+
+
+def channel_viscosity(
+    scene: Scene,
+    g: float = CHANNEL_G,
+    steps: int = 40000,
+    equilibration: int = 2000,
+    interval: int = 10,
+    output_dir: str | Path = "viscosity",
+    progress: bool = True,
+) -> dict:
+    """η and the slip length of ``scene``'s fluid from Poiseuille flow in a channel
+    (:func:`_channel_scene`: walls at rest, L apart, g per bead along x), from its profile
+    sampled every ``interval`` steps (the run's ``walls`` summary); the fit over every bin
+    between the walls, and again without those within one cutoff of a wall.  Writes the
+    profile and the density profile as ``channel/channel.png``."""
+    from ..plots import plot_walls
+
+    directory = Path(output_dir) / "channel"
+    measuring = _measuring(
+        _channel_scene(scene, g), 0.0, steps, equilibration, interval, directory,
+        ["kT", "profile"],
+    )  # fmt: skip
+    result = run_scene(measuring, progress=progress)
+    walls = result.summary["walls"]
+    out = dict(walls["channel"])
+    kept = ("eta", "eta_stderr", "slip_length", "slip_length_stderr", "exclude")
+    out["bulk"] = {k: walls["channel_bulk"][k] for k in kept}
+    picture = directory / "channel.png"
+    label = (
+        f"parabola: η = {out['eta']:.3f} ± {out['eta_stderr']:.3f}, slip {out['slip_length']:.2f}"
+    )
+    profile = np.loadtxt(result.files["profile"], delimiter=",", skiprows=1)
+    title = f"{scene.name} in a channel: g = {g:g}, dt = {scene.integrator.dt:g}"
+    plot_walls(picture, title, profile, walls["planes"], label)
+    out.update(
+        steps=result.summary["steps"],
+        equilibration=equilibration,
+        interval=interval,
+        profile_bins=measuring.output.profile_bins,
+        box=list(measuring.box),
+        crossings=walls["crossings"],
+        steps_checked=walls["steps_checked"],
+        density_profile_range=[
+            float(np.min(profile[profile[:, 3] > 0, 3])),
+            float(np.max(profile[:, 3])),
+        ],
+        ms_per_step=result.summary["ms_per_step"],
+        file=str(Path("channel") / walls["file"]),  # relative to output_dir
+        picture=str(Path("channel") / picture.name),
+    )
+    return out
+
+
 def _weighted_mean(rows: Sequence[dict]) -> tuple[float, float]:
     weights = np.array([1.0 / r["eta_stderr"] ** 2 for r in rows])
     etas = np.array([r["eta"] for r in rows])
@@ -332,25 +425,24 @@ def viscosity_methods(
     poiseuille_steps: int = 40000,
     output_dir: str | Path = "viscosity",
     progress: bool = True,
+    channel_g: float = CHANNEL_G,
 ) -> dict:
     """What ``openmm-dpd viscosity --method`` does: η ± stderr of one scene at one Δt by each
     method of ``methods`` (:data:`METHODS`): "lees-edwards" (the inverse-variance weighted
     mean of :func:`shear_viscosity` over ``rates``, each rate's row kept), "einstein-helfand"
     (:func:`equilibrium_viscosity`), "periodic-poiseuille"
-    (:func:`periodic_poiseuille_viscosity`); "all": those three.  Each row after the first
-    says how many combined standard errors it lies from the first."""
+    (:func:`periodic_poiseuille_viscosity`), "channel" (:func:`channel_viscosity`, at
+    ``channel_g`` for ``poiseuille_steps``); "all": those four (without the native plugin,
+    which walls need, the first three).  Each row after the first says how many combined
+    standard errors it lies from the first."""
     wanted = list(methods)
     for method in wanted:
         if method not in METHODS:
             raise InputError(f"--method {method!r}: use one of {', '.join(METHODS)}")
-        if method == "channel":
-            raise InputError(
-                "--method channel: Poiseuille flow between walls is not available yet (this "
-                "version builds no walls); use periodic-poiseuille, the same flow without "
-                "walls, or lees-edwards / einstein-helfand"
-            )
     if "all" in wanted:
-        wanted = list(AVAILABLE_METHODS)
+        # walls act in the native plugin only: a machine without it runs the other three
+        native = _native.default_route() == "native"
+        wanted = [m for m in AVAILABLE_METHODS if native or m != "channel"]
     scene = default_fluid_scene() if scene is None else scene
     directory = Path(output_dir)
     directory.mkdir(parents=True, exist_ok=True)
@@ -367,6 +459,12 @@ def viscosity_methods(
             row = equilibrium_viscosity(
                 scene, equilibrium_steps, equilibration, directory, progress
             )
+            row["how"] = row.pop("method")
+        elif method == "channel":
+            row = channel_viscosity(
+                scene, channel_g, poiseuille_steps, equilibration, output_dir=directory,
+                progress=progress,
+            )  # fmt: skip
             row["how"] = row.pop("method")
         else:
             row = periodic_poiseuille_viscosity(
@@ -426,6 +524,25 @@ class _Torque:
         return 0.0, forces
 
 
+def _sphere_series(model, scene: Scene, platform: str, steps: int, equilibration: int,
+                   desc: str, progress: bool, sample) -> list[float]:  # fmt: skip
+    """Run ``model`` with ``scene``'s integrator: ``equilibration`` steps, then every 10 of
+    ``steps`` one ``sample(kinetics of the bodies, velocities)``."""
+    spec = scene.integrator
+    simulation = create_simulation(model, dt=spec.dt, lambda_=spec.lambda_, platform=platform)
+    simulation.step(equilibration)
+    series = []
+    with tqdm(total=steps, desc=desc, disable=not progress) as bar:
+        for _ in range(steps // 10):
+            simulation.step(10)
+            state = simulation.context.getState(getPositions=True, getVelocities=True)
+            v = state.getVelocities(asNumpy=True)._value
+            x = state.getPositions(asNumpy=True)._value
+            series.append(sample(model.bodies.kinematics(x, v, model.box_lengths), v))
+            bar.update(10)
+    return series
+
+
 def hydrodynamic_radius(
     fluid: Scene,
     radius: float,
@@ -456,21 +573,10 @@ def hydrodynamic_radius(
     turning = openmm.PythonForce(_Torque(frame, masses[frame], torque), {})
     turning.setName("torque on one sphere")
     model.system.addForce(turning)
-    spec = scene.integrator
-    simulation = create_simulation(model, dt=spec.dt, lambda_=spec.lambda_, platform=platform)
-    simulation.step(equilibration)
-    spin = []
-    with tqdm(total=steps, desc=f"rotational drag R = {radius:g}", disable=not progress) as bar:
-        for _ in range(steps // 10):
-            simulation.step(10)
-            state = simulation.context.getState(getPositions=True, getVelocities=True)
-            kinetics = model.bodies.kinematics(
-                state.getPositions(asNumpy=True)._value,
-                state.getVelocities(asNumpy=True)._value,
-                model.box_lengths,
-            )
-            spin.append(float(kinetics.omega_lab[0, 2]))
-            bar.update(10)
+    spin = _sphere_series(
+        model, scene, platform, steps, equilibration, f"rotational drag R = {radius:g}",
+        progress, lambda kinetics, v: float(kinetics.omega_lab[0, 2]),
+    )  # fmt: skip
     omega = estimate(spin)
     zeta = torque / omega.mean
     r_h = (zeta / (8 * math.pi * eta)) ** (1 / 3)
@@ -487,6 +593,92 @@ def hydrodynamic_radius(
         "reynolds": density * omega.mean * r_h**2 / eta,
         "box": float(box),
         "eta_fluid": eta,
+    }
+
+
+# Hasimoto (1959) for a simple cubic array of spheres of radius R, period L: the drag is
+# 6 π η R U / K(R/L), K(x) = 1 − 2.837 x + 4.19 x³ − 27.4 x⁶ (x = R/L; Zick & Homsy 1982)
+HASIMOTO = (1.0, -2.837, 0.0, 4.19, 0.0, 0.0, -27.4)
+SETTLING_SPEED = 0.07  # the default force's speed for a sphere of its bead radius
+
+
+def hasimoto(x) -> float:
+    """K(R/L) of :data:`HASIMOTO`: the periodic box's factor on a sphere's Stokes drag."""
+    return float(np.polynomial.polynomial.polyval(x, HASIMOTO))
+
+
+def _stokes_radius(drag: float, eta: float, box: float) -> float:
+    """R with 6 π η R / K(R/L) = ``drag`` (the root below the box's fifth, where K > 0)."""
+    from scipy.optimize import brentq
+
+    return float(brentq(lambda r: 6 * math.pi * eta * r / hasimoto(r / box) - drag,
+                        1e-6, 0.2 * box))  # fmt: skip
+
+
+def sedimentation_radius(
+    fluid: Scene,
+    radius: float,
+    box: float,
+    eta: float,
+    force: float | None = None,
+    steps: int = 20000,
+    equilibration: int = 1000,
+    platform: str = "CPU",
+    progress: bool = True,
+) -> dict:
+    """The hydrodynamic radius of one bead sphere from its settling speed.
+
+    A force −f ẑ on each of the sphere's beads, F = n_b f on the sphere, and +F/N_fluid ẑ on
+    each fluid bead, so that nothing accelerates the box (the back-flow of a periodic array
+    of settling spheres, Hasimoto's setting).  The sphere settles at U = ⟨V_sphere − V_fluid⟩
+    along z (V_fluid the fluid's mean velocity, sampled every 10 steps; stderr from pymbar's
+    statistical inefficiency), and with the measured η, F = 6 π η R_h U / K(R_h/L) gives R_h
+    (K: :func:`hasimoto`, 1 − 2.837 R/L + …, a 45 % correction at R/L = 0.17).  ``force``
+    defaults to the one that settles a sphere of the bead radius at U ≈ 0.07 in this box:
+    slower, and the sphere's thermal velocity sqrt(kT/M) (0.1 for R = 2) buries U in noise
+    (measured: f = 0.018 per bead gave U = 0.098 ± 0.016 over 2000 steps against the 0.04
+    that R_h = 1.6 implies); faster, and inertia adds to the drag (Re = ρ U R/η ≈ 0.5
+    here; Oseen's first correction, 1 + 3 Re/8, is left out and the Reynolds number
+    reported).
+    """
+    scene = _suspension_scene(fluid, radius, 1, box, fluid.seed)
+    (solvent, body_type) = scene.types
+    counted = build(scene).model
+    n_body = sum(t == body_type for t in counted.bead_types)
+    n_fluid = sum(t == solvent for t in counted.bead_types)
+    if force is None:
+        force = 6 * math.pi * eta * radius * SETTLING_SPEED / (hasimoto(radius / box) * n_body)
+    pushed = [ForceSpec(kind="constant", force=[0.0, 0.0, -float(force)], types=[body_type]),
+              ForceSpec(kind="constant", force=[0.0, 0.0, float(force) * n_body / n_fluid],
+                        types=[solvent])]  # fmt: skip
+    model = build(dataclasses.replace(scene, forces=pushed)).model
+    masses = particle_masses(model.system)
+    fluid_beads = np.array([t == solvent for t in model.bead_types])
+    fluid_mass = masses[fluid_beads]
+
+    def settling(kinetics, v: np.ndarray) -> float:
+        return float(kinetics.velocity[0, 2] - fluid_mass @ v[fluid_beads, 2] / fluid_mass.sum())
+
+    relative = _sphere_series(model, scene, platform, steps, equilibration,
+                              f"sedimentation R = {radius:g}", progress, settling)  # fmt: skip
+    speed = estimate(relative)
+    total = force * n_body
+    r_h = _stokes_radius(total / -speed.mean, eta, box)
+    r_high = _stokes_radius(total / (-speed.mean + speed.stderr), eta, box)
+    return {
+        "method": "sedimentation: F = 6 pi eta R_h U / K(R_h/L), Hasimoto's periodic K",
+        "bead_radius": radius,
+        "hydrodynamic_radius": r_h,
+        "hydrodynamic_radius_stderr": abs(r_high - r_h),
+        "settling_velocity": speed.mean,
+        "settling_velocity_stderr": speed.stderr,
+        "force_per_bead": force,
+        "force": total,
+        "hasimoto_factor": hasimoto(r_h / box),
+        "reynolds": float(masses.sum()) / float(box) ** 3 * abs(speed.mean) * r_h / eta,
+        "box": float(box),
+        "eta_fluid": eta,
+        "samples": speed.n_samples,
     }
 
 

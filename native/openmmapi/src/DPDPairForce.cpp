@@ -128,6 +128,26 @@ void DPDPairForce::setShearing(bool shearing, double defaultRate) {
     shearRate = shearing ? defaultRate : 0.0;
 }
 
+void DPDPairForce::setWalls(double lowerY, double upperY, const vector<int>& lowerParticles,
+                            const vector<int>& upperParticles, double lowerSpeed, double upperSpeed,
+                            const vector<double>& bodyReach) {
+    if (!(std::isfinite(lowerY) && std::isfinite(upperY) && lowerY < upperY))
+        throw OpenMMException("DPDPairForce: the wall planes must be finite with lowerY < upperY");
+    if (!(std::isfinite(lowerSpeed) && std::isfinite(upperSpeed)))
+        throw OpenMMException("DPDPairForce: the wall speeds must be finite numbers");
+    for (double reach : bodyReach)
+        if (!(reach >= 0) || !std::isfinite(reach))
+            throw OpenMMException("DPDPairForce: a body's reach must be >= 0 and finite");
+    walls = true;
+    wallY[0] = lowerY;
+    wallY[1] = upperY;
+    wallSpeed[0] = lowerSpeed;
+    wallSpeed[1] = upperSpeed;
+    wallParticles[0] = lowerParticles;
+    wallParticles[1] = upperParticles;
+    this->bodyReach = bodyReach;
+}
+
 bool DPDPairForce::getThermostat() const {
     return any_of(gamma.begin(), gamma.end(), [](double g) { return g > 0; });
 }
@@ -149,6 +169,26 @@ void DPDPairForce::check(int numParticles) const {
         for (int p : frame)
             if (p < 0 || p >= numParticles)
                 throw OpenMMException("DPDPairForce: a body frame names a particle outside the System");
+    if (!walls)
+        return;
+    if (shearing)
+        throw OpenMMException("DPDPairForce: walls and Lees-Edwards shearing exclude each other (the shear's box "
+                              "slides the y faces that the walls hold); use one or the other");
+    if (!frames.empty() && bodyReach.size() != frames.size())
+        throw OpenMMException("DPDPairForce: with walls, bodyReach needs one entry per body frame (" +
+                              to_string(frames.size()) + "), got " + to_string(bodyReach.size()));
+    vector<bool> taken(numParticles, false);
+    for (int side = 0; side < 2; side++)
+        for (int p : wallParticles[side]) {
+            if (p < 0 || p >= numParticles)
+                throw OpenMMException("DPDPairForce: a wall names particle " + to_string(p) + ", outside the System");
+            if (taken[p])
+                throw OpenMMException("DPDPairForce: particle " + to_string(p) + " is named twice as a wall bead");
+            if (body[p] >= 0 || pairKey[p] < 0)
+                throw OpenMMException("DPDPairForce: wall bead " + to_string(p) +
+                                      " is a rigid body's site or frame particle; a wall bead is a free bead");
+            taken[p] = true;
+        }
 }
 
 void DPDPairForce::updateParametersInContext(Context& context) {
@@ -158,6 +198,10 @@ void DPDPairForce::updateParametersInContext(Context& context) {
 bool DPDPairForce::getLast(Context& context, long long& step, double* virial, vector<Vec3>* forces) {
     DPDPairForceImpl& impl = dynamic_cast<DPDPairForceImpl&>(getImplInContext(context));
     return impl.kernel().getLast(getContextImpl(context), step, virial, forces);
+}
+
+vector<double> DPDPairForce::getWallMomentum(Context& context) {
+    return dynamic_cast<DPDPairForceImpl&>(getImplInContext(context)).wallMomentum();
 }
 
 ForceImpl* DPDPairForce::createImpl() const {
@@ -225,6 +269,33 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
     for (int b = 0; b < owner.getNumBodyFrames(); b++)
         for (int p : owner.getBodyFrame(b))
             bodyOf[p] = b;
+    initialWalls = owner.getWalls();
+    if (initialWalls)
+        placeWalls(system);
+}
+
+/* Which wall each particle belongs to, checked against the System: wall beads are massless
+   (no integrator moves them but the walls' own update) and the planes lie in the box. */
+void DPDPairForceImpl::placeWalls(const System& system) {
+    wallSide.assign(system.getNumParticles(), -1);
+    mass.resize(system.getNumParticles());
+    for (int i = 0; i < system.getNumParticles(); i++)
+        mass[i] = system.getParticleMass(i);
+    const vector<int>* sides[2] = {&owner.getWallLowerParticles(), &owner.getWallUpperParticles()};
+    for (int side = 0; side < 2; side++)
+        for (int p : *sides[side]) {
+            if (system.getParticleMass(p) != 0)
+                throw OpenMMException("DPDPairForce: wall bead " + to_string(p) + " has mass " +
+                                      to_string(system.getParticleMass(p)) +
+                                      "; a wall bead is frozen: give it mass 0 (the walls move it themselves)");
+            wallSide[p] = side;
+        }
+    Vec3 a, b, c;
+    system.getDefaultPeriodicBoxVectors(a, b, c);
+    if (owner.getWallLowerY() < 0 || owner.getWallUpperY() > b[1] || b[0] != 0)
+        throw OpenMMException("DPDPairForce: the wall planes must lie in 0 <= lowerY < upperY <= L_y of a box that "
+                              "does not lean (got " + to_string(owner.getWallLowerY()) + ", " +
+                              to_string(owner.getWallUpperY()) + " with L_y = " + to_string(b[1]) + ")");
 }
 
 void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInvalid) {
@@ -232,6 +303,86 @@ void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInva
         keepStepAcceleration(context);
     if (owner.getShearing())
         shear(context);
+    if (owner.getWalls())
+        holdWalls(context);
+}
+
+/* The walls' part of a step, between its drift (and constraint step) and its force evaluation
+   (the positions are those of t + dt): each wall's beads move on by speed dt along x (folded back into the box,
+   so that their coordinates stay small) with velocity (speed, 0, 0); a free bead past a plane
+   is bounced back, y mirrored in the plane and v -> 2 U - v; a rigid body whose frame centre
+   came within its reach of a plane is moved back whole by twice its overshoot and its frame's
+   mean velocity V bounced back, v -> v + 2 (U - V) for each frame particle (a rigid move: the
+   constraints hold, the rotation is kept). */
+void DPDPairForceImpl::holdWalls(ContextImpl& context) {
+    const double plane[2] = {owner.getWallLowerY(), owner.getWallUpperY()};
+    const double speed[2] = {owner.getWallLowerSpeed(), owner.getWallUpperSpeed()};
+    const double dt = context.getParameter(DPDPairForce::dtParameter());
+    Vec3 boxA, boxB, boxC;
+    context.getPeriodicBoxVectors(boxA, boxB, boxC);
+    const double lx = boxA[0], ly = boxB[1];
+    vector<Vec3> x, v;
+    context.getPositions(x);
+    context.getVelocities(v);
+    bool moved = false, kicked = false, bodyMoved = false;
+    for (size_t i = 0; i < x.size(); i++) {
+        int side = wallSide[i];
+        if (side >= 0) {
+            if (speed[side] != 0) {
+                x[i][0] += speed[side] * dt;
+                x[i][0] -= lx * std::floor(x[i][0] / lx);
+                moved = true;
+            }
+            if (v[i] != Vec3(speed[side], 0, 0)) {
+                v[i] = Vec3(speed[side], 0, 0);
+                kicked = true;
+            }
+            continue;
+        }
+        if (!massive[i] || bodyOf[i] >= 0)
+            continue;
+        double y = x[i][1] - ly * std::floor(x[i][1] / ly);
+        int crossed = y < plane[0] ? 0 : (y > plane[1] ? 1 : -1);
+        if (crossed < 0)
+            continue;
+        x[i][1] += 2 * (plane[crossed] - y);
+        Vec3 bounced = Vec3(2 * speed[crossed], 0, 0) - v[i];
+        for (int k = 0; k < 3; k++)
+            wallImpulse[3 * crossed + k] -= mass[i] * (bounced[k] - v[i][k]);
+        v[i] = bounced;
+        moved = kicked = true;
+    }
+    const vector<double>& reach = owner.getWallBodyReach();
+    for (int b = 0; b < owner.getNumBodyFrames(); b++) {
+        const vector<int>& frame = owner.getBodyFrame(b);
+        Vec3 centre, velocity;
+        for (int p : frame) {
+            centre += x[p];
+            velocity += v[p];
+        }
+        centre /= (double) frame.size();
+        velocity /= (double) frame.size();
+        double y = centre[1] - ly * std::floor(centre[1] / ly);
+        double low = plane[0] + reach[b], high = plane[1] - reach[b];
+        int crossed = y < low ? 0 : (y > high ? 1 : -1);
+        if (crossed < 0)
+            continue;
+        double shift = 2 * ((crossed == 0 ? low : high) - y);
+        Vec3 kick = (Vec3(speed[crossed], 0, 0) - velocity) * 2;
+        for (int p : frame) {
+            x[p][1] += shift;
+            v[p] += kick;
+            for (int k = 0; k < 3; k++)
+                wallImpulse[3 * crossed + k] -= mass[p] * kick[k];
+        }
+        moved = kicked = bodyMoved = true;
+    }
+    if (moved)
+        context.setPositions(x);
+    if (kicked)
+        context.setVelocities(v);
+    if (bodyMoved)  // its beads follow its frame now, not at the next constraint step
+        context.computeVirtualSites();
 }
 
 /* The kernel's a(t) must be the integrator's: where it is not the kernel's own of this step and
@@ -311,6 +462,12 @@ void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
                               "Context was created with; create a new Context");
     if (owner.getShearing() != initialShearing)
         throw OpenMMException(shearingChanged(initialShearing));
+    if (owner.getWalls() != initialWalls)
+        throw OpenMMException(string("DPDPairForce: setWalls ") + (initialWalls ? "removed the walls of" : "added walls to") +
+                              " a Context created " + (initialWalls ? "with" : "without") +
+                              " them; the integrator's script was made for it: create a new Context");
+    if (owner.getWalls())
+        placeWalls(context.getSystem());
     kernel().copyParametersToContext(context, owner);
     context.systemChanged();
 }

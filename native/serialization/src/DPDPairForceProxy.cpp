@@ -49,6 +49,24 @@ void DPDPairForceProxy::serialize(const void* object, SerializationNode& node) c
         for (int p : frame)
             f.createChildNode("Particle").setIntProperty("index", p);
     }
+    node.setBoolProperty("walls", force.getWalls());
+    if (force.getWalls()) {
+        SerializationNode& walls = node.createChildNode("Walls");
+        walls.setDoubleProperty("lowerY", force.getWallLowerY())
+            .setDoubleProperty("upperY", force.getWallUpperY())
+            .setDoubleProperty("lowerSpeed", force.getWallLowerSpeed())
+            .setDoubleProperty("upperSpeed", force.getWallUpperSpeed());
+        const char* sides[2] = {"Lower", "Upper"};
+        const vector<int>* beads[2] = {&force.getWallLowerParticles(), &force.getWallUpperParticles()};
+        for (int side = 0; side < 2; side++) {
+            SerializationNode& wall = walls.createChildNode(sides[side]);
+            for (int p : *beads[side])
+                wall.createChildNode("Particle").setIntProperty("index", p);
+        }
+        SerializationNode& reach = walls.createChildNode("BodyReach");
+        for (double r : force.getWallBodyReach())
+            reach.createChildNode("Body").setDoubleProperty("reach", r);
+    }
     SerializationNode& ziggurat = node.createChildNode("Ziggurat");
     for (int k = 0; k < DPDPairForce::zigguratSize(); k++)
         ziggurat.createChildNode("Edge").setDoubleProperty("x", force.getZigguratX()[k]).setDoubleProperty("f", force.getZigguratF()[k]);
@@ -101,6 +119,20 @@ void* DPDPairForceProxy::deserialize(const SerializationNode& node) const {
         // version 1 predates shear: such a force does not shear
         if (stored >= 2)
             force->setShearing(node.getBoolProperty("shearing"), node.getDoubleProperty("shearRate"));
+        // versions 1 and 2 predate walls
+        if (stored >= 3 && node.getBoolProperty("walls", false)) {
+            const SerializationNode& walls = node.getChildNode("Walls");
+            vector<int> beads[2];
+            const char* sides[2] = {"Lower", "Upper"};
+            for (int side = 0; side < 2; side++)
+                for (const SerializationNode& p : walls.getChildNode(sides[side]).getChildren())
+                    beads[side].push_back(p.getIntProperty("index"));
+            vector<double> reach;
+            for (const SerializationNode& r : walls.getChildNode("BodyReach").getChildren())
+                reach.push_back(r.getDoubleProperty("reach"));
+            force->setWalls(walls.getDoubleProperty("lowerY"), walls.getDoubleProperty("upperY"), beads[0], beads[1],
+                            walls.getDoubleProperty("lowerSpeed"), walls.getDoubleProperty("upperSpeed"), reach);
+        }
         force->setComputeVirial(node.getBoolProperty("computeVirial", false));
         force->setForceGroup(node.getIntProperty("forceGroup", 0));
         force->setName(node.getStringProperty("name", force->getName()));

@@ -20,7 +20,8 @@
  * happen whatever drives the step: it leans the box by γ̇ L_y dt for the coming step (the tilt
  * flipped by -L_x past L_x/2: the same lattice) and every wrapInterval() steps wraps the
  * particles that left the box, rigid bodies whole, with v_x remapped by the image velocity.
- * The box carries the shear's state: checkpoints and States restore it.
+ * The box carries the shear's state: checkpoints and States restore it.  With walls
+ * (setWalls) it moves the walls' beads and reflects the beads that crossed them instead.
  *
  * Like OpenMM's own forces, changing the particles, tables, frames or the conservative flag
  * has no effect on a Context that already exists until updateParametersInContext() is called;
@@ -129,6 +130,39 @@ public:
     double getDefaultShearRate() const { return shearRate; }
 
     /*
+     * Planar walls normal to y (a channel or a Couette cell): the fluid lives in
+     * lowerY <= y <= upperY (y folded into the box), each wall is a layer of frozen beads
+     * (massless particles: integrators leave them alone) below lowerY and above upperY.
+     * Between the drift and the force evaluation of a step (the integrator's
+     * addUpdateContextState, which a DPDVerletIntegrator with walls places there) the force
+     * moves each wall's beads along x by its speed times dt and gives them its velocity
+     * (speed, 0, 0), so the dissipative and random terms see the moving wall; a free bead that
+     * crossed a plane is reflected back (bounce-back: y mirrored in the plane, v -> 2 U - v, so
+     * the wall is no-slip, as Revenga et al. 1998 found that rule to be), and a rigid body is
+     * kept off the wall whole: its frame's centre stays bodyReach[b] (the distance from that
+     * centre to its farthest bead) inside the planes, and a body past it is moved back by the
+     * mirror of its overshoot, its frame's centre-of-mass velocity bounced back the same way
+     * (its rotation kept).  Walls and shearing exclude each other.  Set before a Context is
+     * created; the planes and speeds may change later through updateParametersInContext.
+     */
+    void setWalls(double lowerY, double upperY, const std::vector<int>& lowerParticles,
+                  const std::vector<int>& upperParticles, double lowerSpeed = 0.0, double upperSpeed = 0.0,
+                  const std::vector<double>& bodyReach = std::vector<double>());
+    bool getWalls() const { return walls; }
+    double getWallLowerY() const { return wallY[0]; }
+    double getWallUpperY() const { return wallY[1]; }
+    double getWallLowerSpeed() const { return wallSpeed[0]; }
+    double getWallUpperSpeed() const { return wallSpeed[1]; }
+    const std::vector<int>& getWallLowerParticles() const { return wallParticles[0]; }
+    const std::vector<int>& getWallUpperParticles() const { return wallParticles[1]; }
+    const std::vector<double>& getWallBodyReach() const { return bodyReach; }
+    /* The momentum (x, y, z of the lower wall, then of the upper) that the bounce-backs have
+       given each wall in `context` since it was created: the kinetic part of the stress on a
+       wall, which its pair forces do not carry (a wall's force from the fluid is its beads'
+       pair forces plus the rate of this momentum). */
+    std::vector<double> getWallMomentum(OpenMM::Context& context);
+
+    /*
      * Checks the force against a System of numParticles particles: one entry per particle,
      * types inside the tables, sites naming existing frames, frames of particles of the
      * System.  Throws OpenMMException with what is wrong.
@@ -161,8 +195,11 @@ private:
     int numTypes;
     std::vector<double> gamma, a, rCut, zigX, zigF;
     std::vector<std::vector<int> > frames;
-    bool conservative, computeVirial, shearing = false;
+    bool conservative, computeVirial, shearing = false, walls = false;
     double seed, kT, shearRate = 0.0;
+    double wallY[2] = {0.0, 0.0}, wallSpeed[2] = {0.0, 0.0};
+    std::vector<int> wallParticles[2];
+    std::vector<double> bodyReach;
 };
 
 /*

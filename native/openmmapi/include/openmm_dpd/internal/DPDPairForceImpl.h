@@ -18,16 +18,21 @@ public:
     /* Between steps: where the script has the kernel form the predictor, the a(t) it forms it
        from; under shear, the box of the coming step and the wrap.  Neither invalidates the
        integrator's carried a(t): the wrap moves particles by lattice vectors (the forces do
-       not change), and the box leans for the evaluation to come. */
+       not change), and the box leans for the evaluation to come.  With walls, the walls'
+       beads move on and the beads that crossed them are reflected (called after the drift). */
     void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
     std::vector<std::string> getKernelNames() override { return {CalcDPDPairForceKernel::Name()}; }
     void updateParametersInContext(OpenMM::ContextImpl& context);
     CalcDPDPairForceKernel& kernel() { return kernel_.getAs<CalcDPDPairForceKernel>(); }
+    /* x, y, z of the momentum the bounce-backs gave the lower wall, then the upper one. */
+    std::vector<double> wallMomentum() const { return std::vector<double>(wallImpulse, wallImpulse + 6); }
 
 private:
     void keepStepAcceleration(OpenMM::ContextImpl& context);
+    void placeWalls(const OpenMM::System& system);
+    void holdWalls(OpenMM::ContextImpl& context);
     void shear(OpenMM::ContextImpl& context);
     void wrap(OpenMM::ContextImpl& context, double rate, const OpenMM::Vec3& boxA, const OpenMM::Vec3& boxB,
               const OpenMM::Vec3& boxC);
@@ -35,6 +40,10 @@ private:
     OpenMM::Kernel kernel_;
     double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
     bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'
+    bool initialWalls = false;  // whether the Context was created with walls (its script was)
+    std::vector<int> wallSide;  // the wall of each particle: 0 lower, 1 upper, -1 none
+    std::vector<double> mass;  // of each particle (a bounce-back's momentum)
+    double wallImpulse[6] = {0, 0, 0, 0, 0, 0};  // given to the walls by bounce-backs
     bool predicts = false;  // whether the integrator's script has the kernel form the predictor
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
     std::vector<bool> massive;  // particles with a velocity of their own (a wrap remaps it)
