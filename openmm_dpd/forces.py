@@ -589,11 +589,11 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
 
     The computation is the one :meth:`PairForce.attach` tied to this System object.  A
     native ``DPDPairForce`` without one (a System from ``XmlSerializer``, a copy) is given a
-    computation of its own tables and shear (``getShearing``, ``getDefaultShearRate``) but
-    no :class:`RigidBodies`: enough to drive and read it, except a sheared System with rigid
-    bodies, which DPDVerletIntegrator refuses (the Lees–Edwards wrap moves each body whole,
-    and the XML does not say which particles make one).  The numba route's force cannot be
-    restored that way (its Python callable is a copy, tied to no Context): refused by name."""
+    computation of its own tables, shear and walls (``getShearing``, ``getDefaultShearRate``,
+    ``getWalls``) but no :class:`RigidBodies`: enough to drive and read it (the force itself
+    knows its frames and sites, so its ForceImpl wraps a sheared body whole and keeps it off
+    a wall).  The numba route's force cannot be restored that way (its Python callable is a
+    copy, tied to no Context): refused by name."""
     index, force, native = _located_pair_force(system)
     if index < 0:
         return None

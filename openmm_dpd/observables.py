@@ -133,6 +133,13 @@ class ObservableReporter:
         self.stress_parts = stress_parts
         if bodies and (model.bodies is None or not len(model.bodies)):
             raise InputError("body kinetics were asked for, but the model has no rigid bodies")
+        if (pressure or stress or stress_parts) and getattr(model, "walls", None) is not None:
+            raise InputError(
+                "the pressure and stress are bulk observables, and a box with walls is no bulk "
+                "(the virial counts the walls' frozen beads and the planes); measure them "
+                "without walls, or the wall stress of a Couette cell (openmm_dpd.reporters."
+                "WallStress)"
+            )
         system = model.system
         self._masses = particle_masses(system)
         self._dof = degrees_of_freedom(system)

@@ -572,6 +572,15 @@ def _validate_walls(scene: Scene) -> None:
             "walls: the quaternion method steps the bodies in NumPy without walls; use "
             "method = 'rattle'"
         )
+    bulk = [name for name in ("pressure", "stress", "stress_parts", "rdf") if scene.wants(name)]
+    if bulk:
+        raise SceneError(
+            f"output.observables: {bulk[0]!r} is a bulk observable, and a box with walls is no "
+            "bulk: its virial and pairs count the walls' frozen beads and the planes; with "
+            "walls observe 'kT' and 'profile' (the summary's walls entry gives the density "
+            "profile and, for moving walls, the wall stress), and measure the bulk in a scene "
+            "without [walls]"
+        )
     try:
         check_walls(spec.walls(), scene.params(), scene.box_lengths, scene.fluid_types,
                     scene.shear_rate)  # fmt: skip

@@ -229,7 +229,11 @@ def test_bench_effects_keeps_each_scenes_best_round(tmp_path):
     argv = ["effects", "--box", "8", "--steps", "4", "--repeats", "2", "--json", str(path)]
     assert bench(argv) == 0
     result = json.loads(path.read_text())
-    assert result["repeats"] == 2 and len(result["rows"]) == 12
+    from openmm_dpd.bench import _effect_scenes
+
+    scenes = _effect_scenes(8.0)
+    assert result["repeats"] == 2 and len(result["rows"]) == len(scenes) >= 13
+    assert [row["effect"] for row in result["rows"]] == [label for label, _ in scenes]
     for row in result["rows"]:
         assert len(row["ms_per_step_rounds"]) == 2
         assert row["ms_per_step"] == min(row["ms_per_step_rounds"]) > 0

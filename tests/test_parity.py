@@ -3,8 +3,8 @@
 Features: the fused fluid, a two-type mixture (split path), bead-spring chains with their
 bonded pairs excluded, a suspension of rigid bodies with its constraint stress, a sheared
 fluid and a sheared suspension (Lees–Edwards), a pushed channel with a moving wall and a sphere
-pushed onto a wall (:mod:`openmm_dpd.walls`; the numba route refuses walls by name), each run
-40 steps at Δt = 0.01 with kT,
+pushed onto a wall (:mod:`openmm_dpd.walls`; the numba route refuses walls by name; kT only,
+a box with walls has no bulk pressure), each run 40 steps at Δt = 0.01 with kT,
 the pressure and σ_xy by part sampled every step, and a resume from a checkpoint.  Routes:
 numba on Reference and CPU; the native plugin on Reference, CPU and OpenCL (double precision)
 where built (CI has all five: a missing one fails there, see tests/test_native.py).
@@ -130,8 +130,9 @@ def _simulation(feature, route, platform):
 
 def _run(feature, route, platform):
     model, simulation = _simulation(feature, route, platform)
+    bulk = feature not in WALLED  # a box with walls has no bulk pressure (refused)
     recorder = dpd.ObservableReporter(
-        model, reportInterval=1, pressure=True, stress_parts=True, simulation=simulation
+        model, reportInterval=1, pressure=bulk, stress_parts=bulk, simulation=simulation
     )
     simulation.reporters.append(recorder)
     simulation.step(STEPS)

@@ -281,11 +281,13 @@ def test_the_scene_keys_round_trip_and_the_lammps_export_refuses_walls(tmp_path)
         (dict(type="Q"), "name a declared bead type"),
         (dict(shear=ShearSpec(rate=0.1)), "walls with Lees–Edwards shear"),
         (dict(wall_count=10), "has no count, density or force"),
+        (dict(observables=["kT", "pressure"]), "'pressure' is a bulk observable"),
+        (dict(observables=["rdf"]), "'rdf' is a bulk observable"),
     ],
 )
 def test_bad_walls_in_a_scene_are_refused_naming_the_key(tmp_path, change, message):
     scene = _wall_scene(tmp_path)
-    fields = {"box": scene.box, "shear": None}
+    fields = {"box": scene.box, "shear": None, "observables": ["kT"]}
     walls = dict(type="S", thickness=1.0, upper_speed=0.0)
     types = dict(scene.types)
     for key, value in change.items():
@@ -297,7 +299,8 @@ def test_bad_walls_in_a_scene_are_refused_naming_the_key(tmp_path, change, messa
             walls[key] = value
     with pytest.raises(SceneError, match=message):
         Scene(box=fields["box"], types=types, pairs=scene.pairs, shear=fields["shear"],
-              walls=WallsSpec(**walls), integrator=scene.integrator)  # fmt: skip
+              walls=WallsSpec(**walls), integrator=scene.integrator,
+              output=OutputSpec(observables=fields["observables"]))  # fmt: skip
 
 
 def test_bad_walls_in_python_are_refused_naming_the_problem():
@@ -321,6 +324,8 @@ def test_bad_walls_in_python_are_refused_naming_the_problem():
     model = channel()
     with pytest.raises(InputError, match="the numba route has no walls"):
         dpd.create_simulation(model, platform="CPU", route="numba")
+    with pytest.raises(InputError, match="a box with walls is no bulk"):
+        dpd.ObservableReporter(model, pressure=True)
 
 
 @pytest.mark.parametrize("added", ["MonteCarloBarostat", "CMMotionRemover"])

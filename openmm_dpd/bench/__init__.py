@@ -398,11 +398,13 @@ def _effect_scenes(box: float):
 
     from ..scene import (
         BodySpec,
+        ForceSpec,
         OutputSpec,
         PairSpec,
         PolymerSpec,
         ShearSpec,
         TypeSpec,
+        WallsSpec,
         standard_fluid_scene,
     )
 
@@ -433,6 +435,21 @@ def _effect_scenes(box: float):
         pairs={"default": PairSpec(a=25.0, gamma=GAMMA)},
         bodies=[BodySpec(shape="sphere", type="C", radius=1.5, count=round(8 * (box / 10) ** 3))],
     )
+    pushed = dataclasses.replace(fused, forces=[ForceSpec(force=[0.02, 0.0, 0.0])])
+    # the same fluid between two walls 1 thick: the box 2 taller, its 600 frozen beads added
+    walled = dataclasses.replace(
+        fused,
+        box=[box, box + 2.0, box],
+        types={"W": TypeSpec(density=3.0), "Wl": TypeSpec()},
+        pairs={"default": PairSpec(a=25.0, gamma=GAMMA)},
+        walls=WallsSpec(type="Wl"),
+    )
+    couette = dataclasses.replace(walled, walls=WallsSpec(type="Wl", lower_speed=-1.0,
+                                                          upper_speed=1.0))  # fmt: skip
+    walls = [  # walls act in the native plugin only: a machine without it has no such rows
+        ("fused, between walls at rest (+ their frozen beads)", walled),
+        ("fused, a Couette cell (walls at -1 and +1)", couette),
+    ] if _native.default_route() == "native" else []  # fmt: skip
     return [
         ("conservative only (gamma = 0)", dataclasses.replace(
             base, pairs={"W-W": PairSpec(a=25.0, gamma=0.0)})),
@@ -447,6 +464,8 @@ def _effect_scenes(box: float):
             base, shear=ShearSpec(rate=0.2), output=output(observables=["kT", "stress"]))),
         ("fused pair path (gamma = 4.5)", fused),
         ("fused, + shear (rate 0.2)", dataclasses.replace(fused, shear=ShearSpec(rate=0.2))),
+        ("fused, + a body force on every bead", pushed),
+        *walls,
         ("+ bonds (20 % of beads in chains of 10)", polymers),
         ("+ rigid bodies (spheres R = 1.5, ~10 %)", bodies),
         ("+ bodies' stress every 10 steps", dataclasses.replace(
@@ -476,11 +495,11 @@ def _effects_command(args: argparse.Namespace) -> int:
     for row in rows:
         row["ms_per_step"] = min(row["ms_per_step_rounds"])
     base = rows[1]["ms_per_step"]
-    print(f"{'scene':<44}{'N':>7}{'ms/step':>10}{'x thermostatted fluid':>23}")
+    print(f"{'scene':<52}{'N':>7}{'ms/step':>10}{'x thermostatted fluid':>23}")
     for row in rows:
         row["ratio_to_thermostatted_fluid"] = row["ms_per_step"] / base
         print(
-            f"{row['effect']:<44}{row['n_particles']:>7}{row['ms_per_step']:>10.2f}"
+            f"{row['effect']:<52}{row['n_particles']:>7}{row['ms_per_step']:>10.2f}"
             f"{row['ratio_to_thermostatted_fluid']:>23.2f}"
         )
     if args.json:
