@@ -17,7 +17,7 @@ from . import _native
 from ._memory import check_bead_count
 from .body_forces import BodyForce, body_force, check_body_forces
 from .errors import InputError
-from .forces import PairForce, bond_force, conservative_force
+from .forces import PairForce, _pair_force_index, bond_force, conservative_force
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
 from .rigid import (
@@ -536,6 +536,52 @@ def _platform_properties(
     return {"Threads": "1"}
 
 
+class DPDSimulation(app.Simulation):
+    """The ``openmm.app.Simulation`` that :func:`create_simulation` returns, with one addition.
+
+    :meth:`minimizeEnergy` minimises the conservative energy on the fused pair path too.
+    There the pair kernel computes the conservative force but reports no energy, so OpenMM's
+    ``LocalEnergyMinimizer`` — which minimises the integrator's integration groups, from which
+    the pair force is left out (its dissipative and random parts have no energy) — would find
+    nothing to minimise and return at once.  On the fused path the minimiser therefore runs
+    on a twin Context of the same System with the pair force replaced by the model's own
+    conservative ``CustomNonbondedForce`` (the same a w e, which the split path uses), on the
+    same platform, and its positions come back (the next step then recomputes a(t)).  A
+    C++ driver calling ``LocalEnergyMinimizer`` on such a Context directly still finds
+    nothing to minimise.
+    """
+
+    def __init__(self, model: DPDModel, *args, **kwargs) -> None:
+        super().__init__(model.topology, model.system, *args, **kwargs)
+        self._model = model
+
+    def minimizeEnergy(
+        self,
+        tolerance=10 * unit.kilojoules_per_mole / unit.nanometer,
+        maxIterations: int = 0,
+        reporter=None,
+    ) -> None:
+        pair = self._model.pair
+        if pair is None or not pair.conservative:
+            super().minimizeEnergy(tolerance, maxIterations, reporter)
+            return
+        twin = openmm.XmlSerializer.clone(self.system)
+        twin.removeForce(_pair_force_index(twin))
+        conservative = openmm.XmlSerializer.clone(self._model.conservative)
+        twin.addForce(conservative)
+        integrator = openmm.VerletIntegrator(0.001)
+        groups = self.integrator.getIntegrationForceGroups()
+        integrator.setIntegrationForceGroups(groups | (1 << conservative.getForceGroup()))
+        platform = self.context.getPlatform()
+        properties = {"Precision": "double"} if platform.getName() in ("OpenCL", "CUDA") else {}
+        context = openmm.Context(twin, integrator, platform, properties)
+        state = self.context.getState(getPositions=True)
+        context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+        context.setPositions(state.getPositions())
+        openmm.LocalEnergyMinimizer.minimize(context, tolerance, maxIterations, reporter)
+        self.context.setPositions(context.getState(getPositions=True).getPositions())
+
+
 def create_simulation(
     model: DPDModel,
     dt: float | unit.Quantity = 0.04,
@@ -549,8 +595,9 @@ def create_simulation(
     constraint_tolerance: float = 1e-10,
     precision: str | None = None,
     route: str | None = None,
-) -> app.Simulation:
-    """An ``openmm.app.Simulation`` of ``model`` with :class:`DPDVerletIntegrator`.
+) -> DPDSimulation:
+    """An ``openmm.app.Simulation`` (:class:`DPDSimulation`: its ``minimizeEnergy`` works on
+    the fused path too) of ``model`` with :class:`DPDVerletIntegrator`.
 
     Positions come from ``model.positions``; velocities are drawn at k_BT (centre-of-mass
     motion removed) with ``velocity_seed`` (default: the model's seed).  ``deterministic``
@@ -584,12 +631,8 @@ def create_simulation(
     )
     properties = _platform_properties(model.system, platform, threads, deterministic) | extra
     try:
-        simulation = app.Simulation(
-            model.topology,
-            model.system,
-            integrator,
-            openmm.Platform.getPlatformByName(platform),
-            properties,
+        simulation = DPDSimulation(
+            model, integrator, openmm.Platform.getPlatformByName(platform), properties
         )
     except openmm.OpenMMException as error:
         if "Precision" in extra and "precision" in str(error).lower():

@@ -34,9 +34,9 @@ def _fluid_pressure(box=5.0, steps=1500):
 
 def _npt_density(pressure: float, box=5.0, steps=3000):
     model = dpd.standard_fluid(box=box, seed=6)
-    model.system.addForce(
-        openmm.MonteCarloBarostat(pressure * BAR_PER_REDUCED * unit.bar, dpd.kelvin(1.0), 10)
-    )
+    barostat = openmm.MonteCarloBarostat(pressure * BAR_PER_REDUCED * unit.bar, dpd.kelvin(1.0), 10)
+    barostat.setRandomNumberSeed(6)  # OpenMM's default 0 draws a new seed every run
+    model.system.addForce(barostat)
     simulation = dpd.create_simulation(model, platform="CPU")
     n = model.n_particles
     simulation.step(500)
@@ -144,3 +144,33 @@ def test_minimize_energy_minimizes_the_conservative_energy_only():
     assert ours == pytest.approx(theirs, rel=1e-6)
     forces = simulation.context.getState(getForces=True, groups={0}).getForces(asNumpy=True)
     assert np.sqrt(np.mean(forces._value**2)) < 1.0  # at a minimum of the conservative energy
+
+
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_minimize_energy_works_on_the_fused_path_too(platform):
+    """The fused kernel reports no energy, so create_simulation's minimizeEnergy minimises a
+    twin with the conservative CustomNonbondedForce: the split path's minimum, far below the
+    start, and the run steps on from there.  (Not on OpenCL here: OpenMM's minimiser crashes
+    on PoCL's OpenCL even for a System of one CustomNonbondedForce.)"""
+
+    def conservative_energy(model, positions) -> float:
+        probe = openmm.System()
+        for _ in range(model.n_particles):
+            probe.addParticle(1.0)
+        probe.setDefaultPeriodicBoxVectors(*model.system.getDefaultPeriodicBoxVectors())
+        probe.addForce(openmm.XmlSerializer.clone(model.conservative))
+        context = openmm.Context(probe, openmm.VerletIntegrator(0.01),
+                                 openmm.Platform.getPlatformByName("Reference"))  # fmt: skip
+        context.setPositions(positions)
+        return context.getState(getEnergy=True).getPotentialEnergy()._value
+
+    energies = []
+    for fused in (False, True):
+        model = dpd.standard_fluid(box=4.0, seed=3, fused=fused)
+        simulation = dpd.create_simulation(model, platform=platform)
+        simulation.minimizeEnergy(tolerance=1e-3)
+        x = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)
+        energies.append(conservative_energy(model, x))
+        simulation.step(2)
+    assert energies[1] == pytest.approx(energies[0], rel=1e-6)
+    assert energies[1] < 0.5 * conservative_energy(model, model.positions)
