@@ -125,12 +125,8 @@ def test_a_body_force_added_before_the_integrator_drifts_the_fluid_as_g_t():
     np.testing.assert_allclose(momentum(), expected, atol=1e-9 * masses.size)
 
 
-def test_minimize_energy_minimizes_the_conservative_energy_only():
-    model = dpd.standard_fluid(box=4.0, seed=3)
-    simulation = dpd.create_simulation(model, platform="Reference")
-    simulation.minimizeEnergy(tolerance=1e-3)
-    ours = simulation.context.getState(getEnergy=True).getPotentialEnergy()._value
-    # a conservative-only System from the same start, minimised by OpenMM alone
+def _conservative_alone(model, positions) -> openmm.Context:
+    """A Reference Context of ``model``'s conservative CustomNonbondedForce alone."""
     plain = openmm.System()
     for _ in range(model.n_particles):
         plain.addParticle(1.0)
@@ -138,7 +134,17 @@ def test_minimize_energy_minimizes_the_conservative_energy_only():
     plain.addForce(openmm.XmlSerializer.clone(model.conservative))
     context = openmm.Context(plain, openmm.VerletIntegrator(0.01),
                              openmm.Platform.getPlatformByName("Reference"))  # fmt: skip
-    context.setPositions(model.positions)
+    context.setPositions(positions)
+    return context
+
+
+def test_minimize_energy_minimizes_the_conservative_energy_only():
+    model = dpd.standard_fluid(box=4.0, seed=3)
+    simulation = dpd.create_simulation(model, platform="Reference")
+    simulation.minimizeEnergy(tolerance=1e-3)
+    ours = simulation.context.getState(getEnergy=True).getPotentialEnergy()._value
+    # a conservative-only System from the same start, minimised by OpenMM alone
+    context = _conservative_alone(model, model.positions)
     openmm.LocalEnergyMinimizer.minimize(context, 1e-3)
     theirs = context.getState(getEnergy=True).getPotentialEnergy()._value
     assert ours == pytest.approx(theirs, rel=1e-6)
@@ -154,15 +160,8 @@ def test_minimize_energy_works_on_the_fused_path_too(platform):
     on PoCL's OpenCL even for a System of one CustomNonbondedForce.)"""
 
     def conservative_energy(model, positions) -> float:
-        probe = openmm.System()
-        for _ in range(model.n_particles):
-            probe.addParticle(1.0)
-        probe.setDefaultPeriodicBoxVectors(*model.system.getDefaultPeriodicBoxVectors())
-        probe.addForce(openmm.XmlSerializer.clone(model.conservative))
-        context = openmm.Context(probe, openmm.VerletIntegrator(0.01),
-                                 openmm.Platform.getPlatformByName("Reference"))  # fmt: skip
-        context.setPositions(positions)
-        return context.getState(getEnergy=True).getPotentialEnergy()._value
+        state = _conservative_alone(model, positions).getState(getEnergy=True)
+        return state.getPotentialEnergy()._value
 
     energies = []
     for fused in (False, True):
