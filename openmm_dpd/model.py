@@ -251,15 +251,16 @@ def build_system(
             bead_types += [FRAME_TYPE] * len(frame_positions) + list(body.template.bead_types)
         everything = np.concatenate(chunks)
     layers = None
+    moving = len(bead_types)  # the particles before the walls' frozen beads
     if walls is not None:
         planes = walls.planes(box[1])
         reach = _body_reach(rigid, everything)
         _refuse_in_walls(planes, box, None if positions is None else everything[:n_free],
                          bodies, reach)  # fmt: skip
         lower, upper = _wall_beads(walls, params, box, seed)
-        first, middle = len(bead_types), len(bead_types) + len(lower)
+        middle = moving + len(lower)
         layers = WallLayers(
-            walls, planes, np.arange(first, middle), np.arange(middle, middle + len(upper)), reach
+            walls, planes, np.arange(moving, middle), np.arange(middle, middle + len(upper)), reach
         )
         bead_types += [walls.type] * (len(lower) + len(upper))
         everything = np.concatenate([everything, lower, upper])
@@ -297,10 +298,7 @@ def build_system(
         check_body_forces(body_forces, params, used, shear_rate)
         # the walls' frozen beads feel no body force (it would move nothing, and count in
         # the forces on the walls)
-        free_of_walls = bead_types[
-            : len(bead_types) - (0 if layers is None else len(layers.particles))
-        ]
-        external = body_force(body_forces, free_of_walls, box)
+        external = body_force(body_forces, bead_types[:moving], box)
         if external is not None:
             system.addForce(external)
     return DPDModel(
@@ -573,7 +571,9 @@ class DPDSimulation(app.Simulation):
         groups = self.integrator.getIntegrationForceGroups()
         integrator.setIntegrationForceGroups(groups | (1 << conservative.getForceGroup()))
         platform = self.context.getPlatform()
-        properties = {"Precision": "double"} if platform.getName() in ("OpenCL", "CUDA") else {}
+        properties = {}  # the original's precision, where the platform has one
+        if "Precision" in platform.getPropertyNames():
+            properties["Precision"] = platform.getPropertyValue(self.context, "Precision")
         context = openmm.Context(twin, integrator, platform, properties)
         state = self.context.getState(getPositions=True)
         context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())

@@ -327,7 +327,9 @@ def run_scene(
         checkpoints = _Checkpoints(directory, out.checkpoint_interval, production_start)
         files["checkpoint"] = str(checkpoints.path)
     measures_walls = profile is not None and model.walls is not None
-    wall_stress = WallStress(model, out.interval) if measures_walls else None
+    # the wall stress reads every step's forces: only where the walls shear (a Couette cell)
+    shears = measures_walls and model.walls.walls.shears
+    wall_stress = WallStress(model, out.interval) if shears else None
     crossings = WallCrossings(model) if measures_walls else None
     reporters = (recorder, trajectory, rdf, profile, wall_stress, crossings)
     simulation.reporters += [r for r in reporters if r is not None]
@@ -427,11 +429,9 @@ def _poiseuille_summary(scene: Scene, model, profile: VelocityProfile, kT, path:
 
     field = scene.poiseuille
     y, velocities, slab_mass = profile.samples()
-    types = np.asarray(model.bead_types)
-    pushed = np.isin(types, field.bead_types) if field.bead_types else types != FRAME_TYPE
-    density = float(np.sum(pushed & (types != FRAME_TYPE))) / model.volume
+    density = _pushed_beads(model, field.bead_types) / model.volume
     fit = periodic_poiseuille_fit(y, velocities, profile.length_y, density, field.g)
-    r_cut = model.params.max_cutoff(set(types) - {FRAME_TYPE})
+    r_cut = model.params.max_cutoff(set(model.bead_types) - {FRAME_TYPE})
     try:
         excluded = periodic_poiseuille_fit(
             y, velocities, profile.length_y, density, field.g, exclude=r_cut
@@ -457,8 +457,19 @@ def _poiseuille_summary(scene: Scene, model, profile: VelocityProfile, kT, path:
     }
 
 
+def _pushed_beads(model, bead_types) -> int:
+    """How many beads a body force on ``bead_types`` (empty: every type) pushes: frames and
+    the walls' frozen beads feel none."""
+    types = np.asarray(model.bead_types)
+    pushed = np.isin(types, bead_types) if bead_types else np.ones(len(types), dtype=bool)
+    pushed &= types != FRAME_TYPE
+    if model.walls is not None:
+        pushed[model.walls.particles] = False
+    return int(np.sum(pushed))
+
+
 def _walls_summary(
-    scene: Scene, model, profile: VelocityProfile, wall_stress: WallStress, path: Path
+    scene: Scene, model, profile: VelocityProfile, wall_stress: WallStress | None, path: Path
 ) -> dict:
     """What a flow between walls says: the planes, the density profile (written with u_x),
     and where the walls move, the Couette fit (η from the wall stress over the bulk rate,
@@ -482,7 +493,7 @@ def _walls_summary(
     fit = np.full(len(y), np.nan)
     speeds = layers.walls.speeds
     pushes = [f for f in scene.body_forces() if isinstance(f, ConstantForce) and f.force[0]]
-    if speeds[0] != speeds[1]:
+    if layers.walls.shears:
         samples = min(len(wall_stress.samples), len(velocities))
         for key, exclude in (("couette", 0.0), ("couette_bulk", r_cut)):
             out[key] = couette_fit(y, velocities[-samples:], layers.planes, speeds,
@@ -493,10 +504,7 @@ def _walls_summary(
         out["couette"]["wall_stress_kinetic"] = float(np.mean(wall_stress.kinetic))
     elif len(pushes) == 1 and not any(speeds):
         (push,) = pushes
-        types = np.asarray(model.bead_types)
-        pushed = np.isin(types, push.bead_types) if push.bead_types else types != FRAME_TYPE
-        pushed &= ~np.isin(np.arange(len(types)), layers.particles)
-        n = float(np.sum(pushed & (types != FRAME_TYPE)))
+        n = _pushed_beads(model, push.bead_types)
         channel_volume = layers.width * float(model.box_lengths[0] * model.box_lengths[2])
         for key, exclude in (("channel", 0.0), ("channel_bulk", r_cut)):
             out[key] = channel_poiseuille_fit(

@@ -32,6 +32,7 @@ channel (:func:`channel_poiseuille_fit`, η and the slip length) and Couette flo
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -89,6 +90,11 @@ class Walls:
     @property
     def speeds(self) -> tuple[float, float]:
         return float(self.lower_speed), float(self.upper_speed)
+
+    @property
+    def shears(self) -> bool:
+        """Whether the walls move against each other (a Couette cell)."""
+        return self.lower_speed != self.upper_speed
 
 
 @dataclass
@@ -152,7 +158,7 @@ def check_walls(
             "hold; shear a fluid between walls by moving them (lower_speed, upper_speed: a "
             "Couette cell) instead of [shear]"
         )
-    for name in ("thickness", "density", "lower_speed", "upper_speed"):
+    for name in _DIMENSIONS:
         value = getattr(walls, name)
         if not math.isfinite(value):
             raise InputError(f"walls.{name} = {value}: must be a finite number")
@@ -196,20 +202,8 @@ def structure_parameters(params: DPDParameters, wall_type: str) -> DPDParameters
 
 def frozen_parameters(params: DPDParameters, wall_type: str) -> DPDParameters:
     """``params`` with the wall type's own pair switched off (a = γ = 0, r_c kept)."""
-    out = DPDParameters(kT=params.kT)
-    for name in params.type_names:
-        out.add_type(name, params.mass(name))
-    names = params.type_names
-    for i, first in enumerate(names):
-        for second in names[i:]:
-            try:
-                pair = params[first, second]
-            except UnknownNameError:
-                continue
-            off = first == second == wall_type
-            out[first, second] = dict(
-                a=0.0 if off else pair.a, gamma=0.0 if off else pair.gamma, r_cut=pair.r_cut
-            )
+    out = copy.deepcopy(params)
+    out[wall_type, wall_type] = dict(a=0.0, gamma=0.0, r_cut=params[wall_type, wall_type].r_cut)
     return out
 
 
@@ -232,14 +226,21 @@ def _linearised(series: np.ndarray, value: Callable[[np.ndarray], float]) -> tup
     return float(centre), float(estimate(centre + (series - mean) @ gradient).stderr)
 
 
-def _fitted_bins(y: np.ndarray, planes: tuple[float, float], exclude: float) -> np.ndarray:
+def _per_sample_polynomials(
+    y: np.ndarray, velocities: np.ndarray, planes: tuple[float, float], exclude: float, degree: int
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Each sample's least-squares polynomial u = Σ c_k s^k of ``degree`` in s = y − y_c (y_c
+    the channel's middle) over the bins more than ``exclude`` from a plane: the bins kept,
+    the coefficients (samples, degree + 1) and y_c."""
     keep = (y > planes[0] + exclude) & (y < planes[1] - exclude)
     if np.sum(keep) < 4:
         raise InputError(
             f"the channel fit needs at least 4 profile bins more than exclude = {exclude:g} "
             "from the walls; use more output.profile_bins or a smaller exclude"
         )
-    return keep
+    centre = 0.5 * (planes[0] + planes[1])
+    powers = np.vander(y[keep] - centre, degree + 1, increasing=True)
+    return keep, velocities[:, keep] @ np.linalg.pinv(powers).T, centre
 
 
 def channel_poiseuille_fit(
@@ -267,11 +268,8 @@ def channel_poiseuille_fit(
     """
     y = np.asarray(y, dtype=float)
     velocities = np.atleast_2d(np.asarray(velocities, dtype=float))
-    keep = _fitted_bins(y, planes, exclude)
-    centre, half = 0.5 * (planes[0] + planes[1]), 0.5 * (planes[1] - planes[0])
-    s = y[keep] - centre
-    solve = np.linalg.pinv(np.column_stack([np.ones_like(s), s, s**2]))
-    coefficients = velocities[:, keep] @ solve.T  # (samples, 3)
+    keep, coefficients, centre = _per_sample_polynomials(y, velocities, planes, exclude, 2)
+    half = 0.5 * (planes[1] - planes[0])
     eta, eta_stderr = _linearised(coefficients, lambda c: -density * g / (2.0 * c[2]))
     slip, slip_stderr = _linearised(
         coefficients, lambda c: (c[0] + c[2] * half**2) / (-2.0 * c[2] * half)
@@ -320,31 +318,25 @@ def couette_fit(
     wall_stress = np.asarray(wall_stress, dtype=float)
     if len(wall_stress) != len(velocities):
         raise InputError("couette_fit: one wall stress per profile sample")
-    keep = _fitted_bins(y, planes, exclude)
-    centre = 0.5 * (planes[0] + planes[1])
-    s = y[keep] - centre
-    solve = np.linalg.pinv(np.column_stack([np.ones_like(s), s]))
-    line = velocities[:, keep] @ solve.T  # (samples, 2): u at the centre, slope
-    series = np.column_stack([line, wall_stress])
-    rate, rate_stderr = _linearised(series[:, 1:2], lambda c: c[0])
-    eta, eta_stderr = _linearised(series[:, 1:3], lambda c: c[1] / c[0])
-    stress, stress_stderr = _linearised(series[:, 2:3], lambda c: c[0])
+    # (samples, 2): u at the centre, slope
+    keep, line, centre = _per_sample_polynomials(y, velocities, planes, exclude, 1)
+    rate, stress = estimate(line[:, 1]), estimate(wall_stress)
+    eta, eta_stderr = _linearised(np.column_stack([line[:, 1], wall_stress]), lambda c: c[1] / c[0])
     half = 0.5 * (planes[1] - planes[0])
 
     def slip(sign: float, speed: float) -> Callable[[np.ndarray], float]:
         # where the bulk line u = c0 + c1 s meets the wall's speed, past the plane s = sign h
         return lambda c: -sign * (c[0] + sign * c[1] * half - speed) / c[1]
 
-    slips = [_linearised(series[:, :2], slip(-1.0, speeds[0])),
-             _linearised(series[:, :2], slip(1.0, speeds[1]))]  # fmt: skip
+    slips = [_linearised(line, slip(-1.0, speeds[0])), _linearised(line, slip(1.0, speeds[1]))]
     mean = line.mean(axis=0)
     return {
         "eta": eta,
         "eta_stderr": eta_stderr,
-        "wall_stress": stress,
-        "wall_stress_stderr": stress_stderr,
-        "bulk_rate": rate,
-        "bulk_rate_stderr": rate_stderr,
+        "wall_stress": stress.mean,
+        "wall_stress_stderr": stress.stderr,
+        "bulk_rate": rate.mean,
+        "bulk_rate_stderr": rate.stderr,
         "apparent_rate": (speeds[1] - speeds[0]) / (planes[1] - planes[0]),
         "slip_length_lower": slips[0][0],
         "slip_length_lower_stderr": slips[0][1],

@@ -53,6 +53,7 @@ from ..scene import (
     Scene,
     ShearSpec,
     TypeSpec,
+    WallsSpec,
     build,
     standard_fluid_scene,
 )
@@ -330,8 +331,6 @@ def _channel_scene(scene: Scene, g: float) -> Scene:
     """``scene``'s fluid (one bead type, cubic box L) between two walls at rest, L apart: the
     box L × (L + 2t) × L, the walls of a type "Wl" that meets the fluid as the fluid meets
     itself, a force g along x on every fluid bead."""
-    from ..scene import WallsSpec
-
     if len(scene.types) != 1 or scene.bodies or scene.polymers:
         raise InputError(
             "the channel viscosity takes a fluid of one bead type (no bodies or polymers); "

@@ -261,9 +261,9 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
     predicts = scriptPredicts(context.getIntegrator());
     int numParticles = system.getNumParticles();
     bodyOf.assign(numParticles, -1);
-    massive.assign(numParticles, false);
+    mass.resize(numParticles);
     for (int i = 0; i < numParticles; i++) {
-        massive[i] = system.getParticleMass(i) > 0;
+        mass[i] = system.getParticleMass(i);
         bodyOf[i] = owner.getBodies()[i];
     }
     for (int b = 0; b < owner.getNumBodyFrames(); b++)
@@ -278,9 +278,6 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
    (no integrator moves them but the walls' own update) and the planes lie in the box. */
 void DPDPairForceImpl::placeWalls(const System& system) {
     wallSide.assign(system.getNumParticles(), -1);
-    mass.resize(system.getNumParticles());
-    for (int i = 0; i < system.getNumParticles(); i++)
-        mass[i] = system.getParticleMass(i);
     const vector<int>* sides[2] = {&owner.getWallLowerParticles(), &owner.getWallUpperParticles()};
     for (int side = 0; side < 2; side++)
         for (int p : *sides[side]) {
@@ -339,7 +336,7 @@ void DPDPairForceImpl::holdWalls(ContextImpl& context) {
             }
             continue;
         }
-        if (!massive[i] || bodyOf[i] >= 0)
+        if (mass[i] == 0 || bodyOf[i] >= 0)
             continue;
         double y = x[i][1] - ly * std::floor(x[i][1] / ly);
         int crossed = y < plane[0] ? 0 : (y > plane[1] ? 1 : -1);
@@ -449,7 +446,7 @@ void DPDPairForceImpl::wrap(ContextImpl& context, double rate, const Vec3& boxA,
         return;
     context.getVelocities(v);
     for (size_t i = 0; i < v.size(); i++)
-        if (massive[i])
+        if (mass[i] > 0)
             v[i][0] -= up[i] * rate * ly;
     context.setPositions(x);
     context.setVelocities(v);

@@ -42,11 +42,11 @@ private:
     bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'
     bool initialWalls = false;  // whether the Context was created with walls (its script was)
     std::vector<int> wallSide;  // the wall of each particle: 0 lower, 1 upper, -1 none
-    std::vector<double> mass;  // of each particle (a bounce-back's momentum)
     double wallImpulse[6] = {0, 0, 0, 0, 0, 0};  // given to the walls by bounce-backs
     bool predicts = false;  // whether the integrator's script has the kernel form the predictor
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
-    std::vector<bool> massive;  // particles with a velocity of their own (a wrap remaps it)
+    std::vector<double> mass;  // of each particle: > 0 has a velocity of its own (a wrap remaps
+                               // it), and a bounce-back's momentum
 };
 
 } // namespace OpenMMDPD
