@@ -351,11 +351,12 @@ def test_a_massive_wall_bead_is_refused_by_the_force():
 def test_viscosity_method_channel_makes_its_row(tmp_path):
     """`--method channel` on a small fluid (box 6): η, the slip length, the profile and the
     picture (velocity and density) exist; η finite and positive."""
-    scene = Scene(
+    scene = Scene(  # observing bulk quantities, as the built-in fluid does
         box=[6.0],
         types={"W": TypeSpec(density=3.0)},
         pairs={"W-W": PairSpec()},
         integrator=IntegratorSpec(fused_pairs=True),
+        output=OutputSpec(observables=["kT", "pressure", "rdf"]),
     )
     path = tmp_path / "fluid.toml"
     path.write_text(scene_to_toml(scene))

@@ -346,7 +346,10 @@ def _channel_scene(scene: Scene, g: float) -> Scene:
     types = {fluid: scene.types[fluid], "Wl": TypeSpec(mass=scene.types[fluid].mass)}
     pairs = {"default": PairSpec(a=pair.a, gamma=pair.gamma, r_cut=pair.r_cut)}
     density = scene.types[fluid].density or 3.0
-    output = dataclasses.replace(scene.output, profile_bins=round(box[1] / PROFILE_BIN))
+    # walls refuse bulk observables (pressure, rdf): the channel records what its fit needs
+    output = dataclasses.replace(
+        scene.output, observables=["kT", "profile"], profile_bins=round(box[1] / PROFILE_BIN)
+    )
     return dataclasses.replace(
         scene, name=f"{scene.name} in a channel", box=box, types=types, pairs=pairs,
         walls=WallsSpec(type="Wl", thickness=CHANNEL_WALL, density=density),
