@@ -3,13 +3,15 @@
 # package runs with (the C++ ABI must match).  Without a C++ compiler nothing is built and the
 # package runs on its numba route (Reference and CPU platforms); the OpenCL plugin is built
 # where the OpenCL headers and loader are found, the CUDA one where nvcc's toolkit and
-# OpenMM's CUDA platform library (the openmm-cuda-* wheel) are.
+# OpenMM's CUDA platform library (the openmm-cuda-* wheel) are, the HIP one where ROCm's HIP
+# and OpenMM's HIP platform library are.
 #
 # Layout, as OpenMM's plugins: openmmapi/ (the Force, its ForceImpl and kernel interface, the
 # shared host/device noise), platforms/{reference,common,opencl,cuda}/ (the kernels),
 # serialization/ (the XmlSerializer proxy, registered when libOpenMMDPD loads) and python/
 # (the SWIG module openmm_dpd._lib.dpdplugin).  libOpenMMDPD holds the API, the proxy and the
-# Reference/CPU kernel; libOpenMMDPDOpenCL and libOpenMMDPDCUDA the common-compute kernel.
+# Reference/CPU kernel; libOpenMMDPDOpenCL, libOpenMMDPDCUDA and libOpenMMDPDHIP the
+# common-compute kernel.
 cmake_minimum_required(VERSION 3.18)
 project(openmm_dpd_native LANGUAGES NONE)
 
@@ -168,6 +170,37 @@ if(CUDAToolkit_FOUND)
     endforeach()
 else()
     dpd_note("CUDA plugin not built: no CUDA toolkit (nvcc) found")
+endif()
+
+# HIP: as CUDA, host code only (OpenMM compiles the device source at run time); it needs
+# hip_runtime.h (ROCm's HIP headers) and, to link, OpenMM's HIP platform (the openmm-hip
+# wheel).  The headers are looked up directly: ROCm's hip-config.cmake stops the whole
+# configure where its hipcc is missing, which a partial ROCm install has.
+find_path(DPD_HIP_INCLUDE hip/hip_runtime.h PATHS /opt/rocm/include)
+find_library(OPENMM_HIP_LIBRARY OpenMMHIP PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
+if(DPD_HIP_INCLUDE)
+    set(DPD_HIP_SOURCES platforms/hip/src/HipDPDKernelFactory.cpp ${DPD_COMMON_SOURCES})
+    if(OPENMM_HIP_LIBRARY)
+        add_library(OpenMMDPDHIP SHARED ${DPD_HIP_SOURCES})
+        target_link_libraries(OpenMMDPDHIP PRIVATE OpenMMDPD "${OPENMM_HIP_LIBRARY}")
+        install(TARGETS OpenMMDPDHIP LIBRARY DESTINATION ${DPD_INSTALL_DIR})
+        string(APPEND DPD_BUILT ", \"HIP\"")
+        dpd_note("HIP plugin built")
+    else()
+        # compiled (so HIP builds are checked here) but not linked: no OpenMM HIP platform to link
+        add_library(OpenMMDPDHIPCheck OBJECT ${DPD_HIP_SOURCES})
+        target_link_libraries(OpenMMDPDHIPCheck PRIVATE OpenMMDPD)
+        dpd_note("HIP plugin compiled but not linked: the build environment has no OpenMM HIP platform (on an AMD GPU machine: pip install 'openmm[hip6]==8.6.1' scikit-build-core 'swig>=4.4,<5', then pip install --no-build-isolation -e .)")
+    endif()
+    foreach(target OpenMMDPDHIP OpenMMDPDHIPCheck)
+        if(TARGET ${target})
+            target_include_directories(${target} PRIVATE platforms/common/src "${OPENMM_INCLUDE}/openmm/hip"
+                                                         "${DPD_HIP_INCLUDE}")
+            target_compile_definitions(${target} PRIVATE __HIP_PLATFORM_AMD__)
+        endif()
+    endforeach()
+else()
+    dpd_note("HIP plugin not built: no HIP headers (ROCm's hip/hip_runtime.h) found")
 endif()
 
 dpd_write_build_info()

@@ -54,13 +54,17 @@ __all__ = [
 ]
 
 NUMBA_PLATFORMS = ("Reference", "CPU")
-NATIVE_PLATFORMS = ("OpenCL", "CUDA")
+NATIVE_PLATFORMS = ("OpenCL", "CUDA", "HIP")
 ROUTES = ("numba", "native")
 PRECISIONS = ("single", "mixed", "double")
 _LIBRARY = "libOpenMMDPD.so"
 _PACKAGE = "openmm_dpd._lib"
 _MODULE = f"{_PACKAGE}.dpdplugin"
-_PLUGINS = {"OpenCL": "libOpenMMDPDOpenCL.so", "CUDA": "libOpenMMDPDCUDA.so"}
+_PLUGINS = {
+    "OpenCL": "libOpenMMDPDOpenCL.so",
+    "CUDA": "libOpenMMDPDCUDA.so",
+    "HIP": "libOpenMMDPDHIP.so",
+}
 _REINSTALL = "then reinstall the package (pip install -e . from its checkout)"
 _WHAT_TO_INSTALL = {
     "OpenCL": "the OpenCL headers and loader (Debian: apt-get install ocl-icd-opencl-dev "
@@ -68,6 +72,10 @@ _WHAT_TO_INSTALL = {
     "CUDA": "the CUDA toolkit (nvcc on PATH) and OpenMM's CUDA platform, and build against "
     "it: pip install 'openmm[cuda13]==8.6.1' scikit-build-core 'swig>=4.4,<5', then pip "
     "install --no-build-isolation -e . (an isolated build sees no CUDA platform)",
+    "HIP": "ROCm's HIP (Debian: apt-get install libamdhip64-dev) and OpenMM's HIP platform, "
+    "and build against it: pip install 'openmm[hip6]==8.6.1' scikit-build-core "
+    "'swig>=4.4,<5', then pip install --no-build-isolation -e . (an isolated build sees no "
+    "HIP platform)",
 }
 
 
@@ -160,6 +168,8 @@ def availability(platform: str) -> str | None:
             "OpenCL": "install an OpenCL driver (e.g. Debian's pocl-opencl-icd for the CPU, "
             "or the GPU vendor's)",
             "CUDA": "on a machine with an NVIDIA driver, install " + _WHAT_TO_INSTALL["CUDA"],
+            "HIP": "on a machine with an AMD GPU and its ROCm driver, install "
+            + _WHAT_TO_INSTALL["HIP"],
         }.get(platform, f"use one of {NUMBA_PLATFORMS + NATIVE_PLATFORMS}")
         return (
             f"OpenMM has no {platform} platform here (it has {', '.join(_openmm_platforms())}); "

@@ -17,6 +17,7 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import _native
 from ._memory import check_bead_count
 from .errors import InputError
 from .model import create_simulation, standard_fluid
@@ -65,7 +66,7 @@ def _add_fluid(commands) -> None:
     p.add_argument(
         "--platform",
         default="CPU",
-        help="OpenMM platform: CPU (default), Reference, or OpenCL/CUDA (the native plugin)",
+        help="OpenMM platform: CPU (default), Reference, or OpenCL/CUDA/HIP (the native plugin)",
     )
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
     p.set_defaults(run=_run_fluid)
@@ -138,8 +139,8 @@ def _add_run(commands) -> None:
     p.add_argument("--summary", metavar="FILE", help="write the JSON summary to FILE")
     p.add_argument(
         "--platform",
-        choices=("CPU", "Reference", "OpenCL", "CUDA"),
-        help="override the platform (OpenCL and CUDA run the native plugin)",
+        choices=_native.NUMBA_PLATFORMS + _native.NATIVE_PLATFORMS,
+        help="override the platform (OpenCL, CUDA and HIP run the native plugin)",
     )
     p.add_argument(
         "--resume",

@@ -46,6 +46,11 @@ LAMBDA_PARAMETER = "dpd_lambda"
 # The pair force has a force group of its own so that the integrator evaluates it alone: its
 # kernel then has every core, and it reads the velocities before anything else changes them.
 PAIR_FORCE_GROUP = 31
+# The group in which the fused native force reports its conservative part alone
+# (DPDPairForce::setConservativeGroup): DPDVerletIntegrator integrates it but its script never
+# reads it, so a minimiser and a Monte Carlo barostat (which evaluate the integration groups)
+# see the conservative energy and forces, and the step reads every term from group 31.
+CONSERVATIVE_GROUP = 29
 
 
 _POLYNOMIAL_TYPES = 4  # up to this many types, one-hot sums beat table lookups (3x on CPU)
@@ -353,7 +358,8 @@ class PairForce:
     have each evaluation also store the conservative and dissipative + random pair virials in
     ``last_virial`` (shape (2, 3, 3)); it costs nothing when off.  With ``conservative`` (the
     fused path) the same pass also adds the conservative force a w e, so the System needs no
-    ``CustomNonbondedForce`` (and then reports no conservative energy).
+    ``CustomNonbondedForce``; the native route's force then reports the conservative energy
+    too, and alone in force group :data:`CONSERVATIVE_GROUP` (the numba route's reports none).
     """
 
     def __init__(
@@ -478,6 +484,8 @@ class PairForce:
                 native.set_shearing(self._shear_rate)
             if self._walls is not None:
                 native.set_walls(self._walls)
+            if self.conservative:
+                native.force.setConservativeGroup(CONSERVATIVE_GROUP)
             self._computation.native = native
             self.force = native.force
             self._label(self.force)
@@ -506,6 +514,17 @@ class PairForce:
     def conservative(self) -> bool:
         """Whether this force also computes the conservative force (the fused path)."""
         return self._computation.conservative
+
+    @property
+    def conservative_group(self) -> int | None:
+        """The force group in which the fused native force reports its conservative part
+        alone (:data:`CONSERVATIVE_GROUP` as built; a System from XML keeps its own), or None
+        (the split path, the numba route, a force from XML without one)."""
+        native = self._computation.native
+        if native is None or not self.conservative:
+            return None
+        group = native.force.getConservativeGroup()
+        return group if group >= 0 else None
 
     @property
     def shear_rate(self) -> float | None:

@@ -34,6 +34,7 @@ import openmm
 
 from .errors import InputError
 from .forces import (
+    CONSERVATIVE_GROUP,
     DT_PARAMETER,
     EVALUATION_PARAMETER,
     ITERATION_PARAMETER,
@@ -104,6 +105,12 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         form above (right for constrained particles too).  The two forms run the same
         trajectory to rounding; checkpoints restore either exactly (the force takes the
         integrator's a(t) where its own does not belong to the Context's step and positions).
+
+    The integration force groups (what a minimiser minimises and a barostat weighs) are the
+    System's groups but the pair force's 31, plus, on the fused native path, the pair force's
+    conservative group (29: :data:`openmm_dpd.forces.CONSERVATIVE_GROUP`), in which it reports
+    its conservative part alone; the script reads all its terms from group 31 and never reads
+    group 29, which no other force may use.
     """
 
     def __init__(
@@ -161,6 +168,16 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
                 "move the other forces to groups 0-30"
             )
+        # where the fused native force reports its conservative part alone: integrated (a
+        # minimiser and a barostat see it) but never read by the script (which reads every
+        # term from the pair force's own group), so no other force may share it
+        self._conservative_group = self._pair.conservative_group if self._native else None
+        if self._conservative_group in self._groups:
+            raise InputError(
+                f"force group {self._conservative_group} is where the fused DPD pair force "
+                "reports its conservative part for minimisers and barostats; move the other "
+                f"forces out of group {self._conservative_group} (groups 0-28 and 30 are free)"
+            )
         self._shear = self._lees_edwards(system, dt)
         # walls act between the drift and the force evaluation: the update step goes there
         self._walls = self._pair is not None and self._pair.walls
@@ -175,9 +192,12 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             and not self._moves
             and not self._walls
         )
-        # the integration groups: what f means, and what a minimiser minimises (the
-        # conservative energy, not the pair force's dissipative and random parts)
-        self.setIntegrationForceGroups(set(self._groups) if self._groups else 0)
+        # the integration groups: what f means, and what a minimiser minimises and a barostat
+        # weighs (the conservative energy, not the pair force's dissipative and random parts)
+        integrated = set(self._groups)
+        if self._conservative_group is not None:
+            integrated.add(self._conservative_group)
+        self.setIntegrationForceGroups(integrated if integrated else 0)
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
         # 1 until a(t) holds the forces of the current positions (see step)
@@ -268,11 +288,21 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"{what} from a System with walls"
             )
         if barostats and self._pair is not None and self._pair.conservative:
-            raise InputError(
-                f"{barostats[0]} on the fused pair path: its Monte Carlo moves need the "
-                "conservative energy, which the fused kernel does not report; build with "
-                "fused=False (scene: fused_pairs = false)"
-            )
+            if self._pair.route == "numba":
+                raise InputError(
+                    f"{barostats[0]} on the fused pair path of the numba route: its Monte "
+                    "Carlo moves need the conservative energy, which the numba kernel does "
+                    "not report; build with fused=False (scene: fused_pairs = false), or "
+                    "install a C++ compiler and reinstall, so that the native plugin (which "
+                    "reports it) is built"
+                )
+            if self._pair.conservative_group is None:
+                raise InputError(
+                    f"{barostats[0]} with a fused DPDPairForce that reports its conservative "
+                    "part in no group of its own (a System serialized before it could): call "
+                    f"setConservativeGroup({CONSERVATIVE_GROUP}) on the force, or build the "
+                    "System again"
+                )
         return [n for n in names if "Barostat" in n or n == "CMMotionRemover"], bool(barostats)
 
     def _build_script(self) -> None:

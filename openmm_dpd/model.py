@@ -180,8 +180,9 @@ def build_system(
     bead pairs without repulsion.  ``bodies`` are rigid bodies, appended after the free beads.
     ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
     must be a contiguous run of indices.  ``fused`` computes the conservative force in the DPD
-    kernel's own pass instead of a ``CustomNonbondedForce`` (faster; no exclusions, and the
-    System then reports no conservative energy).  ``shear_rate`` γ̇ ≠ 0 shears the box
+    kernel's own pass instead of a ``CustomNonbondedForce`` (faster; no exclusions; the
+    native force reports the conservative energy, alone in force group 29 for minimisers and
+    barostats, the numba route's none).  ``shear_rate`` γ̇ ≠ 0 shears the box
     (Lees–Edwards, flow along x, gradient along y: :mod:`openmm_dpd.shear`); 0 builds the
     unsheared System, with no shear code in it.  ``body_forces`` (:class:`ConstantForce`,
     :class:`PeriodicPoiseuille`) add one external force in its own group
@@ -537,16 +538,16 @@ def _platform_properties(
 class DPDSimulation(app.Simulation):
     """The ``openmm.app.Simulation`` that :func:`create_simulation` returns, with one addition.
 
-    :meth:`minimizeEnergy` minimises the conservative energy on the fused pair path too.
-    There the pair kernel computes the conservative force but reports no energy, so OpenMM's
-    ``LocalEnergyMinimizer`` — which minimises the integrator's integration groups, from which
-    the pair force is left out (its dissipative and random parts have no energy) — would find
-    nothing to minimise and return at once.  On the fused path the minimiser therefore runs
-    on a twin Context of the same System with the pair force replaced by the model's own
-    conservative ``CustomNonbondedForce`` (the same a w e, which the split path uses), on the
-    same platform, and its positions come back (the next step then recomputes a(t)).  A
-    C++ driver calling ``LocalEnergyMinimizer`` on such a Context directly still finds
-    nothing to minimise.
+    :meth:`minimizeEnergy` minimises the conservative energy on every path.  OpenMM's
+    ``LocalEnergyMinimizer`` minimises the integrator's integration groups, from which the
+    pair force's own group (31: its dissipative and random parts have no energy) is left
+    out.  On the split path they hold the conservative ``CustomNonbondedForce``; on the fused
+    native path the pair force reports its conservative part alone in the integrated group
+    :data:`openmm_dpd.forces.CONSERVATIVE_GROUP`, so OpenMM's minimiser (a C++ driver's too)
+    works on the Context itself.  The numba route's fused kernel reports no energy: there
+    the minimiser runs on a twin Context of the same System with the pair force replaced by
+    the model's own conservative ``CustomNonbondedForce`` (the same a w e), on the same
+    platform, and its positions come back (the next step then recomputes a(t)).
     """
 
     def __init__(self, model: DPDModel, *args, **kwargs) -> None:
@@ -560,7 +561,7 @@ class DPDSimulation(app.Simulation):
         reporter=None,
     ) -> None:
         pair = self._model.pair
-        if pair is None or not pair.conservative:
+        if pair is None or not pair.conservative or pair.conservative_group is not None:
             super().minimizeEnergy(tolerance, maxIterations, reporter)
             return
         twin = openmm.XmlSerializer.clone(self.system)

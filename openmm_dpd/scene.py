@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from ._memory import check_bead_count
+from ._native import NATIVE_PLATFORMS, NUMBA_PLATFORMS
 from .body_forces import (
     BodyForce,
     ConstantForce,
@@ -457,12 +458,12 @@ def _validate(scene: Scene) -> None:
         raise SceneError(f"integrator.max_kT = {integrator.max_kT}: must be > 0")
     if integrator.steps < 0 or integrator.equilibration < 0:
         raise SceneError("integrator.steps and integrator.equilibration must be >= 0")
-    if integrator.platform not in ("CPU", "Reference", "OpenCL", "CUDA"):
+    if integrator.platform not in NUMBA_PLATFORMS + NATIVE_PLATFORMS:
         raise SceneError(
-            f"integrator.platform = {integrator.platform!r}: use 'CPU', 'Reference', 'OpenCL' "
-            "or 'CUDA'"
+            f"integrator.platform = {integrator.platform!r}: use one of "
+            + ", ".join(repr(p) for p in NUMBA_PLATFORMS + NATIVE_PLATFORMS)
         )
-    if integrator.platform in ("OpenCL", "CUDA") and scene.method() == "quaternion":
+    if integrator.platform in NATIVE_PLATFORMS and scene.method() == "quaternion":
         raise SceneError(
             f"integrator.platform = {integrator.platform!r}: the quaternion method steps the "
             "bodies in NumPy on 'CPU' or 'Reference'; use method = 'rattle' on a GPU platform"

@@ -34,7 +34,8 @@ from test_native_shear import _lattice_gap
 
 import openmm_dpd as dpd
 from openmm_dpd import _kernels, _native
-from openmm_dpd.forces import PAIR_FORCE_GROUP, pair_force_of
+from openmm_dpd.errors import InputError
+from openmm_dpd.forces import CONSERVATIVE_GROUP, PAIR_FORCE_GROUP, pair_force_of
 from openmm_dpd.model import _platform_properties
 
 
@@ -156,6 +157,9 @@ def test_getters_return_what_was_given_and_setters_change_it():
     assert force.getConservative() and force.getDefaultSeed() == 2.0**53 - 1
     assert force.getDefaultKT() == 0.5 and force.getComputeVirial()
     assert (force.getName(), force.getForceGroup()) == ("mine", 7)
+    assert force.getConservativeGroup() == -1
+    force.setConservativeGroup(29)
+    assert force.getConservativeGroup() == 29
 
 
 @needs_plugin
@@ -175,6 +179,7 @@ def test_getters_return_what_was_given_and_setters_change_it():
         (lambda f: f.setDefaultKT(-1.0), "kT must be >= 0"),
         (lambda f: f.setParticles([0.5], [0], [0]), "integers"),
         (lambda f: f.setShearing(True, float("nan")), "shear rate must be a finite number"),
+        (lambda f: f.setConservativeGroup(32), "conservative group must be a force group"),
     ],
 )
 def test_setters_refuse_what_the_kernels_cannot_run(change, message):
@@ -384,24 +389,42 @@ def test_xml_serializer_keeps_a_sheared_forces_shearing_and_rate():
 
 
 @needs_plugin
-def test_older_versions_read_back_without_shear_or_walls():
-    """Version 1 predates shear, version 2 walls: each reads back without them; a version
-    newer than this build's is refused by number."""
-    assert _plugin().serializationVersion() == 3
-    model, _ = _native_simulation(_fluid)
+def test_older_versions_read_back_without_shear_walls_or_conservative_group():
+    """Version 1 predates shear, 2 walls, 3 the conservative group: each reads back without
+    them (a version 3 fused force then reports its conservative part in no group of its own,
+    and a barostat on it is refused by name); a version newer than this build's is refused
+    by number."""
+    assert _plugin().serializationVersion() == 4
+    model, _ = _native_simulation(lambda: _fluid(fused=True))
     xml = openmm.XmlSerializer.serialize(_native_force(model.system))
-    assert 'version="3"' in xml and 'shearing="0"' in xml and 'walls="0"' in xml
-    two = xml.replace('version="3"', 'version="2"').replace(' walls="0"', "")
+    assert 'version="4"' in xml and f'conservativeGroup="{CONSERVATIVE_GROUP}"' in xml
+    assert 'shearing="0"' in xml and 'walls="0"' in xml
+    three = xml.replace('version="4"', 'version="3"').replace(
+        f' conservativeGroup="{CONSERVATIVE_GROUP}"', ""
+    )
+    two = three.replace('version="3"', 'version="2"').replace(' walls="0"', "")
     one = two.replace('version="2"', 'version="1"').replace(' shearing="0"', "")
     one = one.replace(' shearRate="0"', "")
-    assert "shear" not in one and "walls" not in two
-    for old in (one, two):
+    assert "shear" not in one and "walls" not in two and "conservativeGroup" not in three
+    for old in (one, two, three):
         force = _plugin().DPDPairForce.cast(openmm.XmlSerializer.deserialize(old))
         assert not force.getShearing() and force.getDefaultShearRate() == 0.0
-        assert not force.getWalls()
+        assert not force.getWalls() and force.getConservativeGroup() == -1
         assert force.getNumParticles() == model.n_particles
-    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 4"):
-        openmm.XmlSerializer.deserialize(xml.replace('version="3"', 'version="4"'))
+    system = openmm.XmlSerializer.clone(model.system)
+    system.removeForce(_pair_index(system))
+    system.addForce(openmm.XmlSerializer.deserialize(three))
+    system.addForce(openmm.MonteCarloBarostat(394 * openmm.unit.bar, dpd.kelvin(1.0)))
+    with pytest.raises(InputError, match=r"setConservativeGroup\(29\)"):
+        dpd.DPDVerletIntegrator(system, 0.01)
+    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 5"):
+        openmm.XmlSerializer.deserialize(xml.replace('version="4"', 'version="5"'))
+
+
+def _pair_index(system: openmm.System) -> int:
+    return next(
+        k for k, f in enumerate(system.getForces()) if f.getForceGroup() == PAIR_FORCE_GROUP
+    )
 
 
 def _assert_the_same_runs(simulation, twin, leans):

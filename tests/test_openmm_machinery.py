@@ -22,18 +22,26 @@ BAR_PER_REDUCED = (
 DP_DRHO = 1.0 + 2 * 0.101 * 25.0 * 3.0
 
 
+_OWN_PRESSURE = {}
+
+
 def _fluid_pressure(box=5.0, steps=1500):
+    if box in _OWN_PRESSURE:
+        return _OWN_PRESSURE[box]
     model = dpd.standard_fluid(box=box, seed=5)
     simulation = dpd.create_simulation(model, platform="CPU")
     simulation.step(300)
     recorder = dpd.ObservableReporter(model, reportInterval=5, pressure=True)
     simulation.reporters.append(recorder)
     simulation.step(steps)
-    return recorder.summary()["pressure"]
+    _OWN_PRESSURE[box] = recorder.summary()["pressure"]
+    return _OWN_PRESSURE[box]
 
 
-def _npt_density(pressure: float, box=5.0, steps=3000):
-    model = dpd.standard_fluid(box=box, seed=6)
+def _npt_density(pressure: float, box=5.0, steps=3000, fused=False):
+    """The fused path's barostat weighs the conservative energy the native pair force
+    reports in its conservative group (integrated, never read by the script)."""
+    model = dpd.standard_fluid(box=box, seed=6, fused=fused)
     barostat = openmm.MonteCarloBarostat(pressure * BAR_PER_REDUCED * unit.bar, dpd.kelvin(1.0), 10)
     barostat.setRandomNumberSeed(6)  # OpenMM's default 0 draws a new seed every run
     model.system.addForce(barostat)
@@ -48,18 +56,37 @@ def _npt_density(pressure: float, box=5.0, steps=3000):
     return dpd.estimate(densities)
 
 
-def test_a_barostat_at_the_fluids_own_pressure_keeps_its_density():
+def _needs_native_if(fused: bool) -> None:
+    if fused and _native.availability("CPU") is not None:
+        pytest.skip("a barostat on the fused path needs the native plugin, which is not built")
+
+
+@pytest.mark.parametrize("fused", [False, True], ids=["split", "fused"])
+def test_a_barostat_at_the_fluids_own_pressure_keeps_its_density(fused):
+    _needs_native_if(fused)
     own = _fluid_pressure()
-    density = _npt_density(own.mean)
+    density = _npt_density(own.mean, fused=fused)
     allowed = 3.0 * np.hypot(density.stderr, own.stderr / DP_DRHO)
     assert abs(density.mean - 3.0) < allowed, (density, own)
     assert density.stderr > 0  # the box did move
 
 
-def test_a_lower_target_pressure_expands_the_box():
-    density = _npt_density(20.0, steps=1500)  # 3.75 below the fluid's own: rho about 2.77
+@pytest.mark.parametrize("fused", [False, True], ids=["split", "fused"])
+def test_a_lower_target_pressure_expands_the_box(fused):
+    _needs_native_if(fused)
+    density = _npt_density(
+        20.0, steps=1500, fused=fused
+    )  # 3.75 below the fluid's own: rho about 2.77
     assert density.mean < 3.0 - 0.1
     assert abs(density.mean - (3.0 - 3.75 / DP_DRHO)) < 0.05  # the equation of state's slope
+
+
+def test_a_barostat_on_the_numba_routes_fused_path_is_refused_by_name():
+    """The numba kernel reports no conservative energy, which the Monte Carlo moves weigh."""
+    model = dpd.standard_fluid(box=4.0, seed=6, fused=True)
+    model.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
+    with pytest.raises(InputError, match="fused pair path of the numba route"):
+        dpd.create_simulation(model, platform="CPU", route="numba")
 
 
 def test_the_cm_motion_remover_acts():
@@ -152,12 +179,19 @@ def test_minimize_energy_minimizes_the_conservative_energy_only():
     assert np.sqrt(np.mean(forces._value**2)) < 1.0  # at a minimum of the conservative energy
 
 
-@pytest.mark.parametrize("platform", ["Reference", "CPU"])
-def test_minimize_energy_works_on_the_fused_path_too(platform):
-    """The fused kernel reports no energy, so create_simulation's minimizeEnergy minimises a
-    twin with the conservative CustomNonbondedForce: the split path's minimum, far below the
-    start, and the run steps on from there.  (Not on OpenCL here: OpenMM's minimiser crashes
-    on PoCL's OpenCL even for a System of one CustomNonbondedForce.)"""
+_FUSED_ROUTES = [("native", "Reference"), ("native", "CPU"), ("numba", "CPU")]
+
+
+@pytest.mark.parametrize(("route", "platform"), _FUSED_ROUTES)
+def test_minimize_energy_works_on_the_fused_path_too(route, platform):
+    """The native fused force reports its conservative part alone in its integrated
+    conservative group, so OpenMM's minimiser works on the Context itself; the numba route's
+    kernel reports no energy, so there create_simulation's minimizeEnergy minimises a twin
+    with the conservative CustomNonbondedForce.  Either way the split path's minimum, far
+    below the start, and the run steps on from there.  (Not on OpenCL here: OpenMM's
+    minimiser crashes on PoCL's OpenCL even for a System of one CustomNonbondedForce.)"""
+    if route == "native" and _native.availability(platform) is not None:
+        pytest.skip("the native plugin is not built")
 
     def conservative_energy(model, positions) -> float:
         state = _conservative_alone(model, positions).getState(getEnergy=True)
@@ -166,10 +200,32 @@ def test_minimize_energy_works_on_the_fused_path_too(platform):
     energies = []
     for fused in (False, True):
         model = dpd.standard_fluid(box=4.0, seed=3, fused=fused)
-        simulation = dpd.create_simulation(model, platform=platform)
+        simulation = dpd.create_simulation(model, platform=platform, route=route)
         simulation.minimizeEnergy(tolerance=1e-3)
         x = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)
         energies.append(conservative_energy(model, x))
         simulation.step(2)
     assert energies[1] == pytest.approx(energies[0], rel=1e-6)
     assert energies[1] < 0.5 * conservative_energy(model, model.positions)
+
+
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_openmms_own_minimiser_minimises_a_fused_context(platform):
+    """What a C++ driver does: LocalEnergyMinimizer on the Context itself, no DPDSimulation.
+    It reaches the conservative-only minimiser's energy from the same start, and the reported
+    potential energy is that conservative energy."""
+    if _native.availability(platform) is not None:
+        pytest.skip("the native plugin is not built")
+    model = dpd.standard_fluid(box=4.0, seed=3, fused=True)
+    simulation = dpd.create_simulation(model, platform=platform)
+    openmm.LocalEnergyMinimizer.minimize(simulation.context, 1e-3)
+    state = simulation.context.getState(getEnergy=True, getPositions=True)
+    ours = state.getPotentialEnergy()._value
+    context = _conservative_alone(model, model.positions)
+    openmm.LocalEnergyMinimizer.minimize(context, 1e-3)
+    theirs = context.getState(getEnergy=True).getPotentialEnergy()._value
+    assert ours == pytest.approx(theirs, rel=1e-6)
+    at_ours = _conservative_alone(model, state.getPositions(asNumpy=True))
+    assert ours == pytest.approx(
+        at_ours.getState(getEnergy=True).getPotentialEnergy()._value, rel=1e-9
+    )

@@ -20,6 +20,7 @@ only.
 from __future__ import annotations
 
 import numpy as np
+import openmm
 import pytest
 from _walls_models import channel, walled_suspension
 from conftest import state_arrays
@@ -29,6 +30,7 @@ from test_native_shear import _lattice_gap
 import openmm_dpd as dpd
 from openmm_dpd import _native
 from openmm_dpd.errors import InputError
+from openmm_dpd.forces import CONSERVATIVE_GROUP
 from openmm_dpd.model import build_system
 
 STEPS = 40
@@ -189,3 +191,74 @@ def test_a_resume_from_a_checkpoint_repeats_the_run_bit_for_bit(feature, route, 
     simulation.step(20)
     for got, want in zip(state_arrays(simulation), first, strict=True):
         np.testing.assert_array_equal(got, want)
+
+
+NATIVE = [platform for route, platform in ROUTES if route == "native"]
+
+
+def _conservative_reference(model, state) -> openmm.Context:
+    """A Reference Context of ``model``'s conservative CustomNonbondedForce alone (what the
+    split path integrates), at ``state``'s positions and box."""
+    plain = openmm.System()
+    for _ in range(model.n_particles):
+        plain.addParticle(1.0)
+    plain.setDefaultPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    plain.addForce(openmm.XmlSerializer.clone(model.conservative))
+    context = openmm.Context(plain, openmm.VerletIntegrator(0.01),
+                             openmm.Platform.getPlatformByName("Reference"))  # fmt: skip
+    context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    context.setPositions(state.getPositions())
+    return context
+
+
+@pytest.mark.parametrize("platform", NATIVE)
+@pytest.mark.parametrize("feature", ["fluid", "fused suspension", "sheared fluid"])
+def test_the_fused_force_reports_the_conservative_part_as_the_split_path_does(feature, platform):
+    """The fused native force's energy is the conservative energy of the split path's
+    CustomNonbondedForce at the same state, and its conservative group alone
+    (CONSERVATIVE_GROUP: what a minimiser and a barostat evaluate) gives that force's forces;
+    neither query disturbs the step's own forces, which later queries still get.  Tolerances:
+    1e-10 of the energy and of the largest force (both sums are in double precision, in
+    different orders)."""
+    if _native.availability(platform) is not None:
+        pytest.skip(f"the native plugin on {platform} is not built")
+    model, simulation = _simulation(feature, "native", platform)
+    simulation.step(12)
+    context = simulation.context
+    step_forces = context.getState(getForces=True).getForces(asNumpy=True)._value
+    state = context.getState(getPositions=True, getEnergy=True, getForces=True)
+    reference = _conservative_reference(model, state)
+    want = reference.getState(getEnergy=True, getForces=True)
+    energy = want.getPotentialEnergy()._value
+    assert state.getPotentialEnergy()._value == pytest.approx(energy, rel=1e-10)
+    np.testing.assert_array_equal(state.getForces(asNumpy=True)._value, step_forces)
+    alone = context.getState(getEnergy=True, getForces=True, groups={CONSERVATIVE_GROUP})
+    assert alone.getPotentialEnergy()._value == pytest.approx(energy, rel=1e-10)
+    forces = want.getForces(asNumpy=True)._value
+    if model.bodies is not None:  # OpenMM hands a site's force to its frame
+        forces = _handed_to_frames(model, state, forces)
+    scale = np.abs(forces).max()
+    np.testing.assert_allclose(
+        alone.getForces(asNumpy=True)._value, forces, rtol=0, atol=1e-10 * scale
+    )
+    again = context.getState(getForces=True).getForces(asNumpy=True)._value
+    np.testing.assert_array_equal(again, step_forces)
+
+
+def _handed_to_frames(model, state, forces: np.ndarray) -> np.ndarray:
+    """Site forces distributed to their frames as OpenMM does: through a Context of the
+    model's System with the forces as a CustomExternalForce."""
+    system = openmm.XmlSerializer.clone(model.system)
+    for k in reversed(range(system.getNumForces())):
+        system.removeForce(k)
+    applied = openmm.CustomExternalForce("-fx*x-fy*y-fz*z")
+    for name in ("fx", "fy", "fz"):
+        applied.addPerParticleParameter(name)
+    for i, f in enumerate(forces):
+        applied.addParticle(i, list(f))
+    system.addForce(applied)
+    context = openmm.Context(system, openmm.VerletIntegrator(0.01),
+                             openmm.Platform.getPlatformByName("Reference"))  # fmt: skip
+    context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    context.setPositions(state.getPositions())
+    return context.getState(getForces=True).getForces(asNumpy=True)._value

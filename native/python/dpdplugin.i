@@ -237,6 +237,11 @@ public:
     void setDefaultKT(double kT);
     void setComputeVirial(bool compute);
     bool getComputeVirial() const;
+    %feature("docstring") setConservativeGroup "The force group that sees the conservative part alone (-1: none): an
+evaluation of groups holding it but not the force's own group computes the conservative forces
+and energy only (what a minimiser or a Monte Carlo barostat of the integration groups sees).";
+    void setConservativeGroup(int group);
+    int getConservativeGroup() const;
     %feature("docstring") setShearing "Lees-Edwards shear (flow x, gradient y): the force declares the Context parameter
 dpd_shear_rate (default defaultRate) and adds the image velocity dpd_shear_rate * L_y to the
 pairs across the sliding y face.  Set before a Context is created (updateParametersInContext

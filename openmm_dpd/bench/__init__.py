@@ -388,7 +388,7 @@ def _device(platform: str) -> str:
     system.addParticle(1.0)
     context = openmm.Context(system, openmm.VerletIntegrator(0.01),
                              openmm.Platform.getPlatformByName(platform))  # fmt: skip
-    name = {"OpenCL": "OpenCLDeviceName", "CUDA": "CudaDeviceName"}[platform]
+    name = {"OpenCL": "OpenCLDeviceName", "CUDA": "CudaDeviceName", "HIP": "DeviceName"}[platform]
     return context.getPlatform().getPropertyValue(context, name)
 
 

@@ -121,6 +121,13 @@ void DPDPairForce::setDefaultKT(double kT) {
     this->kT = kT;
 }
 
+void DPDPairForce::setConservativeGroup(int group) {
+    if (group < -1 || group > 31)
+        throw OpenMMException("DPDPairForce: the conservative group must be a force group 0..31, or -1 for none (got " +
+                              to_string(group) + ")");
+    conservativeGroup = group;
+}
+
 void DPDPairForce::setShearing(bool shearing, double defaultRate) {
     if (!std::isfinite(defaultRate))
         throw OpenMMException("DPDPairForce: the shear rate must be a finite number");
@@ -469,13 +476,20 @@ void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
     context.systemChanged();
 }
 
+/* The force's own group: every term; else its conservative group (DPDPairForce::setConservativeGroup):
+   the conservative part alone. */
 double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeForces, bool includeEnergy, int groups) {
-    if ((groups & (1 << owner.getForceGroup())) != 0) {
-        if (owner.getShearing() != initialShearing)  // DPDStepValues::read reads dpd_shear_rate by it
-            throw OpenMMException(shearingChanged(initialShearing));
+    bool own = (groups & (1 << owner.getForceGroup())) != 0;
+    int conservativeGroup = owner.getConservativeGroup();
+    bool conservativeOnly = !own && owner.getConservative() && conservativeGroup >= 0 &&
+                            (groups & (1 << conservativeGroup)) != 0;
+    if (!own && !conservativeOnly)
+        return 0.0;
+    if (owner.getShearing() != initialShearing)  // DPDStepValues::read reads dpd_shear_rate by it
+        throw OpenMMException(shearingChanged(initialShearing));
+    if (own)
         return kernel().execute(context, owner, includeForces, includeEnergy);
-    }
-    return 0.0;
+    return kernel().executeConservative(context, owner, includeForces);
 }
 
 map<string, double> DPDPairForceImpl::getDefaultParameters() {

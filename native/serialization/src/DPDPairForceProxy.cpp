@@ -20,6 +20,7 @@ void DPDPairForceProxy::serialize(const void* object, SerializationNode& node) c
     node.setStringProperty("name", force.getName());
     node.setBoolProperty("conservative", force.getConservative());
     node.setBoolProperty("computeVirial", force.getComputeVirial());
+    node.setIntProperty("conservativeGroup", force.getConservativeGroup());
     node.setDoubleProperty("seed", force.getDefaultSeed());
     node.setDoubleProperty("kT", force.getDefaultKT());
     node.setBoolProperty("shearing", force.getShearing());
@@ -134,6 +135,7 @@ void* DPDPairForceProxy::deserialize(const SerializationNode& node) const {
                             walls.getDoubleProperty("lowerSpeed"), walls.getDoubleProperty("upperSpeed"), reach);
         }
         force->setComputeVirial(node.getBoolProperty("computeVirial", false));
+        force->setConservativeGroup(node.getIntProperty("conservativeGroup", -1));  // from version 4
         force->setForceGroup(node.getIntProperty("forceGroup", 0));
         force->setName(node.getStringProperty("name", force->getName()));
     }

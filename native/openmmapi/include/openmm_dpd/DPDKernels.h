@@ -70,6 +70,8 @@ struct DPDLastEvaluation {
     bool valid = false;
     DPDStepValues values{};
     std::array<OpenMM::Vec3, 3> box;
+    bool energyKnown = false;  // whether it computed the conservative energy, `energy`
+    double energy = 0.0;
     bool sameStepAndBox(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b,
                         const OpenMM::Vec3& c) const {
         return valid && now.same(values) && a == box[0] && b == box[1] && c == box[2];
@@ -78,6 +80,11 @@ struct DPDLastEvaluation {
         valid = true;
         values = now;
         box = {a, b, c};
+        energyKnown = false;
+    }
+    void recordEnergy(double value) {
+        energyKnown = true;
+        energy = value;
     }
 };
 
@@ -140,7 +147,13 @@ public:
     static std::string Name() { return "CalcDPDPairForce"; }
     CalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform) : OpenMM::KernelImpl(name, platform) {}
     virtual void initialize(const OpenMM::System& system, const DPDPairForce& force) = 0;
+    /* Every term of the force; returns the conservative energy where includeEnergy (0 on the
+       split path). */
     virtual double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) = 0;
+    /* The conservative forces alone (added to the Context's where addForces) at the Context's
+       positions and box; returns their energy.  Leaves the last evaluation (the step's) as it
+       was (DPDPairForce::setConservativeGroup). */
+    virtual double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) = 0;
     /* Takes the force's current particles, tables, frames and flags (see
        DPDPairForce::updateParametersInContext); forgets the last evaluation. */
     virtual void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) = 0;

@@ -113,6 +113,22 @@ public:
     double getDefaultKT() const { return kT; }
     void setDefaultKT(double kT);
 
+    /*
+     * The force group that sees the conservative part alone (-1, the default: none).  The
+     * dissipative and random terms have no energy and belong to a step; a fused force
+     * (getConservative) is one force with both.  An evaluation whose groups hold the force's
+     * own group computes all its terms (and reports the conservative energy); one whose groups
+     * hold conservativeGroup but not the force's own computes the conservative forces and
+     * energy alone, as the split path's conservative CustomNonbondedForce in that group would.
+     * So a minimiser or a Monte Carlo barostat, which evaluate the integrator's integration
+     * groups, see the conservative energy when conservativeGroup is integrated and the force's
+     * own group is not (as DPDVerletIntegrator arranges: its script reads the force's own
+     * group).  That conservative evaluation keeps the force's last evaluation (getLast, a query
+     * between steps) as it was.  Acts at once.
+     */
+    void setConservativeGroup(int group);
+    int getConservativeGroup() const { return conservativeGroup; }
+
     /* Whether each evaluation also accumulates the pair virial (read by getLast); acts at once. */
     void setComputeVirial(bool compute) { computeVirial = compute; }
     bool getComputeVirial() const { return computeVirial; }
@@ -196,6 +212,7 @@ private:
     std::vector<double> gamma, a, rCut, zigX, zigF;
     std::vector<std::vector<int> > frames;
     bool conservative, computeVirial, shearing = false, walls = false;
+    int conservativeGroup = -1;
     double seed, kT, shearRate = 0.0;
     double wallY[2] = {0.0, 0.0}, wallSpeed[2] = {0.0, 0.0};
     std::vector<int> wallParticles[2];

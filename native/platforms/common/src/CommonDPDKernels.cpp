@@ -198,6 +198,10 @@ void CommonCalcDPDPairForceKernel::upload(const DPDPairForce& force) {
 
 void CommonCalcDPDPairForceKernel::compile() {
     NonbondedUtilities& nb = cc.getNonbondedUtilities();
+    blockSize = max(ComputeContext::TileSize, nb.getForceThreadBlockSize());
+    threads = max(2 * nb.getNumForceThreadBlocks() * blockSize, blockSize);
+    bool doubles = cc.getUseDoublePrecision() || cc.getUseMixedPrecision();
+    ensureArray(cc, energyPerThread, threads, doubles ? sizeof(double) : sizeof(float), "dpdEnergyPerThread");
     map<string, string> defines;
     defines["NUM_TYPES"] = cc.intToString(numTypes);
     defines["NUM_ATOMS"] = cc.intToString(cc.getNumAtoms());
@@ -268,12 +272,16 @@ void CommonCalcDPDPairForceKernel::compile() {
     pairKernel->addArg(errorFlag);
     for (int k = 0; k < 5; k++)
         pairKernel->addArg();  // the box
+    pairKernel->addArg();  // the thermostat's terms too (else the conservative alone)
+    pairKernel->addArg();  // compute the conservative energy
+    pairKernel->addArg(energyPerThread);
     addKernel->addArg(pairForce);
     addKernel->addArg(cc.getLongForceBuffer());
     addKernel->addArg(cc.getAtomIndexArray());
     addKernel->addArg(lastForce);
     addKernel->addArg(cc.getPosq());
     addKernel->addArg(savedPosq);
+    addKernel->addArg();  // keep the forces and positions (the step's evaluation)
     addLastKernel->addArg(lastForce);
     addLastKernel->addArg(cc.getLongForceBuffer());
     addLastKernel->addArg(cc.getAtomIndexArray());
@@ -295,8 +303,6 @@ void CommonCalcDPDPairForceKernel::compile() {
     saveKernel->addArg(cc.getPosq());
     saveKernel->addArg(cc.getAtomIndexArray());
     saveKernel->addArg(stepPosq);
-    blockSize = max(ComputeContext::TileSize, nb.getForceThreadBlockSize());
-    threads = max(2 * nb.getNumForceThreadBlocks() * blockSize, blockSize);
     compiled = true;
 }
 
@@ -359,16 +365,46 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         addLastKernel->execute(cc.getNumAtoms());
         if (values.keepsAcceleration())
             keepAcceleration(values.step);
-        return 0.0;
+        if (includeEnergy && !last.energyKnown)
+            last.recordEnergy(pairPass(values, DPDBox::of(boxA, boxB, boxC), Pass{false, false, true, false, false}));
+        return includeEnergy ? last.energy : 0.0;
     }
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
     last.valid = false;
+    double energy = pairPass(values, box, Pass{true, force.getComputeVirial(), includeEnergy && conservative, true, true});
+    last.record(values, boxA, boxB, boxC);
+    if (includeEnergy)
+        last.recordEnergy(energy);
+    if (values.keepsAcceleration())
+        keepAcceleration(values.step);
+    return energy;
+}
+
+double CommonCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force, bool addForces) {
+    ContextSelector selector(cc);
+    if (!compiled)
+        compile();
+    if (!conservative)
+        return 0.0;
+    Vec3 boxA, boxB, boxC;
+    cc.getPeriodicBoxVectors(boxA, boxB, boxC);
+    return pairPass(DPDStepValues::read(context, force), DPDBox::of(boxA, boxB, boxC),
+                    Pass{false, false, true, false, addForces});
+}
+
+/* One pass of the pair kernel at the Context's positions (its velocities, or the predicted
+   ones); its forces added to OpenMM's buffer where pass.addForces; returns the conservative
+   energy where pass.energy.  Only the step's pass (pass.keep) touches the virial and the kept
+   forces and positions. */
+double CommonCalcDPDPairForceKernel::pairPass(const DPDStepValues& values, const DPDBox& box, const Pass& pass) {
     bool doubles = cc.getUseDoublePrecision() || cc.getUseMixedPrecision();
     cc.clearBuffer(pairForce);
-    bool computeVirial = force.getComputeVirial();
-    cc.clearBuffer(virialBuffer);
+    if (pass.keep)
+        cc.clearBuffer(virialBuffer);
+    if (pass.energy)
+        cc.clearBuffer(energyPerThread);  // the platform may run fewer threads than asked for
     if (thermostat || conservative) {
-        if (numSites > 0) {
+        if (numSites > 0 && pass.thermostatTerms) {
             // the sites are where the step's ConstrainPositions put them; give them V + omega x d
             invertKernel->execute(cc.getNumAtoms());
             setBoxArgs(bodyKernel, 8, box);
@@ -390,8 +426,9 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
             pairKernel->setArg(9, (float) values.invSqrtDt());
             pairKernel->setArg(19, (float) shearVelocity);
         }
-        pairKernel->setArg(12, (int) computeVirial);
-        if (values.predicts()) {
+        pairKernel->setArg(12, (int) pass.virial);
+        bool predicts = pass.thermostatTerms && values.predicts();
+        if (predicts) {
             values.checkPredictorAcceleration(stepValid, stepOfAcceleration);
             if (doubles)
                 predictKernel->setArg(3, values.lambda * values.dt);
@@ -399,9 +436,11 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
                 predictKernel->setArg(3, (float) (values.lambda * values.dt));
             predictKernel->execute(cc.getNumAtoms());
         }
-        pairKernel->setArg(1, values.predicts() ? predicted : cc.getVelm());
+        pairKernel->setArg(1, predicts ? predicted : cc.getVelm());
         pairKernel->setArg(18, (unsigned int) cc.getNonbondedUtilities().getInteractingTiles().getSize());
         setBoxArgs(pairKernel, 22, box);
+        pairKernel->setArg(27, (int) pass.thermostatTerms);
+        pairKernel->setArg(28, (int) pass.energy);
         pairKernel->execute(threads, blockSize);
         int error = 0;
         errorFlag.download(&error);
@@ -415,11 +454,27 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
             throw notFinite(values.step);
         }
     }
-    addKernel->execute(cc.getNumAtoms());
-    last.record(values, boxA, boxB, boxC);
-    if (values.keepsAcceleration())
-        keepAcceleration(values.step);
-    return 0.0;
+    if (pass.addForces || pass.keep) {
+        addKernel->setArg(6, (int) pass.keep);
+        addKernel->execute(cc.getNumAtoms());
+    }
+    if (!pass.energy || !(thermostat || conservative))
+        return 0.0;
+    // each thread's sum, added in thread order: the same number for the same state
+    double energy = 0.0;
+    if (doubles) {
+        vector<double> perThread;
+        energyPerThread.download(perThread);
+        for (double e : perThread)
+            energy += e;
+    }
+    else {
+        vector<float> perThread;
+        energyPerThread.download(perThread);
+        for (float e : perThread)
+            energy += e;
+    }
+    return energy;
 }
 
 bool CommonCalcDPDPairForceKernel::positionsDiffer(ComputeArray& saved) {

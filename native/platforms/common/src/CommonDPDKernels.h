@@ -24,12 +24,20 @@ public:
         : CalcDPDPairForceKernel(name, platform), cc(cc), rebuild(rebuild) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
     void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
 
 private:
+    /* What one pass of the pair kernel computes: the thermostat's terms too (else the
+       conservative alone), the virial, the conservative energy; whether it is the step's
+       evaluation (kept for queries and getLast); whether its forces go into OpenMM's buffer. */
+    struct Pass {
+        bool thermostatTerms, virial, energy, keep, addForces;
+    };
+    double pairPass(const DPDStepValues& values, const DPDBox& box, const Pass& pass);
     bool positionsDiffer(OpenMM::ComputeArray& saved);
     void keepAcceleration(long long step);
     void upload(const DPDPairForce& force);
@@ -48,7 +56,7 @@ private:
     bool tableNoisy = false;
     OpenMM::ComputeArray info, table, pairForce, lastForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
     OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
-    OpenMM::ComputeArray imageY, errorFlag;
+    OpenMM::ComputeArray imageY, errorFlag, energyPerThread;
     // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities
     OpenMM::ComputeArray stepAcceleration, stepPosq, predicted;
     bool stepValid = false;

@@ -134,8 +134,11 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
             siteIndex[i] = numSites++;
         }
     }
-    for (size_t t = 0; t < gamma.size(); t++)
+    conservativeTable.clear();
+    for (size_t t = 0; t < gamma.size(); t++) {
         table.push_back(Entry{gamma[t], 0.0, a[t], rCut[t], rCut[t] * rCut[t]});
+        conservativeTable.push_back(Entry{0.0, 0.0, a[t], rCut[t], rCut[t] * rCut[t]});
+    }
     motion.assign(9 * frames.size(), 0.0);
     size_t numBeads = beads.size();
     if (numBeads >= (1u << 27))  // the walk tags a candidate with its bead's slot << 4
@@ -144,6 +147,7 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
     for (vector<double>* array : {&px, &py, &pz, &vx, &vy, &vz})
         array->assign(numBeads, 0.0);
     forces.assign(3 * numBeads, 0.0);
+    lastForce.assign(key.size(), Vec3());
     for (vector<int>* array : {&cellOf, &slotOf, &order, &typ, &bod, &nkey})
         array->assign(numBeads, 0);
 }
@@ -186,6 +190,7 @@ struct Walk {
     unsigned long long stepKey;
     int numTypes, numOffsets;
     bool shifted, virial, fused;
+    bool noise, energy;  // the random term's noise (off: the conservative terms alone); the conservative energy
     const array<int, 3>* offsets;
     const CpuCalcDPDPairForceKernel::Entry* tab;
     const double *zigX, *zigF;
@@ -211,7 +216,7 @@ struct Batch {
     double ex[CAPACITY], ey[CAPACITY], ez[CAPACITY], r[CAPACITY], fC[CAPACITY], fDR[CAPACITY];
     unsigned long long lo[CAPACITY], hi[CAPACITY], hash[CAPACITY];
     int taken[CAPACITY];
-    double vir[12];
+    double vir[13];  // the virial (12), then the conservative energy
     int current;
     double fxi, fyi, fzi;
 };
@@ -294,7 +299,7 @@ int simdLevel() {
 
 } // namespace
 
-void CpuCalcDPDPairForceKernel::slabPairs(int cx, bool computeVirial) {
+void CpuCalcDPDPairForceKernel::slabPairs(int cx, const Pass& pass) {
     const Geometry& g = geometry;
     Walk w;
     for (int q = 0; q < 3; q++)
@@ -312,10 +317,12 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx, bool computeVirial) {
     w.numTypes = numTypes;
     w.numOffsets = (int) offsets.size();
     w.shifted = g.shifted;
-    w.virial = computeVirial;
+    w.virial = pass.virial;
     w.fused = conservative;
+    w.noise = pass.thermostatTerms;
+    w.energy = pass.energy;
     w.offsets = offsets.data();
-    w.tab = table.data();
+    w.tab = pass.thermostatTerms ? table.data() : conservativeTable.data();
     w.zigX = zigX.data();
     w.zigF = zigF.data();
     w.start = cellStart.data();
@@ -329,11 +336,11 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx, bool computeVirial) {
     w.B = bod.data();
     w.K = nkey.data();
     w.F = forces.data();
-    ops[simd]->walk(w, cx, &slabVirial[12 * cx]);
+    ops[simd]->walk(w, cx, &slabSums[13 * cx]);
 }
 
 void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec3>& x, const vector<Vec3>& v,
-                                         vector<Vec3>& contextForces, const DPDBox& box, bool computeVirial,
+                                         vector<Vec3>* contextForces, const DPDBox& box, const Pass& pass,
                                          Barrier& barrier) {
     const Geometry& g = geometry;
     const int numBeads = (int) beads.size();
@@ -376,7 +383,7 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
         for (size_t colour = 0; colour < colours.size(); colour++) {
             const vector<int>& mine = colours[colour];
             for (int k = nextSlab[colour]++; k < (int) mine.size(); k = nextSlab[colour]++) {
-                slabPairs(mine[k], computeVirial);
+                slabPairs(mine[k], pass);
             }
             barrier.wait();
         }
@@ -391,8 +398,14 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
         return;
     for (int n = begin; n < end; n++) {
         const double* f = &forces[3 * slotOf[n]];
-        contextForces[beads[n]] += Vec3(f[0], f[1], f[2]);
+        const Vec3 force(f[0], f[1], f[2]);
+        if (contextForces != nullptr)
+            (*contextForces)[beads[n]] += force;
+        if (pass.keep)
+            lastForce[beads[n]] = force;
     }
+    if (!pass.keep)
+        return;
     int numParticles = (int) x.size();
     chunk(t, numThreads, numParticles, begin, end);
     copy(x.begin() + begin, x.begin() + end, lastPositions.begin() + begin);
@@ -425,23 +438,70 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
             threads.execute([&](ThreadPool&, int t) {
                 int begin, end;
                 chunk(t, numThreads, numBeads, begin, end);
-                for (int n = begin; n < end; n++) {
-                    const double* f = &forces[3 * slotOf[n]];
-                    contextForces[beads[n]] += Vec3(f[0], f[1], f[2]);
-                }
+                for (int n = begin; n < end; n++)
+                    contextForces[beads[n]] += lastForce[beads[n]];
             });
             threads.waitForThreads();
             if (values.keepsAcceleration())
-                keepAcceleration(values.step, positions);
-            return 0.0;
+                stepAcceleration.keep(values.step, lastForce, masses, positions);
+            if (includeEnergy && !last.energyKnown)
+                last.recordEnergy(executeConservative(context, force, false));
+            return includeEnergy ? last.energy : 0.0;
         }
     }
     if (!frames.empty())
         context.computeVirtualSites();  // OpenMM's CustomIntegrator places sites only at the step's end
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
+    last.valid = false;
+    const vector<Vec3>* read = &velocities;
+    if (values.predicts()) {
+        predicted = velocities;
+        stepAcceleration.predict(predicted, values);
+        read = &predicted;
+    }
+    run(threads, positions, *read, &contextForces, box, values,
+        Pass{true, force.getComputeVirial(), includeEnergy && conservative, true});
+    double energy = 0.0;
+    lastVirial.fill(0.0);
+    for (int s = 0; s < geometry.grid[0]; s++) {
+        for (int q = 0; q < 12; q++)
+            lastVirial[q] += slabSums[13 * s + q];
+        energy += slabSums[13 * s + 12];
+    }
+    last.record(values, boxA, boxB, boxC);
+    if (includeEnergy)
+        last.recordEnergy(energy);
+    if (values.keepsAcceleration())
+        stepAcceleration.keep(values.step, lastForce, masses, positions);
+    return energy;
+}
+
+double CpuCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force, bool addForces) {
+    if (!conservative)
+        return 0.0;
+    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    if (!frames.empty())
+        context.computeVirtualSites();
+    Vec3 boxA, boxB, boxC;
+    context.getPeriodicBoxVectors(boxA, boxB, boxC);
+    run(CpuPlatform::getPlatformData(context).threads, *data.positions, *data.velocities,
+        addForces ? data.forces : nullptr, DPDBox::of(boxA, boxB, boxC), DPDStepValues::read(context, force),
+        Pass{false, false, true, false});
+    double energy = 0.0;
+    for (int s = 0; s < geometry.grid[0]; s++)
+        energy += slabSums[13 * s + 12];
+    return energy;
+}
+
+/* One pass over the pairs at positions x, velocities v: the cells of the box, then the
+   parallel region (evaluate); its per-slab sums into slabSums. */
+void CpuCalcDPDPairForceKernel::run(ThreadPool& threads, const vector<Vec3>& x, const vector<Vec3>& v,
+                                    vector<Vec3>* contextForces, const DPDBox& box, const DPDStepValues& values,
+                                    const Pass& pass) {
+    const int numThreads = threads.getNumThreads();
+    const int numBeads = (int) beads.size();
     if (box.lx < 2 * rcMax || box.ly < 2 * rcMax || box.lz < 2 * rcMax)
         throw OpenMMException("the DPD pair force needs a periodic box at least twice its largest cutoff along each axis");
-    last.valid = false;
     // cells of the fractional coordinates (a leaning box's cells are parallelograms), at
     // least r_c across: the width of the lattice planes across x is L_x L_y / |b|
     Geometry& g = geometry;
@@ -474,7 +534,7 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     const int numCells = gx * g.grid[1] * g.grid[2];
     cellStart.resize(numCells + 1);
     counts.resize((size_t) numThreads * numCells);
-    lastPositions.resize(numParticles);
+    lastPositions.resize(x.size());
     offsets.clear();
     int reach[3];
     for (int q = 0; q < 3; q++)
@@ -494,46 +554,15 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     vector<double> sigma = sigmaTable(gamma, values.kT, values.noisy());
     for (size_t k = 0; k < table.size(); k++)
         table[k].sigma = sigma[k];
-    slabVirial.assign(12 * gx, 0.0);
-    const vector<Vec3>* read = &velocities;
-    if (values.predicts()) {
-        predicted = velocities;
-        stepAcceleration.predict(predicted, values);
-        read = &predicted;
-    }
+    slabSums.assign(13 * gx, 0.0);
     if (!frames.empty())
-        bodyMotion(positions, *read, box);
+        bodyMotion(x, v, box);
     finite = true;
-    bool computeVirial = force.getComputeVirial();
     Barrier barrier(numThreads);
-    threads.execute([&](ThreadPool&, int t) {
-        evaluate(t, numThreads, positions, *read, contextForces, box, computeVirial, barrier);
-    });
+    threads.execute([&](ThreadPool&, int t) { evaluate(t, numThreads, x, v, contextForces, box, pass, barrier); });
     threads.waitForThreads();
     if (!finite)
         throw notFinite(values.step);
-    lastVirial.fill(0.0);
-    for (int s = 0; s < gx; s++)
-        for (int q = 0; q < 12; q++)
-            lastVirial[q] += slabVirial[12 * s + q];
-    last.record(values, boxA, boxB, boxC);
-    if (values.keepsAcceleration())
-        keepAcceleration(values.step, positions);
-    return 0.0;
-}
-
-/* The pair forces of the last evaluation by atom index (sites included, frames zero). */
-void CpuCalcDPDPairForceKernel::atomForces(vector<Vec3>& out) const {
-    out.assign(key.size(), Vec3());
-    for (size_t n = 0; n < beads.size(); n++) {
-        const double* f = &forces[3 * slotOf[n]];
-        out[beads[n]] = Vec3(f[0], f[1], f[2]);
-    }
-}
-
-void CpuCalcDPDPairForceKernel::keepAcceleration(long long step, const vector<Vec3>& positions) {
-    atomForces(atomForce);
-    stepAcceleration.keep(step, atomForce, masses, positions);
 }
 
 bool CpuCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {
@@ -555,6 +584,6 @@ bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, d
     for (int q = 0; q < 12; q++)
         virial[q] = lastVirial[q];
     if (out != nullptr)
-        atomForces(*out);
+        *out = lastForce;
     return true;
 }

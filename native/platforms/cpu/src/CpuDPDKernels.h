@@ -51,6 +51,7 @@ public:
         : CalcDPDPairForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
@@ -79,18 +80,27 @@ public:
         double gamma, sigma, a, rc, rc2;
     };
 
+    /* What one pass over the pairs computes: the thermostat's terms too (else the conservative
+       alone), the virial, the conservative energy; whether it is the step's evaluation (its
+       forces by atom and positions kept as the last evaluation's). */
+    struct Pass {
+        bool thermostatTerms, virial, energy, keep;
+    };
+
 private:
     class Barrier;
+    void run(OpenMM::ThreadPool& threads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
+             std::vector<OpenMM::Vec3>* contextForces, const DPDBox& box, const DPDStepValues& values, const Pass& pass);
     void bodyMotion(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box);
     void evaluate(int thread, int numThreads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
-                  std::vector<OpenMM::Vec3>& contextForces, const DPDBox& box, bool computeVirial, Barrier& barrier);
-    void slabPairs(int slab, bool computeVirial);
+                  std::vector<OpenMM::Vec3>* contextForces, const DPDBox& box, const Pass& pass, Barrier& barrier);
+    void slabPairs(int slab, const Pass& pass);
 
     // of the force: the beads (particles that take part), per particle its type, body, noise
     // key and site index (-1: not a site); the frames (4 members, -1 for a 3-particle frame)
     std::vector<int> beads, type, body, key, siteIndex;
     std::vector<std::array<int, 4> > frames;
-    std::vector<Entry> table;
+    std::vector<Entry> table, conservativeTable;  // conservativeTable: gamma = sigma = 0
     double rcMax = 0;
     int simd = 0;  // the pair walk's instruction set: 0 baseline, 1 AVX2, 2 AVX-512
     // of one evaluation, kept between calls
@@ -101,17 +111,16 @@ private:
     std::vector<Bead> records;                 // by bead
     std::vector<int> cellOf, slotOf;           // by bead
     std::vector<int> cellStart, counts, order; // order: slot -> bead
-    std::vector<double> px, py, pz, vx, vy, vz, forces, slabVirial, motion;  // by slot; motion: per body
+    std::vector<double> px, py, pz, vx, vy, vz, forces, motion;  // by slot; motion: per body
+    std::vector<double> slabSums;  // per slab: its virial (12), then its conservative energy
     std::vector<int> typ, bod, nkey;           // by slot
     std::atomic<bool> finite;
-    // the last evaluation: its key (parameters, positions, box) and virial; its forces by slot
+    // the last evaluation (the step's): its key (parameters, positions, box), virial and forces by atom
     DPDLastEvaluation last;
-    void atomForces(std::vector<OpenMM::Vec3>& out) const;
-    void keepAcceleration(long long step, const std::vector<OpenMM::Vec3>& positions);
     std::vector<double> masses;
     DPDStepAcceleration stepAcceleration;
-    std::vector<OpenMM::Vec3> predicted, atomForce;  // the predictor velocities; forces by atom for a(t)
-    std::vector<OpenMM::Vec3> lastPositions;
+    std::vector<OpenMM::Vec3> predicted;  // the predictor velocities
+    std::vector<OpenMM::Vec3> lastPositions, lastForce;
     std::array<double, 12> lastVirial{};
 };
 

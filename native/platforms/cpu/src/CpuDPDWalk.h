@@ -55,18 +55,23 @@ DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
         b.rc[n] = e.rc;
         n += !(r2 >= e.rc2) & !(bi >= 0 && B[sj] == bi);  // a NaN distance stays: its force reports it
     }
-    for (int m = 0; m < n; m++) {  // the noise: the pairs' hashes (vectorised), then their normals
-        const dpd_u64 oi = (dpd_u64) K[b.pi[m]], oj = (dpd_u64) K[b.pj[m]];
-        b.lo[m] = oi < oj ? oi : oj;
-        b.hi[m] = oi < oj ? oj : oi;
+    if (w.noise) {
+        for (int m = 0; m < n; m++) {  // the noise: the pairs' hashes (vectorised), then their normals
+            const dpd_u64 oi = (dpd_u64) K[b.pi[m]], oj = (dpd_u64) K[b.pj[m]];
+            b.lo[m] = oi < oj ? oi : oj;
+            b.hi[m] = oi < oj ? oj : oi;
+        }
+        for (int m = 0; m < n; m++)
+            b.hash[m] = dpdPairHash(w.stepKey, b.lo[m], b.hi[m]);
+        for (int m = 0; m < n; m++)
+            b.taken[m] = dpdZigguratRectangle(b.hash[m], w.zigX, &b.theta[m]);
+        for (int m = 0; m < n; m++)
+            if (!b.taken[m])  // a wedge or the tail (~1 %)
+                b.theta[m] = dpdGaussianOfHash(b.hash[m], w.zigX, w.zigF);
     }
-    for (int m = 0; m < n; m++)
-        b.hash[m] = dpdPairHash(w.stepKey, b.lo[m], b.hi[m]);
-    for (int m = 0; m < n; m++)
-        b.taken[m] = dpdZigguratRectangle(b.hash[m], w.zigX, &b.theta[m]);
-    for (int m = 0; m < n; m++)
-        if (!b.taken[m])  // a wedge or the tail (~1 %)
-            b.theta[m] = dpdGaussianOfHash(b.hash[m], w.zigX, w.zigF);
+    else  // the conservative terms alone (gamma = sigma = 0 in the table)
+        for (int m = 0; m < n; m++)
+            b.theta[m] = 0.0;
     for (int m = 0; m < n; m++) {  // dpd_pair.h, vectorised across the pairs
         const DPDPair p = dpdPairForce(b.dx[m], b.dy[m], b.dz[m], b.r2s[m], b.dvx[m], b.dvy[m], b.dvz[m], b.gamma[m],
                                        b.sigma[m], b.a[m], b.rc[m], b.theta[m], w.invSqrtDt);
@@ -83,6 +88,9 @@ DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
             b.fDR[m] = p.fDR;
         }
     }
+    if (FUSED && w.energy)  // in visit order, as the forces
+        for (int m = 0; m < n; m++)
+            b.vir[12] += dpdPairEnergy(std::sqrt(b.r2s[m]), b.a[m], b.rc[m]);
     for (int m = 0; m < n; m++) {  // the sums: i's open sum, j's at once
         if (b.pi[m] != b.current) {
             commit(w, b);
@@ -215,7 +223,7 @@ typedef struct ScanAvx512 {
 typedef ScanScalar Scan;
 #endif
 
-/* The half-shell pairs of x-slab cx; its virial into vir[12]. */
+/* The half-shell pairs of x-slab cx; its virial and conservative energy into vir[13]. */
 template <class SCAN, bool SHIFTED, bool VIRIAL, bool FUSED>
 DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
     const int gy = w.grid[1], gz = w.grid[2];
@@ -224,7 +232,7 @@ DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
     const double* __restrict Y = w.Y;
     const double* __restrict Z = w.Z;
     Batch b;
-    for (int q = 0; q < 12; q++)
+    for (int q = 0; q < 13; q++)
         b.vir[q] = 0.0;
     b.current = -1;
     b.fxi = b.fyi = b.fzi = 0.0;
@@ -315,7 +323,7 @@ DPD_INLINE void walkSlab(const Walk& w, int cx, double* vir) {
             flush<SHIFTED, VIRIAL, FUSED>(w, ranges, b, count);
         }
     commit(w, b);
-    for (int q = 0; q < 12; q++)
+    for (int q = 0; q < 13; q++)
         vir[q] = b.vir[q];
 }
 

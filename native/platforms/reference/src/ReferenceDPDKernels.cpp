@@ -89,8 +89,12 @@ void ReferenceCalcDPDPairForceKernel::siteVelocities(const vector<Vec3>& x, vect
     }
 }
 
+/* The pairs' forces summed into `forces`: every term, or (thermostatTerms false) the
+   conservative one alone; their virial into virial[12] and conservative energy into *energy
+   where not null. */
 void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<Vec3>& v, const DPDBox& box,
-                                            const DPDStepValues& values, bool computeVirial) {
+                                            const DPDStepValues& values, bool thermostatTerms, vector<Vec3>& forces,
+                                            double* virial, double* energy) const {
     // cells of the fractional coordinates (a leaning box's cells are parallelograms), at
     // least r_c across: the width of the lattice planes across x is L_x L_y / |b|
     double rcMax = *max_element(rCut.begin(), rCut.end());
@@ -133,10 +137,11 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
                 if (ox > 0 || (ox == 0 && (oy > 0 || (oy == 0 && oz > 0))))
                     offsets.push_back({ox, oy, oz});
     dpd_u64 stepKey = dpdStepKey((dpd_u64) values.seed, (dpd_u64) values.step);
-    vector<double> sigma = sigmaTable(gamma, values.kT, values.noisy());
+    vector<double> sigma = sigmaTable(gamma, values.kT, values.noisy() && thermostatTerms);
+    const vector<double> none(gamma.size(), 0.0);
+    const vector<double>& friction = thermostatTerms ? gamma : none;
     double invSqrtDt = values.invSqrtDt();
     double shearVelocity = values.shearRate * box.ly;
-    lastVirial.fill(0.0);
     auto pair = [&](int i, int j) {
         if (body[i] >= 0 && body[i] == body[j])
             return;
@@ -148,21 +153,23 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
         if (r2 >= rc * rc || r2 == 0.0)
             return;
         int lo = min(key[i], key[j]), hi = max(key[i], key[j]);
-        double theta = dpdGaussian(stepKey, (dpd_u64) lo, (dpd_u64) hi, zigX.data(), zigF.data());
+        double theta = thermostatTerms ? dpdGaussian(stepKey, (dpd_u64) lo, (dpd_u64) hi, zigX.data(), zigF.data()) : 0.0;
         DPDPair p = dpdPairForce(d[0], d[1], d[2], r2, v[i][0] - up * shearVelocity - v[j][0], v[i][1] - v[j][1],
-                                 v[i][2] - v[j][2], gamma[t], sigma[t], a[t], rc, theta, invSqrtDt);
+                                 v[i][2] - v[j][2], friction[t], sigma[t], a[t], rc, theta, invSqrtDt);
         double f = dpdPairTotal(p, conservative);
         Vec3 force(f * p.ex, f * p.ey, f * p.ez);
-        lastForces[i] += force;
-        lastForces[j] -= force;
-        if (computeVirial) {
+        forces[i] += force;
+        forces[j] -= force;
+        if (virial != nullptr) {
             double wC[6], wDR[6];
             dpdPairVirial(p, wC, wDR);
             for (int q = 0; q < 6; q++) {
-                lastVirial[q] += wC[q];
-                lastVirial[6 + q] += wDR[q];
+                virial[q] += wC[q];
+                virial[6 + q] += wDR[q];
             }
         }
+        if (energy != nullptr && conservative)
+            *energy += dpdPairEnergy(p.r, a[t], rc);
     };
     for (int cx = 0; cx < grid[0]; cx++)
         for (int cy = 0; cy < grid[1]; cy++)
@@ -184,6 +191,24 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
             }
 }
 
+/* The Context's box, checked against the tables of the last update (as pairs() uses them). */
+DPDBox ReferenceCalcDPDPairForceKernel::checkedBox(ContextImpl& context) const {
+    Vec3 boxA, boxB, boxC;
+    context.getPeriodicBoxVectors(boxA, boxB, boxC);
+    DPDBox box = DPDBox::of(boxA, boxB, boxC);
+    double rcMax = *max_element(rCut.begin(), rCut.end());
+    if (box.lx < 2 * rcMax || box.ly < 2 * rcMax || box.lz < 2 * rcMax)
+        throw OpenMMException("the DPD pair force needs a periodic box at least twice its largest cutoff along each axis");
+    return box;
+}
+
+/* Sums forces that are not all finite name the step (NaN and inf propagate through the sums). */
+static void checkFinite(const vector<Vec3>& forces, long long step) {
+    for (const Vec3& f : forces)
+        if (!(std::isfinite(f[0]) && std::isfinite(f[1]) && std::isfinite(f[2])))
+            throw notFinite(step);
+}
+
 double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairForce& force, bool includeForces,
                                                 bool includeEnergy) {
     ReferencePlatform::PlatformData& data = platformData(context);
@@ -198,36 +223,55 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
             contextForces[i] += lastForces[i];
         if (values.keepsAcceleration())
             stepAcceleration.keep(values.step, lastForces, masses, positions);
-        return 0.0;
+        if (includeEnergy && !last.energyKnown)
+            last.recordEnergy(executeConservative(context, force, false));
+        return includeEnergy ? last.energy : 0.0;
     }
     if (!frames.empty())
         context.computeVirtualSites();  // OpenMM's CustomIntegrator places sites only at the step's end
-    DPDBox box = DPDBox::of(boxA, boxB, boxC);
-    double rcMax = *max_element(rCut.begin(), rCut.end());  // the tables of the last update, as pairs() uses
-    if (box.lx < 2 * rcMax || box.ly < 2 * rcMax || box.lz < 2 * rcMax)
-        throw OpenMMException("the DPD pair force needs a periodic box at least twice its largest cutoff along each axis");
+    DPDBox box = checkedBox(context);
     last.valid = false;
     lastForces.assign(positions.size(), Vec3());
     lastVirial.fill(0.0);
+    double energy = 0.0;
     if (thermostat || conservative) {
         vector<Vec3> velocities = *data.velocities;
         if (values.predicts())
             stepAcceleration.predict(velocities, values);
         if (!sites.empty())
             siteVelocities(positions, velocities, box);
-        pairs(positions, velocities, box, values, force.getComputeVirial());
+        pairs(positions, velocities, box, values, true, lastForces, force.getComputeVirial() ? lastVirial.data() : nullptr,
+              includeEnergy ? &energy : nullptr);
     }
-    // a non-finite pair force leaves its beads' sums non-finite (NaN and inf propagate)
-    for (const Vec3& f : lastForces)
-        if (!(std::isfinite(f[0]) && std::isfinite(f[1]) && std::isfinite(f[2])))
-            throw notFinite(values.step);
+    checkFinite(lastForces, values.step);
     for (size_t i = 0; i < positions.size(); i++)
         contextForces[i] += lastForces[i];
     lastPositions = positions;
     last.record(values, boxA, boxB, boxC);
+    if (includeEnergy)
+        last.recordEnergy(energy);
     if (values.keepsAcceleration())
         stepAcceleration.keep(values.step, lastForces, masses, positions);
-    return 0.0;
+    return energy;
+}
+
+double ReferenceCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force,
+                                                            bool addForces) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    const vector<Vec3>& positions = *data.positions;
+    if (!conservative)
+        return 0.0;
+    if (!frames.empty())
+        context.computeVirtualSites();
+    DPDBox box = checkedBox(context);
+    vector<Vec3> forces(positions.size());
+    double energy = 0.0;
+    pairs(positions, *data.velocities, box, DPDStepValues::read(context, force), false, forces, nullptr, &energy);
+    checkFinite(forces, DPDStepValues::stepOf(context));
+    if (addForces)
+        for (size_t i = 0; i < positions.size(); i++)
+            (*data.forces)[i] += forces[i];
+    return energy;
 }
 
 bool ReferenceCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {

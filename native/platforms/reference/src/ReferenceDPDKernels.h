@@ -16,6 +16,7 @@ public:
         : CalcDPDPairForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
+    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
@@ -23,8 +24,10 @@ public:
 
 private:
     void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const DPDBox& box) const;
+    DPDBox checkedBox(OpenMM::ContextImpl& context) const;
     void pairs(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box,
-               const DPDStepValues& values, bool computeVirial);
+               const DPDStepValues& values, bool thermostatTerms, std::vector<OpenMM::Vec3>& forces, double* virial,
+               double* energy) const;
     std::vector<int> beads, type, body, key, sites;
     std::vector<double> masses;
     DPDStepAcceleration stepAcceleration;

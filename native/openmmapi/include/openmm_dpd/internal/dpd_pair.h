@@ -57,6 +57,12 @@ DPD_FN DPDPair dpdPairForce(dpd_preal dx, dpd_preal dy, dpd_preal dz, dpd_preal 
     return p;
 }
 
+/* The pair's conservative energy a r_c w^2 / 2 (its force a w = -dU/dr), at r < rc. */
+DPD_FN dpd_preal dpdPairEnergy(dpd_preal r, dpd_preal a, dpd_preal rc) {
+    dpd_preal w = (dpd_preal) 1 - r / rc;
+    return (dpd_preal) 0.5 * a * rc * w * w;
+}
+
 /* The force on i along e: D + R, plus the conservative part on the fused path. */
 DPD_FN dpd_preal dpdPairTotal(DPDPair p, int conservative) {
     return conservative ? p.fDR + p.fC : p.fDR;

@@ -116,7 +116,8 @@ DEVICE void dpdOnePair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, 
         GLOBAL const int* RESTRICT atomIndex, GLOBAL const int4* RESTRICT info, GLOBAL const mixed4* RESTRICT siteVelocity,
         GLOBAL const real4* RESTRICT table, GLOBAL mm_ulong* RESTRICT pairForce, mm_ulong stepKey, mixed invSqrtDt,
         GLOBAL const dpd_real* RESTRICT zigX, GLOBAL const dpd_real* RESTRICT zigF, int computeVirial, mm_long* f1,
-        mm_long* vir, mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS) {
+        mm_long* vir, mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS,
+        int thermostatTerms, int computeEnergy, mixed* energy) {
     int orig1 = atomIndex[atom1];
     int orig2 = atomIndex[atom2];
     int4 p1 = info[orig1];
@@ -143,8 +144,10 @@ DEVICE void dpdOnePair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, 
 #endif
     mm_ulong lo = (mm_ulong) min(p1.z, p2.z);
     mm_ulong hi = (mm_ulong) max(p1.z, p2.z);
-    real theta = (real) dpdGaussian(stepKey, lo, hi, zigX, zigF);
-    DPDPair p = dpdPairForce(dx, dy, dz, r2, (real) dvx, (real) (v1.y - v2.y), (real) (v1.z - v2.z), t.x, t.y, t.z, t.w,
+    // thermostatTerms 0: the conservative term alone (DPDPairForce::setConservativeGroup)
+    real theta = thermostatTerms ? (real) dpdGaussian(stepKey, lo, hi, zigX, zigF) : (real) 0;
+    real gamma = thermostatTerms ? t.x : (real) 0, sigma = thermostatTerms ? t.y : (real) 0;
+    DPDPair p = dpdPairForce(dx, dy, dz, r2, (real) dvx, (real) (v1.y - v2.y), (real) (v1.z - v2.z), gamma, sigma, t.z, t.w,
                              theta, (real) invSqrtDt);
     real f = dpdPairTotal(p, DPD_CONSERVATIVE);
     if (!dpdPairFinite(p, f)) {
@@ -170,6 +173,10 @@ DEVICE void dpdOnePair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, 
             vir[6 + q] += realToFixedPoint(wDR[q]);
         }
     }
+#ifdef CONSERVATIVE
+    if (computeEnergy)
+        *energy += (mixed) dpdPairEnergy(p.r, t.z, t.w);
+#endif
 }
 
 DEVICE void dpdFlush(int atom1, mm_long* f1, GLOBAL mm_ulong* RESTRICT pairForce) {
@@ -183,7 +190,7 @@ DEVICE void dpdFlush(int atom1, mm_long* f1, GLOBAL mm_ulong* RESTRICT pairForce
 
 #define DPD_PAIR_ARGS posq, velm, atomIndex, info, siteVelocity, table, pairForce, stepKey, invSqrtDt, zigX, zigF, \
         computeVirial, f1, vir, shearVelocity, imageY, errorFlag, periodicBoxSize, invPeriodicBoxSize, periodicBoxVecX, \
-        periodicBoxVecY, periodicBoxVecZ
+        periodicBoxVecY, periodicBoxVecZ, thermostatTerms, computeEnergy, &energy
 
 KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm, GLOBAL const int* RESTRICT atomIndex,
         GLOBAL const int4* RESTRICT info, GLOBAL const mixed4* RESTRICT siteVelocity, GLOBAL const real4* RESTRICT table,
@@ -191,12 +198,14 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
         GLOBAL const dpd_real* RESTRICT zigX, GLOBAL const dpd_real* RESTRICT zigF, int computeVirial,
         GLOBAL const int2* RESTRICT exclusionTiles, int numExclusionTiles, GLOBAL const int* RESTRICT tiles,
         GLOBAL const unsigned int* RESTRICT interactionCount, GLOBAL const int* RESTRICT interactingAtoms, unsigned int maxTiles,
-        mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS) {
+        mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS,
+        int thermostatTerms, int computeEnergy, GLOBAL mixed* RESTRICT energyPerThread) {
     const int totalWarps = GLOBAL_SIZE / TILE_SIZE;
     const int warp = GLOBAL_ID / TILE_SIZE;
     const int tgx = GLOBAL_ID & (TILE_SIZE - 1);
     mm_long f1[3] = {0, 0, 0};
     mm_long vir[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+    mixed energy = 0;  // this thread's pairs' conservative energy, in its fixed order
     unsigned int numTiles = interactionCount[0];
     if (numTiles <= maxTiles) {
         for (int tile = warp; tile < numExclusionTiles; tile += totalWarps) {
@@ -248,21 +257,25 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
         for (int q = 0; q < 12; q++)
             if (vir[q] != 0)
                 ATOMIC_ADD(&virialBuffer[q], (mm_ulong) vir[q]);
+    if (computeEnergy)
+        energyPerThread[GLOBAL_ID] = energy;
 }
 
-/* The evaluation's forces into OpenMM's buffer, and kept by original index with the positions
-   they belong to (for a query between steps and for getLast). */
+/* The evaluation's forces into OpenMM's buffer, and, where keep (the step's evaluation), kept
+   by original index with the positions they belong to (for a query between steps and getLast). */
 KERNEL void dpdAddForces(GLOBAL const mm_long* RESTRICT pairForce, GLOBAL mm_long* RESTRICT forceBuffer,
         GLOBAL const int* RESTRICT atomIndex, GLOBAL mm_long* RESTRICT lastForce, GLOBAL const real4* RESTRICT posq,
-        GLOBAL real4* RESTRICT savedPosq) {
+        GLOBAL real4* RESTRICT savedPosq, int keep) {
     for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
         int orig = atomIndex[i];
         for (int k = 0; k < 3; k++) {
             mm_long f = pairForce[i + k * PADDED_NUM_ATOMS];
             forceBuffer[i + k * PADDED_NUM_ATOMS] += f;
-            lastForce[orig + k * PADDED_NUM_ATOMS] = f;
+            if (keep)
+                lastForce[orig + k * PADDED_NUM_ATOMS] = f;
         }
-        savedPosq[orig] = posq[i];
+        if (keep)
+            savedPosq[orig] = posq[i];
     }
 }
 

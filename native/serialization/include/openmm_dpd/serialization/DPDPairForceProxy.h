@@ -4,13 +4,14 @@
 /*
  * The XmlSerializer proxy of DPDPairForce: everything the force holds (per-particle type,
  * body and noise key, the pair tables, the body frames, the ziggurat tables, the conservative
- * and computeVirial flags, the default seed and kT, the shearing flag and default shear rate,
- * the walls, its name and force group), under the version number version().  Registered when
- * libOpenMMDPD is loaded.
+ * and computeVirial flags, the conservative group, the default seed and kT, the shearing flag
+ * and default shear rate, the walls, its name and force group), under the version number
+ * version().  Registered when libOpenMMDPD is loaded.
  *
  * Versions: 1 (no shear), 2 (adds shearing and shearRate; a version 1 force reads back as
  * not shearing), 3 (adds the walls: planes, speeds, beads and the bodies' reach; a version 1
- * or 2 force reads back without walls).
+ * or 2 force reads back without walls), 4 (adds conservativeGroup; an older force reads back
+ * with none).
  */
 
 #include "openmm/serialization/SerializationProxy.h"
@@ -19,7 +20,7 @@ namespace OpenMMDPD {
 
 class DPDPairForceProxy : public OpenMM::SerializationProxy {
 public:
-    static int version() { return 3; }
+    static int version() { return 4; }
     DPDPairForceProxy();
     void serialize(const void* object, OpenMM::SerializationNode& node) const override;
     void* deserialize(const OpenMM::SerializationNode& node) const override;
