@@ -295,6 +295,11 @@ def test_a_platform_or_precision_the_build_lacks_says_what_to_install(monkeypatc
             ValueError, match=r"CUDA.*openmm\[cuda13\]==8.6.1.*--no-build-isolation -e \."
         ):
             dpd.create_simulation(_fluid(), platform="CUDA")
+    if "HIP" not in _native._openmm_platforms():
+        with pytest.raises(
+            ValueError, match=r"HIP.*openmm\[hip6\]==8.6.1.*--no-build-isolation -e \."
+        ):
+            dpd.create_simulation(_fluid(), platform="HIP")
     with pytest.raises(ValueError, match=r"precision 'quad' is not known.*'mixed'"):
         dpd.create_simulation(_fluid(), platform="OpenCL", precision="quad")
     with pytest.raises(ValueError, match="numba route runs on Reference and CPU only"):

@@ -346,7 +346,7 @@ def test_non_periodic_system():
         DPDVerletIntegrator(system, dt=0.04)
 
 
-@pytest.mark.parametrize("platform", ["HIP", "cpu"])
+@pytest.mark.parametrize("platform", ["Metal", "cpu"])
 def test_unsupported_platform(small_fluid, platform):
     with pytest.raises(ValueError, match=rf"platform '{platform}' is not supported.*Reference"):
         create_simulation(small_fluid, platform=platform)
