@@ -149,7 +149,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         # and wrap), whatever drives the step
         self._native = self._pair is not None and self._pair.route == "native"
         self._context_ref: weakref.ref | None = None
-        self._last_positions: np.ndarray | None = None
+        self._last_state: tuple[np.ndarray, np.ndarray] | None = None
         self._constrained = system.getNumConstraints() > 0
         self._record = bool(record_constraint_forces) and self._constrained
         self.scheme = scheme
@@ -204,6 +204,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.addGlobalVariable("moved", 1.0)
         self.addPerDofVariable("a", 0.0)
         self.addPerDofVariable("xlast", 0.0)
+        self.addPerDofVariable("vlast", 0.0)
         # a computation may read one force group only: with other groups (or iterations) the
         # pair acceleration is kept in a_pair; alone (the fused fluid) it is read directly
         self._keeps_pair_acceleration = self._pair is not None and (
@@ -470,28 +471,53 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         """Advance ``steps`` steps.
 
         a(t) is carried from step to step; it is recomputed first only where the positions
-        differ from where the last step left them (first step, ``setPositions``, a
-        minimiser, a State from elsewhere).  That check runs here, once per call, instead of
-        a per-DOF pass in every step; where the System has a barostat, the script itself
-        also checks after its update step (a Monte Carlo move).  The end positions are
-        kept in the per-DOF ``xlast`` too, so that a checkpoint carries them (a restored a
-        then stays valid, and the continuation is bit for bit).
+        or velocities differ from where the last step left them (first step,
+        ``setPositions``, ``setVelocities``, a minimiser, a State from elsewhere): then it
+        is the force of the current state, as a fresh Context's first step computes it (a
+        new ``dpd_iteration`` makes the pair force evaluate it anew, its noise the same).
+        That check runs here, once per call, instead of a per-DOF pass in every step; where
+        the System has a barostat, the script itself also checks after its update step (a
+        Monte Carlo move).  The end positions and velocities are kept in the per-DOF
+        ``xlast`` and ``vlast`` too, so that a checkpoint carries them (a restored a then
+        stays valid, and the continuation is bit for bit).
         """
         context = self._context()
         self._check_forces(context.getSystem())
-        positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
-        if self._last_positions is None or not np.array_equal(positions, self._last_positions):
-            # moved from outside, or a checkpoint restored the positions, a and xlast
-            xlast = np.asarray(self.getPerDofVariableByName("xlast"))
-            moved = not np.array_equal(positions, xlast)
+        positions, velocities = self._state_now(context)
+        last = self._last_state
+        if (
+            last is None
+            or not np.array_equal(positions, last[0])
+            or not np.array_equal(velocities, last[1])
+        ):
+            # changed from outside, or a checkpoint restored the state, a, xlast and vlast
+            kept = (
+                np.asarray(self.getPerDofVariableByName("xlast")),
+                np.asarray(self.getPerDofVariableByName("vlast")),
+            )
+            moved = not (np.array_equal(positions, kept[0]) and np.array_equal(velocities, kept[1]))
             self.setGlobalVariableByName("moved", 1.0 if moved else 0.0)
+            if moved and self._pair is not None:
+                # the same dpd_step, positions and box: the pair force would take the new
+                # evaluation for a query and give back the step's forces
+                iteration = context.getParameter(ITERATION_PARAMETER)
+                context.setParameter(ITERATION_PARAMETER, iteration + 1)
         if self._shear is None or self._native:
             super().step(steps)
         else:
             self._sheared_steps(context, int(steps))
-        positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+        positions, velocities = self._state_now(context)
         self.setPerDofVariableByName("xlast", positions)
-        self._last_positions = positions
+        self.setPerDofVariableByName("vlast", velocities)
+        self._last_state = positions, velocities
+
+    @staticmethod
+    def _state_now(context: openmm.Context) -> tuple[np.ndarray, np.ndarray]:
+        state = context.getState(getPositions=True, getVelocities=True)
+        return (
+            state.getPositions(asNumpy=True)._value,
+            state.getVelocities(asNumpy=True)._value,
+        )
 
     def _check_forces(self, system: openmm.System) -> None:
         """Refuse a force the script would ignore: one in a force group it does not

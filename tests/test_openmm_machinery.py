@@ -229,3 +229,33 @@ def test_openmms_own_minimiser_minimises_a_fused_context(platform):
     assert ours == pytest.approx(
         at_ours.getState(getEnergy=True).getPotentialEnergy()._value, rel=1e-9
     )
+
+
+@pytest.mark.parametrize(("route", "platform"), [("native", "Reference"), ("numba", "Reference")])
+@pytest.mark.parametrize("fused", [False, True], ids=["split", "fused"])
+def test_a_step_after_set_velocities_is_the_step_of_a_fresh_context(route, platform, fused):
+    """New velocities between steps: a(t) is recomputed at them (as a fresh Context's first
+    step does, same noise), not carried with the old dissipative part.  Equal to rounding
+    (1e-12 of the box; both runs sum the same pairs in the same order)."""
+    if route == "native" and _native.availability(platform) is not None:
+        pytest.skip("the native plugin is not built")
+    model = dpd.standard_fluid(box=4.0, seed=7, fused=fused)
+    simulation = dpd.create_simulation(model, platform=platform, route=route, dt=0.02)
+    simulation.step(10)
+    state = simulation.context.getState(getPositions=True, getVelocities=True)
+    x = state.getPositions(asNumpy=True)._value
+    v = 1.5 * state.getVelocities(asNumpy=True)._value
+    simulation.context.setVelocities(v)
+    simulation.step(3)
+    fresh_model = dpd.standard_fluid(box=4.0, seed=7, fused=fused)
+    fresh = dpd.create_simulation(fresh_model, platform=platform, route=route, dt=0.02)
+    fresh.context.setPositions(x)
+    fresh.context.setVelocities(v)
+    fresh.context.setParameter("dpd_step", simulation.context.getParameter("dpd_step") - 3)
+    fresh.step(3)
+    got = simulation.context.getState(getPositions=True, getVelocities=True)
+    want = fresh.context.getState(getPositions=True, getVelocities=True)
+    for a, b in ((got.getPositions, want.getPositions), (got.getVelocities, want.getVelocities)):
+        np.testing.assert_allclose(
+            a(asNumpy=True)._value, b(asNumpy=True)._value, rtol=0, atol=4e-12
+        )
