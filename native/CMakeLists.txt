@@ -143,62 +143,49 @@ else()
     dpd_note("OpenCL plugin not built: this OpenMM has no OpenCL platform library")
 endif()
 
-# CUDA: host code only (OpenMM compiles the device source at run time), but it needs cuda.h
+# A GPU platform's plugin: host code only (OpenMM compiles the device source at run time), the
+# common-compute kernel and the platform's factory (platforms/<dir>/src/<factory>).  Linked
+# as libOpenMMDPD<name> where OpenMM's platform library (<library>) is found; else compiled
+# only, so that the build is still checked, and the note says what to install (<wheel>).
+# Sets DPD_GPU_TARGET to the target, for the caller's own includes and links.
+function(dpd_gpu_plugin name dir factory library wheel)
+    set(sources platforms/${dir}/src/${factory} ${DPD_COMMON_SOURCES})
+    if(library)
+        set(target OpenMMDPD${name})
+        add_library(${target} SHARED ${sources})
+        target_link_libraries(${target} PRIVATE OpenMMDPD "${library}")
+        install(TARGETS ${target} LIBRARY DESTINATION ${DPD_INSTALL_DIR})
+        set(DPD_BUILT "${DPD_BUILT}, \"${name}\"" PARENT_SCOPE)
+        dpd_note("${name} plugin built")
+    else()
+        set(target OpenMMDPD${name}Check)
+        add_library(${target} OBJECT ${sources})
+        target_link_libraries(${target} PRIVATE OpenMMDPD)
+        dpd_note("${name} plugin compiled but not linked: the build environment has no OpenMM ${name} platform (on a ${name} machine: pip install '${wheel}' scikit-build-core 'swig>=4.4,<5', then pip install --no-build-isolation -e .)")
+    endif()
+    target_include_directories(${target} PRIVATE platforms/common/src "${OPENMM_INCLUDE}/openmm/${dir}")
+    set(DPD_GPU_TARGET ${target} PARENT_SCOPE)
+endfunction()
+
+# CUDA: needs cuda.h (the toolkit); libcuda (the driver) comes with OpenMM's CUDA platform
+# library, which needs it anyway
 find_package(CUDAToolkit QUIET)
 find_library(OPENMM_CUDA_LIBRARY OpenMMCUDA PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
 if(CUDAToolkit_FOUND)
-    set(DPD_CUDA_SOURCES platforms/cuda/src/CudaDPDKernelFactory.cpp ${DPD_COMMON_SOURCES})
-    if(OPENMM_CUDA_LIBRARY)
-        add_library(OpenMMDPDCUDA SHARED ${DPD_CUDA_SOURCES})
-        # libcuda (the driver) comes with OpenMM's CUDA platform library, which needs it anyway
-        target_link_libraries(OpenMMDPDCUDA PRIVATE OpenMMDPD "${OPENMM_CUDA_LIBRARY}")
-        install(TARGETS OpenMMDPDCUDA LIBRARY DESTINATION ${DPD_INSTALL_DIR})
-        string(APPEND DPD_BUILT ", \"CUDA\"")
-        dpd_note("CUDA plugin built")
-    else()
-        # compiled (so CUDA builds are checked here) but not linked: no OpenMM CUDA platform to link
-        add_library(OpenMMDPDCUDACheck OBJECT ${DPD_CUDA_SOURCES})
-        target_link_libraries(OpenMMDPDCUDACheck PRIVATE OpenMMDPD)
-        set(cuda_target OpenMMDPDCUDACheck)
-        dpd_note("CUDA plugin compiled but not linked: the build environment has no OpenMM CUDA platform (on a CUDA machine: pip install 'openmm[cuda13]==8.6.1' scikit-build-core 'swig>=4.4,<5', then pip install --no-build-isolation -e .)")
-    endif()
-    foreach(target OpenMMDPDCUDA OpenMMDPDCUDACheck)
-        if(TARGET ${target})
-            target_include_directories(${target} PRIVATE platforms/common/src "${OPENMM_INCLUDE}/openmm/cuda")
-            target_link_libraries(${target} PRIVATE CUDA::toolkit)
-        endif()
-    endforeach()
+    dpd_gpu_plugin(CUDA cuda CudaDPDKernelFactory.cpp "${OPENMM_CUDA_LIBRARY}" "openmm[cuda13]==8.6.1")
+    target_link_libraries(${DPD_GPU_TARGET} PRIVATE CUDA::toolkit)
 else()
     dpd_note("CUDA plugin not built: no CUDA toolkit (nvcc) found")
 endif()
 
-# HIP: as CUDA, host code only (OpenMM compiles the device source at run time); it needs
-# hip_runtime.h (ROCm's HIP headers) and, to link, OpenMM's HIP platform (the openmm-hip
-# wheel).  The headers are looked up directly: ROCm's hip-config.cmake stops the whole
-# configure where its hipcc is missing, which a partial ROCm install has.
+# HIP: needs hip_runtime.h (ROCm's HIP headers), looked up directly: ROCm's hip-config.cmake
+# stops the whole configure where its hipcc is missing, which a partial ROCm install has
 find_path(DPD_HIP_INCLUDE hip/hip_runtime.h PATHS /opt/rocm/include)
 find_library(OPENMM_HIP_LIBRARY OpenMMHIP PATHS "${OPENMM_LIB}/plugins" NO_DEFAULT_PATH)
 if(DPD_HIP_INCLUDE)
-    set(DPD_HIP_SOURCES platforms/hip/src/HipDPDKernelFactory.cpp ${DPD_COMMON_SOURCES})
-    if(OPENMM_HIP_LIBRARY)
-        add_library(OpenMMDPDHIP SHARED ${DPD_HIP_SOURCES})
-        target_link_libraries(OpenMMDPDHIP PRIVATE OpenMMDPD "${OPENMM_HIP_LIBRARY}")
-        install(TARGETS OpenMMDPDHIP LIBRARY DESTINATION ${DPD_INSTALL_DIR})
-        string(APPEND DPD_BUILT ", \"HIP\"")
-        dpd_note("HIP plugin built")
-    else()
-        # compiled (so HIP builds are checked here) but not linked: no OpenMM HIP platform to link
-        add_library(OpenMMDPDHIPCheck OBJECT ${DPD_HIP_SOURCES})
-        target_link_libraries(OpenMMDPDHIPCheck PRIVATE OpenMMDPD)
-        dpd_note("HIP plugin compiled but not linked: the build environment has no OpenMM HIP platform (on an AMD GPU machine: pip install 'openmm[hip6]==8.6.1' scikit-build-core 'swig>=4.4,<5', then pip install --no-build-isolation -e .)")
-    endif()
-    foreach(target OpenMMDPDHIP OpenMMDPDHIPCheck)
-        if(TARGET ${target})
-            target_include_directories(${target} PRIVATE platforms/common/src "${OPENMM_INCLUDE}/openmm/hip"
-                                                         "${DPD_HIP_INCLUDE}")
-            target_compile_definitions(${target} PRIVATE __HIP_PLATFORM_AMD__)
-        endif()
-    endforeach()
+    dpd_gpu_plugin(HIP hip HipDPDKernelFactory.cpp "${OPENMM_HIP_LIBRARY}" "openmm[hip6]==8.6.1")
+    target_include_directories(${DPD_GPU_TARGET} PRIVATE "${DPD_HIP_INCLUDE}")
+    target_compile_definitions(${DPD_GPU_TARGET} PRIVATE __HIP_PLATFORM_AMD__)
 else()
     dpd_note("HIP plugin not built: no HIP headers (ROCm's hip/hip_runtime.h) found")
 endif()

@@ -537,8 +537,8 @@ def _profile_command(args: argparse.Namespace) -> int:
         return run
 
     def native_kernel(fused: bool):
-        # a new dpd_step each call, so each is a full evaluation; energy only, so no force
-        # array crosses into Python
+        # a new dpd_step each call, so each is a full evaluation; forces only, as the step
+        # asks for them (the State holds them in C++: no array crosses into Python)
         built = build_system(model.params, model.bead_types, model.box_lengths, args.seed,
                              positions=positions, fused=fused)  # fmt: skip
         context = create_simulation(built, dt=args.dt, deterministic=False).context
@@ -550,7 +550,7 @@ def _profile_command(args: argparse.Namespace) -> int:
             for _ in range(k):
                 calls[0] += 1
                 context.setParameter(STEP_PARAMETER, calls[0])
-                context.getState(getEnergy=True, groups={PAIR_FORCE_GROUP})
+                context.getState(getForces=True, groups={PAIR_FORCE_GROUP})
 
         return run
 
@@ -565,6 +565,7 @@ def _profile_command(args: argparse.Namespace) -> int:
 
     stepping = openmm.VerletIntegrator(args.dt)
     moving = _peer_context(model, stepping, positions, velocities)
+    passes, passes_context = _script_passes(n, model.box_lengths, args.dt)
 
     parts = {
         "pair kernel, split (D + R)": kernel(False),
@@ -572,6 +573,7 @@ def _profile_command(args: argparse.Namespace) -> int:
         "OpenMM conservative force alone": conservative,
         # as beads move, the CustomNonbondedForce also rebuilds its neighbour list
         "OpenMM conservative-only step (VerletIntegrator)": stepping.step,
+        "the fused script's 3 per-DOF passes alone (no force)": passes.step,
     }
     simulations = []
     for label, fused in (("whole step, split", False), ("whole step, fused", True)):
@@ -583,7 +585,7 @@ def _profile_command(args: argparse.Namespace) -> int:
         parts[label] = simulation.integrator.step
     # every part once per round, --repeats rounds, each keeping its best (as step does)
     timings = _round_robin(parts, n, args.min_seconds, args.repeats)
-    del moving, simulations
+    del moving, simulations, passes_context
     split_rest = (
         timings["whole step, split"]
         - timings["pair kernel, split (D + R)"]
@@ -600,6 +602,27 @@ def _profile_command(args: argparse.Namespace) -> int:
             json.dump({"machine": _machine(), "n_particles": n, "route": route,
                        "repeats": args.repeats, "ms": timings}, handle, indent=2)  # fmt: skip
     return 0
+
+
+def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, openmm.Context]:
+    """A CustomIntegrator of the fused fluid's three per-DOF passes (drift, kick, keep a) on
+    ``n`` free particles with no force, on the CPU platform: what those passes cost alone.
+    OpenMM runs a CustomIntegrator on the CPU platform with its Reference code, one thread,
+    which draws a uniform and a Gaussian random number for every degree of freedom of every
+    per-DOF step whether or not the expression uses them (ReferenceCustomDynamics)."""
+    system = openmm.System()
+    for _ in range(n):
+        system.addParticle(1.0)
+    system.setDefaultPeriodicBoxVectors(*(openmm.Vec3(*row) for row in np.diag(box)))
+    integrator = openmm.CustomIntegrator(dt)
+    integrator.addPerDofVariable("a", 0.0)
+    integrator.addPerDofVariable("b", 0.0)  # stands for f/m: no force to evaluate
+    integrator.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
+    integrator.addComputePerDof("v", "v + 0.5*dt*(a + b)")
+    integrator.addComputePerDof("a", "b")
+    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName("CPU"))
+    context.setPositions(np.random.default_rng(1).random((n, 3)) * np.asarray(box))
+    return integrator, context
 
 
 def _memory_command(args: argparse.Namespace) -> int:

@@ -76,11 +76,15 @@ struct DPDLastEvaluation {
                         const OpenMM::Vec3& c) const {
         return valid && now.same(values) && a == box[0] && b == box[1] && c == box[2];
     }
-    void record(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c) {
+    /* energy: the conservative energy it computed, if it did. */
+    void record(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c,
+                const double* energy = nullptr) {
         valid = true;
         values = now;
         box = {a, b, c};
-        energyKnown = false;
+        energyKnown = energy != nullptr;
+        if (energyKnown)
+            this->energy = *energy;
     }
     void recordEnergy(double value) {
         energyKnown = true;

@@ -372,9 +372,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
     last.valid = false;
     double energy = pairPass(values, box, Pass{true, force.getComputeVirial(), includeEnergy && conservative, true, true});
-    last.record(values, boxA, boxB, boxC);
-    if (includeEnergy)
-        last.recordEnergy(energy);
+    last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
     if (values.keepsAcceleration())
         keepAcceleration(values.step);
     return energy;

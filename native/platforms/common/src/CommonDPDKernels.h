@@ -86,12 +86,21 @@ private:
     DPDRebuildNeighbourList rebuild;
 };
 
-/* Registers the factory with the platform `name`, where this OpenMM has it. */
-template <class PlatformData>
-void registerCommonDPDKernels(const char* name, DPDRebuildNeighbourList rebuild) {
+/* The neighbour list of a platform's ComputeContext (Context: OpenCLContext, CudaContext,
+   HipContext) rebuilds at the next evaluation (setAtomBlockRange(0, 1) is the range of a
+   Context's one device: it changes nothing else). */
+template <class Context>
+void rebuildNeighbourListOf(OpenMM::ComputeContext& cc) {
+    dynamic_cast<Context&>(cc).getNonbondedUtilities().setAtomBlockRange(0.0, 1.0);
+}
+
+/* Registers the factory with the platform `name` (its PlatformData and ComputeContext
+   classes), where this OpenMM has it: all a platform's plugin does. */
+template <class PlatformData, class Context>
+void registerCommonDPDKernels(const char* name) {
     try {
-        OpenMM::Platform::getPlatformByName(name).registerKernelFactory(CalcDPDPairForceKernel::Name(),
-                                                                      new CommonDPDKernelFactory<PlatformData>(rebuild));
+        OpenMM::Platform::getPlatformByName(name).registerKernelFactory(
+            CalcDPDPairForceKernel::Name(), new CommonDPDKernelFactory<PlatformData>(&rebuildNeighbourListOf<Context>));
     }
     catch (const std::exception&) {
         // no such platform in this OpenMM: nothing to register

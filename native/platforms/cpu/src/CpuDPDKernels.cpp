@@ -468,9 +468,7 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
             lastVirial[q] += slabSums[13 * s + q];
         energy += slabSums[13 * s + 12];
     }
-    last.record(values, boxA, boxB, boxC);
-    if (includeEnergy)
-        last.recordEnergy(energy);
+    last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
     if (values.keepsAcceleration())
         stepAcceleration.keep(values.step, lastForce, masses, positions);
     return energy;

@@ -247,9 +247,7 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     for (size_t i = 0; i < positions.size(); i++)
         contextForces[i] += lastForces[i];
     lastPositions = positions;
-    last.record(values, boxA, boxB, boxC);
-    if (includeEnergy)
-        last.recordEnergy(energy);
+    last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
     if (values.keepsAcceleration())
         stepAcceleration.keep(values.step, lastForces, masses, positions);
     return energy;
