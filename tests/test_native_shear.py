@@ -249,12 +249,13 @@ def test_sheared_viscosity_on_opencl_mixed_agrees_with_the_cpu():
 
 # ------------------------------------------------------------------------ NaN detection
 def _blow_up(simulation, model, steps_before=5):
-    """A NaN velocity on one bead after a few steps; returns the step the next one is."""
+    """A NaN velocity on one bead after a few steps; returns the step whose evaluation meets
+    it first: the current one, whose a(t) the next step recomputes at the new velocities."""
     simulation.step(steps_before)
     v = state_arrays(simulation)[1]
     v[7, 0] = np.nan
     simulation.context.setVelocities(v)
-    return steps_before + 1
+    return steps_before
 
 
 @needs_plugin
