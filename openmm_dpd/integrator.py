@@ -204,7 +204,6 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.addGlobalVariable("moved", 1.0)
         self.addPerDofVariable("a", 0.0)
         self.addPerDofVariable("xlast", 0.0)
-        self.addPerDofVariable("vlast", 0.0)
         # a computation may read one force group only: with other groups (or iterations) the
         # pair acceleration is kept in a_pair; alone (the fused fluid) it is read directly
         self._keeps_pair_acceleration = self._pair is not None and (
@@ -474,32 +473,27 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         or velocities differ from where the last step left them (first step,
         ``setPositions``, ``setVelocities``, a minimiser, a State from elsewhere): then it
         is the force of the current state, as a fresh Context's first step computes it (a
-        new ``dpd_iteration`` makes the pair force evaluate it anew, its noise the same).
-        That check runs here, once per call, instead of a per-DOF pass in every step; where
-        the System has a barostat, the script itself also checks after its update step (a
-        Monte Carlo move).  The end positions and velocities are kept in the per-DOF
-        ``xlast`` and ``vlast`` too, so that a checkpoint carries them (a restored a then
-        stays valid, and the continuation is bit for bit).
+        new ``dpd_iteration`` makes the pair force evaluate it anew where only the
+        velocities changed, its noise the same).  That check runs here, once per call,
+        instead of a per-DOF pass in every step; where the System has a barostat, the script
+        itself also checks after its update step (a Monte Carlo move).  The end positions
+        are kept in the per-DOF ``xlast`` too, so that a checkpoint carries them (a restored
+        a then stays valid, and the continuation is bit for bit).
         """
         context = self._context()
         self._check_forces(context.getSystem())
         positions, velocities = self._state_now(context)
         last = self._last_state
-        if (
-            last is None
-            or not np.array_equal(positions, last[0])
-            or not np.array_equal(velocities, last[1])
-        ):
-            # changed from outside, or a checkpoint restored the state, a, xlast and vlast
-            kept = (
-                np.asarray(self.getPerDofVariableByName("xlast")),
-                np.asarray(self.getPerDofVariableByName("vlast")),
-            )
-            moved = not (np.array_equal(positions, kept[0]) and np.array_equal(velocities, kept[1]))
+        if last is None or not np.array_equal(positions, last[0]):
+            # moved from outside, or a checkpoint restored the positions, a and xlast
+            xlast = np.asarray(self.getPerDofVariableByName("xlast"))
+            moved = not np.array_equal(positions, xlast)
             self.setGlobalVariableByName("moved", 1.0 if moved else 0.0)
-            if moved and self._pair is not None:
-                # the same dpd_step, positions and box: the pair force would take the new
-                # evaluation for a query and give back the step's forces
+        elif not np.array_equal(velocities, last[1]):
+            # new velocities at the same positions, dpd_step and box: the pair force would
+            # take the new evaluation for a query and give back the step's forces
+            self.setGlobalVariableByName("moved", 1.0)
+            if self._pair is not None:
                 iteration = context.getParameter(ITERATION_PARAMETER)
                 context.setParameter(ITERATION_PARAMETER, iteration + 1)
         if self._shear is None or self._native:
@@ -508,7 +502,6 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self._sheared_steps(context, int(steps))
         positions, velocities = self._state_now(context)
         self.setPerDofVariableByName("xlast", positions)
-        self.setPerDofVariableByName("vlast", velocities)
         self._last_state = positions, velocities
 
     @staticmethod
