@@ -572,9 +572,15 @@ class DPDSimulation(app.Simulation):
         groups = self.integrator.getIntegrationForceGroups()
         integrator.setIntegrationForceGroups(groups | (1 << conservative.getForceGroup()))
         platform = self.context.getPlatform()
-        properties = {}  # the original's precision, where the platform has one
-        if "Precision" in platform.getPropertyNames():
-            properties["Precision"] = platform.getPropertyValue(self.context, "Precision")
+        # the original's properties (its precision), and on the CPU one thread, as a
+        # deterministic split run gives its CustomNonbondedForce: threaded sums change order
+        # from run to run, and with them the minimum the minimiser ends in
+        properties = {
+            name: platform.getPropertyValue(self.context, name)
+            for name in platform.getPropertyNames()
+        }
+        if "Threads" in properties:
+            properties["Threads"] = "1"
         context = openmm.Context(twin, integrator, platform, properties)
         state = self.context.getState(getPositions=True)
         context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
