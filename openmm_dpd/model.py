@@ -572,15 +572,12 @@ class DPDSimulation(app.Simulation):
         groups = self.integrator.getIntegrationForceGroups()
         integrator.setIntegrationForceGroups(groups | (1 << conservative.getForceGroup()))
         platform = self.context.getPlatform()
-        # the original's properties (its precision), and on the CPU one thread, as a
-        # deterministic split run gives its CustomNonbondedForce: threaded sums change order
-        # from run to run, and with them the minimum the minimiser ends in
-        properties = {
-            name: platform.getPropertyValue(self.context, name)
-            for name in platform.getPropertyNames()
-        }
-        if "Threads" in properties:
-            properties["Threads"] = "1"
+        # deterministic (its CustomNonbondedForce on one CPU thread: threaded sums change
+        # order from run to run, and with them the minimum the minimiser ends in), at the
+        # original's precision
+        properties = _platform_properties(twin, platform.getName())
+        if "Precision" in platform.getPropertyNames():
+            properties["Precision"] = platform.getPropertyValue(self.context, "Precision")
         context = openmm.Context(twin, integrator, platform, properties)
         state = self.context.getState(getPositions=True)
         context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())

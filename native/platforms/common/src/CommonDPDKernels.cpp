@@ -366,7 +366,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         if (values.keepsAcceleration())
             keepAcceleration(values.step);
         if (includeEnergy && !last.energyKnown)
-            last.recordEnergy(pairPass(values, DPDBox::of(boxA, boxB, boxC), Pass{false, false, true, false, false}));
+            last.recordEnergy(executeConservative(context, force, false));
         return includeEnergy ? last.energy : 0.0;
     }
     DPDBox box = DPDBox::of(boxA, boxB, boxC);

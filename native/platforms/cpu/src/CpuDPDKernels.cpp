@@ -148,6 +148,7 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
         array->assign(numBeads, 0.0);
     forces.assign(3 * numBeads, 0.0);
     lastForce.assign(key.size(), Vec3());
+    lastPositions.assign(key.size(), Vec3());
     for (vector<int>* array : {&cellOf, &slotOf, &order, &typ, &bod, &nkey})
         array->assign(numBeads, 0);
 }
@@ -459,15 +460,12 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
         stepAcceleration.predict(predicted, values);
         read = &predicted;
     }
-    run(threads, positions, *read, &contextForces, box, values,
-        Pass{true, force.getComputeVirial(), includeEnergy && conservative, true});
-    double energy = 0.0;
+    double energy = run(threads, positions, *read, &contextForces, box, values,
+                        Pass{true, force.getComputeVirial(), includeEnergy && conservative, true});
     lastVirial.fill(0.0);
-    for (int s = 0; s < geometry.grid[0]; s++) {
+    for (int s = 0; s < geometry.grid[0]; s++)
         for (int q = 0; q < 12; q++)
             lastVirial[q] += slabSums[13 * s + q];
-        energy += slabSums[13 * s + 12];
-    }
     last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
     if (values.keepsAcceleration())
         stepAcceleration.keep(values.step, lastForce, masses, positions);
@@ -482,18 +480,15 @@ double CpuCalcDPDPairForceKernel::executeConservative(ContextImpl& context, cons
         context.computeVirtualSites();
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
-    run(CpuPlatform::getPlatformData(context).threads, *data.positions, *data.velocities,
-        addForces ? data.forces : nullptr, DPDBox::of(boxA, boxB, boxC), DPDStepValues::read(context, force),
-        Pass{false, false, true, false});
-    double energy = 0.0;
-    for (int s = 0; s < geometry.grid[0]; s++)
-        energy += slabSums[13 * s + 12];
-    return energy;
+    return run(CpuPlatform::getPlatformData(context).threads, *data.positions, *data.velocities,
+               addForces ? data.forces : nullptr, DPDBox::of(boxA, boxB, boxC), DPDStepValues::read(context, force),
+               Pass{false, false, true, false});
 }
 
 /* One pass over the pairs at positions x, velocities v: the cells of the box, then the
-   parallel region (evaluate); its per-slab sums into slabSums. */
-void CpuCalcDPDPairForceKernel::run(ThreadPool& threads, const vector<Vec3>& x, const vector<Vec3>& v,
+   parallel region (evaluate); its per-slab sums into slabSums.  Returns the conservative
+   energy (0 unless pass.energy), the slabs' sums added in slab order. */
+double CpuCalcDPDPairForceKernel::run(ThreadPool& threads, const vector<Vec3>& x, const vector<Vec3>& v,
                                     vector<Vec3>* contextForces, const DPDBox& box, const DPDStepValues& values,
                                     const Pass& pass) {
     const int numThreads = threads.getNumThreads();
@@ -532,7 +527,6 @@ void CpuCalcDPDPairForceKernel::run(ThreadPool& threads, const vector<Vec3>& x, 
     const int numCells = gx * g.grid[1] * g.grid[2];
     cellStart.resize(numCells + 1);
     counts.resize((size_t) numThreads * numCells);
-    lastPositions.resize(x.size());
     offsets.clear();
     int reach[3];
     for (int q = 0; q < 3; q++)
@@ -561,6 +555,10 @@ void CpuCalcDPDPairForceKernel::run(ThreadPool& threads, const vector<Vec3>& x, 
     threads.waitForThreads();
     if (!finite)
         throw notFinite(values.step);
+    double energy = 0.0;
+    for (int s = 0; s < gx; s++)
+        energy += slabSums[13 * s + 12];
+    return energy;
 }
 
 bool CpuCalcDPDPairForceKernel::hasStepAcceleration(ContextImpl& context) {

@@ -89,8 +89,8 @@ public:
 
 private:
     class Barrier;
-    void run(OpenMM::ThreadPool& threads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
-             std::vector<OpenMM::Vec3>* contextForces, const DPDBox& box, const DPDStepValues& values, const Pass& pass);
+    double run(OpenMM::ThreadPool& threads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
+               std::vector<OpenMM::Vec3>* contextForces, const DPDBox& box, const DPDStepValues& values, const Pass& pass);
     void bodyMotion(const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const DPDBox& box);
     void evaluate(int thread, int numThreads, const std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v,
                   std::vector<OpenMM::Vec3>* contextForces, const DPDBox& box, const Pass& pass, Barrier& barrier);
