@@ -83,11 +83,12 @@ file(READ "${DPD_KERNELS}/preamble.cc" DPD_SOURCE_PREAMBLE)
 file(READ "${DPD_SHARED}/dpd_noise.h" DPD_SOURCE_NOISE)
 file(READ "${DPD_SHARED}/dpd_rigid.h" DPD_SOURCE_RIGID)
 file(READ "${DPD_SHARED}/dpd_pair.h" DPD_SOURCE_PAIR)
+file(READ "${DPD_SHARED}/dpd_verlet.h" DPD_SOURCE_VERLET)
 file(READ "${DPD_KERNELS}/dpdPairs.cc" DPD_SOURCE_PAIRS)
 configure_file(platforms/common/src/DPDKernelSources.cpp.in "${CMAKE_BINARY_DIR}/DPDKernelSources.cpp" @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
     "${DPD_KERNELS}/preamble.cc" "${DPD_SHARED}/dpd_noise.h" "${DPD_SHARED}/dpd_rigid.h" "${DPD_SHARED}/dpd_pair.h"
-    "${DPD_KERNELS}/dpdPairs.cc")
+    "${DPD_SHARED}/dpd_verlet.h" "${DPD_KERNELS}/dpdPairs.cc")
 
 # the API, its serialization proxy and the Reference/CPU kernel
 add_library(OpenMMDPD SHARED

@@ -40,9 +40,15 @@ DT_PARAMETER = "dpd_dt"
 ITERATION_PARAMETER = "dpd_iteration"
 # the native force's marks of what an evaluation is for (DPDPairForce::evaluationParameter): 1
 # a(t) of the current state, 2 the step's own, whose predictor velocity v + λ Δt a(t) the kernel
-# forms itself (λ from dpd_lambda), 0 anything else (a query between steps, a minimiser)
+# forms itself (λ from dpd_lambda), 0 anything else (a query between steps, a minimiser); at
+# the script's update steps, the kernel's own drift and kick of the step (DPDStepValues::DRIFT,
+# KICK)
 EVALUATION_PARAMETER = "dpd_evaluation"
+DRIFT_MARK, KICK_MARK = 3, 4
 LAMBDA_PARAMETER = "dpd_lambda"
+# 1 where the native kernel's drift and kick may take the integrator's a(t) (other forces act
+# too) for a copy on the host (Reference, CPU), 0 on the GPU platforms (set by the force)
+KERNEL_STEPS_PARAMETER = "dpd_kernel_steps"
 # The pair force has a force group of its own so that the integrator evaluates it alone: its
 # kernel then has every core, and it reads the velocities before anything else changes them.
 PAIR_FORCE_GROUP = 31

@@ -11,7 +11,9 @@ One step, with a(t) kept from the previous step in the per-DOF variable ``a``::
     v ← v(t + Δt/2) + Δt/2 · a                half kick, then RATTLE velocity half
 
 λ = ½ is plain velocity Verlet.  Where the native pair force owns every force (the fused fluid),
-its kernel forms ṽ itself and the step is three per-DOF passes (``predictor`` below).  a(t) is
+its kernel drifts, forms ṽ and kicks itself and the step is one per-DOF pass; where other
+forces act too (the split path), the same on the Reference and CPU platforms in two passes
+(``predictor`` below).  a(t) is
 recomputed at the start of a step only when the positions differ from where the last step
 left them (first step, ``setPositions``, a minimiser); queries between steps never change the
 trajectory, and a checkpoint restores a and the noise counter, so a restart continues the
@@ -35,9 +37,12 @@ import openmm
 from .errors import InputError
 from .forces import (
     CONSERVATIVE_GROUP,
+    DRIFT_MARK,
     DT_PARAMETER,
     EVALUATION_PARAMETER,
     ITERATION_PARAMETER,
+    KERNEL_STEPS_PARAMETER,
+    KICK_MARK,
     LAMBDA_PARAMETER,
     PAIR_FORCE_GROUP,
     STEP_PARAMETER,
@@ -92,19 +97,31 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         evaluations); λ then only sets the first guess.  Dearer per step, more accurate at
         large Δt (``openmm-dpd accuracy`` measures both).
     predictor : str
-        ``"auto"`` (default): where the native pair force owns every force on every particle
-        (the fused path, no constraints, no other forces, no barostat, the λ scheme), the
-        pair kernel forms ṽ = v + λ Δt a(t) itself from the velocities it reads and the a(t)
-        it produced the step before, and the step is three per-DOF passes::
+        ``"auto"`` (default): on the native route, without constraints, walls, barostat,
+        ``CMMotionRemover`` or the self-consistent scheme, the pair kernel makes the step's
+        drift and kick itself (update steps marked ``dpd_evaluation`` = 3 and 4) and forms
+        ṽ = v + λ Δt a(t) from the velocities it reads (the evaluation marked 2), all on the
+        platform's own arrays and threads.  Where the pair force owns every force on every
+        particle (the fused fluid, no other force), a(t) is the F/m it produced the step
+        before and the step is one per-DOF pass::
 
-            x ← x + Δt (v + Δt/2 · a)
-            v ← v + Δt/2 · (a + F(x, ṽ)/m)     (the evaluation marked dpd_evaluation = 2)
-            a ← F/m
+            x ← x + Δt (v + Δt/2 · a)           kernel (update, mark 3)
+            a ← F(x, ṽ)/m                       the one per-DOF pass (evaluation, mark 2)
+            v ← v + Δt/2 · (a(t) + a)           kernel (update, mark 4)
 
-        Everywhere else, and with ``"script"``, the predictor is a pass of the script in MM's
-        form above (right for constrained particles too).  The two forms run the same
-        trajectory to rounding; checkpoints restore either exactly (the force takes the
-        integrator's a(t) where its own does not belong to the Context's step and positions).
+        Where other forces act too (the split path's ``CustomNonbondedForce``, a body
+        force), the kernel takes the integrator's a(t) before the drift and its a(t + Δt)
+        before the kick (two passes: ``a_pair ← F/m``, ``a ← a_pair + Σ f/m``), which is a
+        copy on the Reference and CPU platforms; on OpenCL, CUDA and HIP that copy would cross
+        to the host and back, and the script runs its own five-pass form there instead (the
+        force sets ``dpd_kernel_steps``, which picks the branch, when the Context is made).
+        Everywhere else, and with ``"script"``, the script's own per-DOF form above (MM's
+        predictor, right for constrained particles too).  The forms run the same trajectory
+        bit for bit (the kernel's drift, predictor and kick round as the script's passes do:
+        dpd_verlet.h; on OpenCL and CUDA in double precision); checkpoints restore
+        either exactly (the force takes the integrator's a(t) where its own does not belong
+        to the Context's step and positions).  :meth:`pretty_format` prints the script a
+        System gets.
 
     The integration force groups (what a minimiser minimises and a barostat weighs) are the
     System's groups but the pair force's 31, plus, on the fused native path, the pair force's
@@ -182,16 +199,18 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         # walls act between the drift and the force evaluation: the update step goes there
         self._walls = self._pair is not None and self._pair.walls
         self._updates, self._moves = self._context_state_forces(system)
-        self._kernel_predictor = (
+        # the kernel drifts, forms the predictor and kicks: alone where the pair force owns
+        # every force; beside the script's own form where other forces act (see the class)
+        kernel_form = (
             predictor == "auto"
             and self._native
-            and self._pair.conservative
-            and not self._groups
             and not self._constrained
             and not self._iterate
-            and not self._moves
+            and not self._updates
             and not self._walls
         )
+        self._kernel_predictor = kernel_form and self._pair.conservative and not self._groups
+        self._kernel_steps = kernel_form and not self._kernel_predictor
         # the integration groups: what f means, and what a minimiser minimises and a barostat
         # weighs (the conservative energy, not the pair force's dissipative and random parts)
         integrated = set(self._groups)
@@ -310,8 +329,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         pair = f"f{PAIR_FORCE_GROUP}/m"
         if has_pair:
             self.addComputeGlobal(DT_PARAMETER, "dt")
-        if self._kernel_predictor:
+        if self._kernel_predictor or self._kernel_steps:
             self.addComputeGlobal(LAMBDA_PARAMETER, "lambda_")
+        if self._kernel_predictor:
             self.addComputeGlobal(EVALUATION_PARAMETER, "1")  # a recomputed a(t) is kept
         if (self._updates or self._native) and not self._walls:
             # barostats, CMMotionRemover and the native pair force (the shear's box and wrap)
@@ -332,13 +352,13 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputePerDof("a", "f/m")
         self.endBlock()
         if self._kernel_predictor:
-            self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
-            self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
-            self.addComputeGlobal(EVALUATION_PARAMETER, "2")
-            self.addComputePerDof("v", f"v + 0.5*dt*(a + {pair})")
-            self.addComputePerDof("a", pair)
-            self.addComputeGlobal(EVALUATION_PARAMETER, "0")
+            self._kernel_step(pair)
             return
+        if self._kernel_steps:
+            self.beginIfBlock(f"{KERNEL_STEPS_PARAMETER} > 0.5")
+            self._kernel_step(pair)
+            self.endBlock()
+            self.beginIfBlock(f"{KERNEL_STEPS_PARAMETER} < 0.5")
         if self._walls and not self._constrained:
             # the walls move on and bounce back the beads that crossed them (v is then the
             # mid-step velocity, which a bounce-back reverses) before the predictor
@@ -402,6 +422,25 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 self.addComputePerDof("dv_constraint", "v - v_unconstrained")
         if self._moves:
             self.addComputePerDof("xlast", "x")
+        if self._kernel_steps:
+            self.endBlock()
+
+    def _kernel_step(self, pair: str) -> None:
+        """The step whose drift and kick the kernel makes (update steps marked DRIFT_MARK and
+        KICK_MARK) and whose predictor it forms (the evaluation marked 2); the script keeps
+        a(t + dt) in a, which the force takes back for the kick where other forces act."""
+        self.addComputeGlobal(EVALUATION_PARAMETER, str(DRIFT_MARK))
+        self.addUpdateContextState()
+        self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
+        self.addComputeGlobal(EVALUATION_PARAMETER, "2")
+        if self._kernel_predictor:
+            self.addComputePerDof("a", pair)
+        else:
+            self.addComputePerDof("a_pair", pair)
+            self.addComputePerDof("a", self._total("a_pair", self._non_pair_forces()))
+        self.addComputeGlobal(EVALUATION_PARAMETER, str(KICK_MARK))
+        self.addUpdateContextState()
+        self.addComputeGlobal(EVALUATION_PARAMETER, "0")
 
     def _self_consistent_velocity(self, pair: str, rest: str) -> None:
         """v(t+Δt) = v(t+Δt/2) + Δt/2 a(x(t+Δt), v(t+Δt)) solved by fixed-point iteration:

@@ -565,7 +565,9 @@ def _profile_command(args: argparse.Namespace) -> int:
 
     stepping = openmm.VerletIntegrator(args.dt)
     moving = _peer_context(model, stepping, positions, velocities)
-    passes, passes_context = _script_passes(n, model.box_lengths, args.dt)
+    passes, passes_context, count = _script_passes(n, model.box_lengths, args.dt)
+    plural = "es" if count != 1 else ""
+    passes_label = f"the fused script's {count} per-DOF pass{plural} alone (no force)"
 
     parts = {
         "pair kernel, split (D + R)": kernel(False),
@@ -573,7 +575,7 @@ def _profile_command(args: argparse.Namespace) -> int:
         "OpenMM conservative force alone": conservative,
         # as beads move, the CustomNonbondedForce also rebuilds its neighbour list
         "OpenMM conservative-only step (VerletIntegrator)": stepping.step,
-        "the fused script's 3 per-DOF passes alone (no force)": passes.step,
+        passes_label: passes.step,
     }
     simulations = []
     for label, fused in (("whole step, split", False), ("whole step, fused", True)):
@@ -604,25 +606,38 @@ def _profile_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, openmm.Context]:
-    """A CustomIntegrator of the fused fluid's three per-DOF passes (drift, kick, keep a) on
-    ``n`` free particles with no force, on the CPU platform: what those passes cost alone.
-    OpenMM runs a CustomIntegrator on the CPU platform with its Reference code, one thread,
-    which draws a uniform and a Gaussian random number for every degree of freedom of every
-    per-DOF step whether or not the expression uses them (ReferenceCustomDynamics)."""
+def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, openmm.Context, int]:
+    """A CustomIntegrator of the per-DOF passes that the fused fluid's own script runs every
+    step (those outside its if-blocks, read from a DPDVerletIntegrator of the fused fluid,
+    with the pair force's f/m replaced by a per-DOF variable) on ``n`` free particles with no
+    force, on the CPU platform: what those passes cost alone, and how many there are.  OpenMM
+    runs a CustomIntegrator on the CPU platform with its Reference code, one thread, which
+    draws a uniform and a Gaussian random number for every degree of freedom of every per-DOF
+    step whether or not the expression uses them (ReferenceCustomDynamics)."""
+    from ..forces import PAIR_FORCE_GROUP
+
+    fused = DPDVerletIntegrator(standard_fluid(box=4.0, fused=True).system, dt=dt)
+    steps, depth = [], 0
+    for k in range(fused.getNumComputations()):
+        kind, variable, expression = fused.getComputationStep(k)
+        if kind in (openmm.CustomIntegrator.IfBlockStart, openmm.CustomIntegrator.WhileBlockStart):
+            depth += 1
+        elif kind == openmm.CustomIntegrator.BlockEnd:
+            depth -= 1
+        elif kind == openmm.CustomIntegrator.ComputePerDof and depth == 0:
+            steps.append((variable, expression.replace(f"f{PAIR_FORCE_GROUP}/m", "b")))
     system = openmm.System()
     for _ in range(n):
         system.addParticle(1.0)
     system.setDefaultPeriodicBoxVectors(*(openmm.Vec3(*row) for row in np.diag(box)))
     integrator = openmm.CustomIntegrator(dt)
-    integrator.addPerDofVariable("a", 0.0)
-    integrator.addPerDofVariable("b", 0.0)  # stands for f/m: no force to evaluate
-    integrator.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
-    integrator.addComputePerDof("v", "v + 0.5*dt*(a + b)")
-    integrator.addComputePerDof("a", "b")
+    for name in ("a", "b"):  # b stands for f/m: no force to evaluate
+        integrator.addPerDofVariable(name, 0.0)
+    for variable, expression in steps:
+        integrator.addComputePerDof(variable, expression)
     context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName("CPU"))
     context.setPositions(np.random.default_rng(1).random((n, 3)) * np.asarray(box))
-    return integrator, context
+    return integrator, context, len(steps)
 
 
 def _memory_command(args: argparse.Namespace) -> int:

@@ -266,6 +266,9 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
     initialCutoff = owner.getMaxCutoff();
     initialShearing = owner.getShearing();
     predicts = scriptPredicts(context.getIntegrator());
+    ownsEveryForce = owner.getConservative() && system.getNumForces() == 1;
+    const string platform = context.getPlatform().getName();
+    hostPlatform = platform == "Reference" || platform == "CPU";
     int numParticles = system.getNumParticles();
     bodyOf.assign(numParticles, -1);
     mass.resize(numParticles);
@@ -303,7 +306,20 @@ void DPDPairForceImpl::placeWalls(const System& system) {
 }
 
 void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInvalid) {
-    if (predicts)
+    int mark = (int) context.getParameter(DPDPairForce::evaluationParameter());
+    if (predicts && (mark == DPDStepValues::DRIFT || mark == DPDStepValues::KICK)) {
+        // other forces: a(t) before the drift, a(t + dt) after the script summed it
+        if (!ownsEveryForce)
+            takeIntegratorAcceleration(context);
+        DPDStepValues values = DPDStepValues::read(context, owner);
+        if (mark == DPDStepValues::DRIFT)
+            kernel().drift(context, values);
+        else
+            kernel().kick(context, values);
+        forcesInvalid = true;  // the forces belong to the old positions and velocities
+        return;
+    }
+    if (predicts && ownsEveryForce)
         keepStepAcceleration(context);
     if (owner.getShearing())
         shear(context);
@@ -393,12 +409,33 @@ void DPDPairForceImpl::holdWalls(ContextImpl& context) {
    positions (a checkpoint or State loaded, a new Context), the integrator's per-DOF a is
    taken, which the checkpoint restored with the positions. */
 void DPDPairForceImpl::keepStepAcceleration(ContextImpl& context) {
-    if (kernel().hasStepAcceleration(context))
-        return;
+    if (!kernel().hasStepAcceleration(context))
+        takeIntegratorAcceleration(context);
+}
+
+void DPDPairForceImpl::takeIntegratorAcceleration(ContextImpl& context) {
     vector<Vec3> acceleration;
     dynamic_cast<CustomIntegrator&>(context.getIntegrator())
         .getPerDofVariableByName(DPDPairForce::accelerationVariable(), acceleration);
     kernel().setStepAcceleration(context, acceleration);
+}
+
+void DPDStepAcceleration::drift(vector<Vec3>& x, const vector<Vec3>& v, const vector<double>& masses,
+                                const DPDStepValues& values, int begin, int end) {
+    for (int i = begin; i < end; i++) {
+        kickFrom[i] = acceleration[i];
+        if (masses[i] != 0)
+            for (int k = 0; k < 3; k++)
+                x[i][k] = dpdDrift(x[i][k], v[i][k], acceleration[i][k], values.dt);
+    }
+}
+
+void DPDStepAcceleration::kick(vector<Vec3>& v, const vector<double>& masses, const DPDStepValues& values, int begin,
+                               int end) const {
+    for (int i = begin; i < end; i++)
+        if (masses[i] != 0)
+            for (int k = 0; k < 3; k++)
+                v[i][k] = dpdKick(v[i][k], kickFrom[i][k], acceleration[i][k], values.dt, values.lambda);
 }
 
 /* Lees–Edwards as a deforming box: wrap first (every wrapInterval() steps, in the box of the
@@ -499,7 +536,8 @@ map<string, double> DPDPairForceImpl::getDefaultParameters() {
                                       {DPDPairForce::dtParameter(), 0.0},
                                       {DPDPairForce::iterationParameter(), 0.0},
                                       {DPDPairForce::evaluationParameter(), 0.0},
-                                      {DPDPairForce::lambdaParameter(), 0.0}};
+                                      {DPDPairForce::lambdaParameter(), 0.0},
+                                      {DPDPairForce::kernelStepsParameter(), hostPlatform ? 1.0 : 0.0}};
     if (owner.getShearing())
         parameters[DPDPairForce::shearRateParameter()] = owner.getDefaultShearRate();
     return parameters;

@@ -41,6 +41,9 @@ struct DPDStepValues {
     }
     /* Whether the evaluation forms the predictor velocity itself. */
     bool predicts() const { return evaluation == 2; }
+    /* Marks of the integrator's update steps where the kernel makes the step's drift (3) and
+       kick (4) itself (DPDPairForce::evaluationParameter). */
+    static constexpr int DRIFT = 3, KICK = 4;
     /* Whether its F/m is the integrator's next a(t). */
     bool keepsAcceleration() const { return evaluation == 1 || evaluation == 2; }
     /* The a(t) a predicted evaluation forms its velocities from: the one kept (`valid`) at
@@ -51,6 +54,25 @@ struct DPDStepValues {
                 "DPDPairForce: a predicted evaluation without the a(t) of the step before (dpd_evaluation = 2 "
                 "outside DPDVerletIntegrator's step, as a step that stopped half-way leaves it: set "
                 "dpd_evaluation to 0, or go on from a checkpoint)");
+    }
+    /* The drift's a(t), made before dpd_step is raised: kept (`valid`) at `keptStep`, this
+       step; else the exception naming the stale mark. */
+    void checkDriftAcceleration(bool valid, long long keptStep) const {
+        if (!valid || keptStep != step)
+            throw OpenMM::OpenMMException(
+                "DPDPairForce: a drift (dpd_evaluation = 3) without the a(t) of its step (outside "
+                "DPDVerletIntegrator's step, as a step that stopped half-way leaves it: set dpd_evaluation to 0, "
+                "or go on from a checkpoint)");
+    }
+    /* The kick's a(t + dt): kept at this step (by its evaluation, mark 2, or taken from the
+       integrator), after the drift of the step before dpd_step was raised (at `driftStep`);
+       else the exception naming the stale mark. */
+    void checkKickAcceleration(bool valid, long long keptStep, long long driftStep) const {
+        if (!valid || keptStep != step || driftStep != step - 1)
+            throw OpenMM::OpenMMException(
+                "DPDPairForce: a kick (dpd_evaluation = 4) without the drift and the force evaluation of its step "
+                "(outside DPDVerletIntegrator's step, as a step that stopped half-way leaves it: set dpd_evaluation "
+                "to 0, or go on from a checkpoint)");
     }
     /* Whether an evaluation with `other` computes the same forces at the same state (what an
        evaluation is for does not enter: a query after the step gets the step's forces). */
@@ -120,6 +142,22 @@ struct DPDStepAcceleration {
     bool current(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& x) const {
         return valid && step == DPDStepValues::stepOf(context) && x == positions;
     }
+    /* The drift of particles [begin, end) (dpd_verlet.h; massless ones stay), a(t) kept in
+       `kickFrom` for the kick; `values` the step's, before dpd_step is raised. */
+    void drift(std::vector<OpenMM::Vec3>& x, const std::vector<OpenMM::Vec3>& v, const std::vector<double>& masses,
+               const DPDStepValues& values, int begin, int end);
+    /* The kick of particles [begin, end) from a(t) (kickFrom) and a(t + dt) (acceleration). */
+    void kick(std::vector<OpenMM::Vec3>& v, const std::vector<double>& masses, const DPDStepValues& values, int begin,
+              int end) const;
+    /* Checks for drift and kick, once per update step (before the particles' ranges). */
+    void checkDrift(const DPDStepValues& values) {
+        values.checkDriftAcceleration(valid, step);
+        kickFrom.resize(acceleration.size());
+        driftStep = values.step;
+    }
+    void checkKick(const DPDStepValues& values) const { values.checkKickAcceleration(valid, step, driftStep); }
+    std::vector<OpenMM::Vec3> kickFrom;  // a(t) of the last drift
+    long long driftStep = -1;            // its dpd_step
     /* v + lambda dt a(t), with lambda dt a(t) rounded as the integrator's script does. */
     void predict(std::vector<OpenMM::Vec3>& v, const DPDStepValues& values) const {
         values.checkPredictorAcceleration(valid, step);
@@ -165,6 +203,13 @@ public:
        positions; and, where not, the integrator's a(t) to take instead. */
     virtual bool hasStepAcceleration(OpenMM::ContextImpl& context) = 0;
     virtual void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) = 0;
+    /* The step's drift and kick (update steps marked DPDStepValues::DRIFT, before dpd_step is
+       raised, and KICK): the integrator's script has the kernel move the particles (x <- x +
+       dt (v + dt/2 a(t))) and kick them (v <- v + dt/2 (a(t) + a(t + dt))) on the platform's
+       own arrays, from the a(t) and a(t + dt) it kept (where the pair force owns every force)
+       or was given (setStepAcceleration, from the integrator's a). */
+    virtual void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) = 0;
+    virtual void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) = 0;
     /* See DPDPairForce::getLast. */
     virtual bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) = 0;
 };

@@ -51,9 +51,18 @@ public:
        between steps, a minimiser); 1 a(t) of the current state, which the integrator keeps;
        2 the step's own, at the predictor velocity v + lambda dt a(t) that the kernel forms
        from the velocities it reads and the a(t) it kept (dpd_lambda is lambda).  1 and 2
-       keep F/m as the next a(t). */
+       keep F/m as the next a(t).  At the script's update steps, 3 and 4 mark where the kernel
+       makes the step's drift x <- x + dt (v + dt/2 a(t)) (before the evaluation marked 2)
+       and kick v <- v + dt/2 (a(t) + a(t + dt)) (after it) itself, so that the fused fluid's
+       step has one per-DOF pass. */
     static const char* evaluationParameter() { return "dpd_evaluation"; }
     static const char* lambdaParameter() { return "dpd_lambda"; }
+    /* 1 where the kernel's drift and kick may take the integrator's a(t) (marks 3 and 4 where
+       other forces act too) at the cost of a copy on the host: the Reference and CPU
+       platforms; 0 on OpenCL, CUDA and HIP, where that copy would cross to the host and back
+       (the integrator's script then runs its own per-DOF form there).  Set by the force when
+       a Context is made. */
+    static const char* kernelStepsParameter() { return "dpd_kernel_steps"; }
     /* The integrator's per-DOF variable holding a(t): read where the kernel's own a(t) does
        not belong to the Context's step and positions (a checkpoint loaded, a new Context). */
     static const char* accelerationVariable() { return "a"; }

@@ -135,6 +135,7 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
     stepPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * realSize, "dpdStepPosq");
     stepAcceleration.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdStepAcceleration");
     predicted.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdPredicted");
+    kickFrom.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdKickFrom");
     differs.initialize<int>(cc, 1, "dpdDiffers");
     lastForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdLastForce");
     errorFlag.initialize<int>(cc, 1, "dpdErrorFlag");
@@ -213,7 +214,8 @@ void CommonCalcDPDPairForceKernel::compile() {
     if (shearing)
         defines["SHEARING"] = "1";
     ComputeProgram program = cc.compileProgram(DPDKernelSources::preamble + DPDKernelSources::noise + DPDKernelSources::rigid +
-                                                 DPDKernelSources::pair + DPDKernelSources::pairs, defines);
+                                                 DPDKernelSources::pair + DPDKernelSources::verlet + DPDKernelSources::pairs,
+                                                 defines);
     invertKernel = program->createKernel("dpdInvertIndex");
     bodyKernel = program->createKernel("dpdBodyMotion");
     siteKernel = program->createKernel("dpdSiteVelocities");
@@ -224,6 +226,8 @@ void CommonCalcDPDPairForceKernel::compile() {
     predictKernel = program->createKernel("dpdPredict");
     keepKernel = program->createKernel("dpdKeepAcceleration");
     saveKernel = program->createKernel("dpdSavePositions");
+    driftKernel = program->createKernel("dpdDriftAtoms");
+    kickKernel = program->createKernel("dpdKickAtoms");
     if (numSites > 0) {
         invertKernel->addArg(cc.getAtomIndexArray());
         invertKernel->addArg(internalIndex);
@@ -303,6 +307,20 @@ void CommonCalcDPDPairForceKernel::compile() {
     saveKernel->addArg(cc.getPosq());
     saveKernel->addArg(cc.getAtomIndexArray());
     saveKernel->addArg(stepPosq);
+    driftKernel->addArg(cc.getPosq());
+    driftKernel->addArg(cc.getVelm());
+    driftKernel->addArg(cc.getAtomIndexArray());
+    driftKernel->addArg(stepAcceleration);
+    driftKernel->addArg(kickFrom);
+    driftKernel->addArg();  // dt
+    if (cc.getUseMixedPrecision())
+        driftKernel->addArg(cc.getPosqCorrection());
+    kickKernel->addArg(cc.getVelm());
+    kickKernel->addArg(cc.getAtomIndexArray());
+    kickKernel->addArg(kickFrom);
+    kickKernel->addArg(stepAcceleration);
+    kickKernel->addArg();  // dt
+    kickKernel->addArg();  // lambda
     compiled = true;
 }
 
@@ -518,6 +536,32 @@ void CommonCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, con
     saveKernel->execute(cc.getNumAtoms());
     stepValid = true;
     stepOfAcceleration = DPDStepValues::stepOf(context);
+}
+
+/* A mixed-precision argument as the device takes it. */
+static void setMixedArg(ComputeContext& cc, ComputeKernel& kernel, int index, double value) {
+    if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision())
+        kernel->setArg(index, value);
+    else
+        kernel->setArg(index, (float) value);
+}
+
+void CommonCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
+    ContextSelector selector(cc);
+    if (!compiled)
+        compile();
+    values.checkDriftAcceleration(stepValid, stepOfAcceleration);
+    setMixedArg(cc, driftKernel, 5, values.dt);
+    driftKernel->execute(cc.getNumAtoms());
+    driftStep = values.step;
+}
+
+void CommonCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& values) {
+    ContextSelector selector(cc);
+    values.checkKickAcceleration(compiled && stepValid, stepOfAcceleration, driftStep);
+    setMixedArg(cc, kickKernel, 4, values.dt);
+    setMixedArg(cc, kickKernel, 5, values.lambda);
+    kickKernel->execute(cc.getNumAtoms());
 }
 
 bool CommonCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {

@@ -29,6 +29,8 @@ public:
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
     void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
+    void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
+    void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
 
 private:
     /* What one pass of the pair kernel computes: the thermostat's terms too (else the
@@ -57,12 +59,13 @@ private:
     OpenMM::ComputeArray info, table, pairForce, lastForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
     OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
     OpenMM::ComputeArray imageY, errorFlag, energyPerThread;
-    // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities
-    OpenMM::ComputeArray stepAcceleration, stepPosq, predicted;
+    // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities;
+    // the a(t) of the last drift (by original index) and its dpd_step
+    OpenMM::ComputeArray stepAcceleration, stepPosq, predicted, kickFrom;
     bool stepValid = false;
-    long long stepOfAcceleration = 0;
+    long long stepOfAcceleration = 0, driftStep = -1;
     OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, addLastKernel, compareKernel;
-    OpenMM::ComputeKernel predictKernel, keepKernel, saveKernel;
+    OpenMM::ComputeKernel predictKernel, keepKernel, saveKernel, driftKernel, kickKernel;
     std::vector<int> hostImageY;  // the y parts of OpenMM's posCellOffsets that imageY holds
     // the last evaluation: whether there is one, its parameters and box
     DPDLastEvaluation last;

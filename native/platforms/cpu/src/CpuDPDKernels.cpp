@@ -573,6 +573,30 @@ void CpuCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const 
     stepAcceleration.take(context, acceleration, *data.positions);
 }
 
+void CpuCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
+    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
+    stepAcceleration.checkDrift(values);
+    threads.execute([&](ThreadPool&, int t) {
+        int begin, end;
+        chunk(t, threads.getNumThreads(), (int) masses.size(), begin, end);
+        stepAcceleration.drift(*data.positions, *data.velocities, masses, values, begin, end);
+    });
+    threads.waitForThreads();
+}
+
+void CpuCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& values) {
+    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
+    stepAcceleration.checkKick(values);
+    threads.execute([&](ThreadPool&, int t) {
+        int begin, end;
+        chunk(t, threads.getNumThreads(), (int) masses.size(), begin, end);
+        stepAcceleration.kick(*data.velocities, masses, values, begin, end);
+    });
+    threads.waitForThreads();
+}
+
 bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* out) {
     if (!last.valid)
         return false;

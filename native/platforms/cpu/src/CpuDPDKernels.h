@@ -56,6 +56,9 @@ public:
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
     void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
+    /* The drift and kick of the Reference kernel, each thread on its share of the particles. */
+    void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
+    void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
 
     /* The box, its cells and the constants of one evaluation. */
     struct Geometry {

@@ -280,6 +280,17 @@ void ReferenceCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, 
     stepAcceleration.take(context, acceleration, *platformData(context).positions);
 }
 
+void ReferenceCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    stepAcceleration.checkDrift(values);
+    stepAcceleration.drift(*data.positions, *data.velocities, masses, values, 0, (int) masses.size());
+}
+
+void ReferenceCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& values) {
+    stepAcceleration.checkKick(values);
+    stepAcceleration.kick(*platformData(context).velocities, masses, values, 0, (int) masses.size());
+}
+
 bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {
     if (!last.valid)
         return false;

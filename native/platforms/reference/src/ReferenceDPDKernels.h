@@ -21,6 +21,8 @@ public:
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
     void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
+    void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
+    void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
 
 private:
     void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const DPDBox& box) const;

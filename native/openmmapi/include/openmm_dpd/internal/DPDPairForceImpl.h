@@ -19,7 +19,10 @@ public:
        from; under shear, the box of the coming step and the wrap.  Neither invalidates the
        integrator's carried a(t): the wrap moves particles by lattice vectors (the forces do
        not change), and the box leans for the evaluation to come.  With walls, the walls'
-       beads move on and the beads that crossed them are reflected (called after the drift). */
+       beads move on and the beads that crossed them are reflected (called after the drift).
+       At the update steps marked DRIFT and KICK (DPDStepValues; a script whose kernel forms
+       the predictor), the kernel's drift and kick of the step instead, from the integrator's
+       a where other forces act too. */
     void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
@@ -31,6 +34,7 @@ public:
 
 private:
     void keepStepAcceleration(OpenMM::ContextImpl& context);
+    void takeIntegratorAcceleration(OpenMM::ContextImpl& context);
     void placeWalls(const OpenMM::System& system);
     void holdWalls(OpenMM::ContextImpl& context);
     void shear(OpenMM::ContextImpl& context);
@@ -44,6 +48,8 @@ private:
     std::vector<int> wallSide;  // the wall of each particle: 0 lower, 1 upper, -1 none
     double wallImpulse[6] = {0, 0, 0, 0, 0, 0};  // given to the walls by bounce-backs
     bool predicts = false;  // whether the integrator's script has the kernel form the predictor
+    bool ownsEveryForce = false;  // fused, and the System's only force: F/m is the whole a(t)
+    bool hostPlatform = false;    // Reference or CPU: the integrator's a is a copy away
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
     std::vector<double> mass;  // of each particle: > 0 has a velocity of its own (a wrap remaps
                                // it), and a bounce-back's momentum

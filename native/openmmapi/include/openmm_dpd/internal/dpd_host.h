@@ -1,7 +1,7 @@
 #ifndef OPENMM_DPD_HOST_H_
 #define OPENMM_DPD_HOST_H_
 
-/* The shared host/device sources (dpd_noise.h, dpd_rigid.h, dpd_pair.h) compiled for the host, in double. */
+/* The shared host/device sources (dpd_noise.h, dpd_rigid.h, dpd_pair.h, dpd_verlet.h) compiled for the host, in double. */
 
 #include <cmath>
 #include <cstdint>
@@ -21,6 +21,7 @@ typedef double dpd_preal;
 #include "dpd_noise.h"
 #include "dpd_rigid.h"
 #include "dpd_pair.h"
+#include "dpd_verlet.h"
 } // namespace OpenMMDPD
 
 #endif

@@ -336,3 +336,55 @@ KERNEL void dpdSavePositions(GLOBAL const real4* RESTRICT posq, GLOBAL const int
         saved[atomIndex[i]] = posq[i];
 }
 
+
+/* The step's drift (dpd_verlet.h) of every atom with a mass, from a(t) kept by original index,
+   which is also kept for the kick (kickFrom, by original index: the evaluation between them
+   may reorder the atoms); positions in OpenMM's layout (mixed: posq + posqCorrection). */
+KERNEL void dpdDriftAtoms(GLOBAL real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm,
+        GLOBAL const int* RESTRICT atomIndex, GLOBAL const mixed4* RESTRICT acceleration,
+        GLOBAL mixed4* RESTRICT kickFrom, mixed dt
+#ifdef USE_MIXED_PRECISION
+        , GLOBAL real4* RESTRICT posqCorrection
+#endif
+        ) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        int orig = atomIndex[i];
+        mixed4 a = acceleration[orig];
+        kickFrom[orig] = a;
+        mixed4 v = velm[i];
+        if (v.w == 0)
+            continue;
+#ifdef USE_MIXED_PRECISION
+        real4 high = posq[i], low = posqCorrection[i];
+        mixed4 x = make_mixed4(high.x + (mixed) low.x, high.y + (mixed) low.y, high.z + (mixed) low.z, high.w);
+#else
+        real4 x = posq[i];
+#endif
+        x.x = dpdDrift(x.x, v.x, a.x, dt);
+        x.y = dpdDrift(x.y, v.y, a.y, dt);
+        x.z = dpdDrift(x.z, v.z, a.z, dt);
+#ifdef USE_MIXED_PRECISION
+        posq[i] = make_real4((real) x.x, (real) x.y, (real) x.z, high.w);
+        posqCorrection[i] = make_real4(x.x - (real) x.x, x.y - (real) x.y, x.z - (real) x.z, 0);
+#else
+        posq[i] = x;
+#endif
+    }
+}
+
+/* The step's kick (dpd_verlet.h) of every atom with a mass, from a(t) (kickFrom) and a(t + dt)
+   (acceleration), both by original index. */
+KERNEL void dpdKickAtoms(GLOBAL mixed4* RESTRICT velm, GLOBAL const int* RESTRICT atomIndex,
+        GLOBAL const mixed4* RESTRICT kickFrom, GLOBAL const mixed4* RESTRICT acceleration, mixed dt, mixed lambda) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        mixed4 v = velm[i];
+        if (v.w == 0)
+            continue;
+        int orig = atomIndex[i];
+        mixed4 a = kickFrom[orig], next = acceleration[orig];
+        v.x = dpdKick(v.x, a.x, next.x, dt, lambda);
+        v.y = dpdKick(v.y, a.y, next.y, dt, lambda);
+        v.z = dpdKick(v.z, a.z, next.z, dt, lambda);
+        velm[i] = v;
+    }
+}

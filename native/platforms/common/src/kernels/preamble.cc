@@ -1,4 +1,4 @@
-/* Definitions that let openmm_dpd/internal/dpd_noise.h, dpd_rigid.h and dpd_pair.h compile as device code (OpenCL or CUDA). */
+/* Definitions that let openmm_dpd/internal/dpd_noise.h, dpd_rigid.h, dpd_pair.h and dpd_verlet.h compile as device code (OpenCL or CUDA). */
 #ifdef __OPENCL_VERSION__
 #define DPD_U64(x) x##UL
 #pragma OPENCL FP_CONTRACT OFF
