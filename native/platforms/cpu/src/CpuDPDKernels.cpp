@@ -573,28 +573,30 @@ void CpuCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const 
     stepAcceleration.take(context, acceleration, *data.positions);
 }
 
-void CpuCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
-    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
-    ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
-    stepAcceleration.checkDrift(values);
+/* work(begin, end) on each thread's share of n particles. */
+template <class Work>
+static void inShares(ThreadPool& threads, int n, const Work& work) {
     threads.execute([&](ThreadPool&, int t) {
         int begin, end;
-        chunk(t, threads.getNumThreads(), (int) masses.size(), begin, end);
-        stepAcceleration.drift(*data.positions, *data.velocities, masses, values, begin, end);
+        chunk(t, threads.getNumThreads(), n, begin, end);
+        work(begin, end);
     });
     threads.waitForThreads();
 }
 
+void CpuCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
+    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    stepAcceleration.checkDrift(values);
+    inShares(CpuPlatform::getPlatformData(context).threads, (int) masses.size(), [&](int begin, int end) {
+        stepAcceleration.drift(*data.positions, *data.velocities, masses, values, begin, end);
+    });
+}
+
 void CpuCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& values) {
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
-    ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
     stepAcceleration.checkKick(values);
-    threads.execute([&](ThreadPool&, int t) {
-        int begin, end;
-        chunk(t, threads.getNumThreads(), (int) masses.size(), begin, end);
-        stepAcceleration.kick(*data.velocities, masses, values, begin, end);
-    });
-    threads.waitForThreads();
+    inShares(CpuPlatform::getPlatformData(context).threads, (int) masses.size(),
+             [&](int begin, int end) { stepAcceleration.kick(*data.velocities, masses, values, begin, end); });
 }
 
 bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* out) {
