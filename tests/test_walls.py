@@ -146,19 +146,27 @@ def test_the_fluid_between_walls_at_rest_keeps_its_temperature():
 
 def test_a_rigid_body_pushed_onto_a_wall_stays_off_it_whole():
     """A sphere pushed towards the lower wall (2 per bead, past what its repulsion
-    holds): every step every bead of it stays above the plane, the body rigid."""
+    holds): every step every bead of it stays above the plane, the body rigid, until it has
+    reached the wall (its lowest bead within 0.05 of the plane) and been held there for 50
+    steps.  How soon it gets there depends on the fluid and wall layer it meets (150-300
+    steps in the realizations measured), so the run goes on until then, at most 1000 steps."""
     model = walled_suspension(push=2.0, centre_y=2.3)
     simulation = dpd.create_simulation(model, dt=0.02, platform="CPU")
     sites = model.bodies.site_particles
     constraints = dpd.model.Constraints.of(model.system)
-    lowest = []
-    for _ in range(150):
+    plane = model.walls.planes[0]
+    reached = None
+    for step in range(1000):
         simulation.step(1)
         x, _ = _state(simulation)
-        lowest.append(np.mod(x[sites, 1], model.box_lengths[1]).min())
+        lowest = np.mod(x[sites, 1], model.box_lengths[1]).min()
+        assert lowest >= plane - 1e-9
         assert constraints.deviation(x).max() < 1e-6
-    assert min(lowest) >= model.walls.planes[0] - 1e-9
-    assert min(lowest) < model.walls.planes[0] + 0.05  # it did reach the wall
+        if reached is None and lowest < plane + 0.05:
+            reached = step
+        if reached is not None and step >= reached + 50:
+            break
+    assert reached is not None and step == reached + 50  # it did reach the wall
 
 
 def test_the_serialized_system_runs_the_same_under_openmms_own_step():
