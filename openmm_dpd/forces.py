@@ -533,6 +533,15 @@ class PairForce:
         return group if group >= 0 else None
 
     @property
+    def seed(self) -> int:
+        """The noise seed the force was built with (the default of ``dpd_seed``; a Context
+        holds the current one)."""
+        native = self._computation.native
+        if native is not None:
+            return int(native.force.getDefaultSeed())
+        return int(dict(self.force.getGlobalParameters())[SEED_PARAMETER])
+
+    @property
     def shear_rate(self) -> float | None:
         """The Lees–Edwards shear rate γ̇ the force was built with (None: no shear); a
         Context holds the current one as its parameter ``dpd_shear_rate``."""

@@ -162,6 +162,11 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             )
         super().__init__(dt)
         self._pair = pair_force_of(system)
+        # OpenMM's Reference/CPU CustomIntegrator reseeds the process's random stream, which a
+        # MonteCarloBarostat draws its moves from too, when a Context is made (seed 0: a new
+        # one every time): a seed of the force's keeps a seeded run with a barostat one run
+        seed = self._pair.seed if self._pair is not None else 1
+        self.setRandomNumberSeed(seed % 2147483647 or 1)
         # the native force acts between steps itself (its updateContextState: the shear's box
         # and wrap), whatever drives the step
         self._native = self._pair is not None and self._pair.route == "native"

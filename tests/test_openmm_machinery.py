@@ -71,6 +71,27 @@ def test_a_barostat_at_the_fluids_own_pressure_keeps_its_density(fused):
     assert density.stderr > 0  # the box did move
 
 
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_a_seeded_run_with_a_barostat_is_the_same_run_every_time(platform):
+    """OpenMM's Reference/CPU CustomIntegrator reseeds the random stream that a
+    MonteCarloBarostat draws from when a Context is made; with its default seed 0 the moves
+    differed from run to run (box lengths 5.00 and 4.996 after 20 steps here).  The
+    integrator takes the pair force's seed instead."""
+    boxes = []
+    for _ in range(2):
+        model = dpd.standard_fluid(box=5.0, seed=6)
+        barostat = openmm.MonteCarloBarostat(23.7 * BAR_PER_REDUCED * unit.bar, dpd.kelvin(1.0), 10)
+        barostat.setRandomNumberSeed(6)
+        model.system.addForce(barostat)
+        simulation = dpd.create_simulation(model, platform=platform)
+        simulation.step(40)
+        state = simulation.context.getState(getPositions=True)
+        boxes.append(state.getPeriodicBoxVectors(asNumpy=True)._value)
+        assert simulation.integrator.getRandomNumberSeed() == 6
+    assert boxes[0][0, 0] != 5.0  # a move was accepted
+    np.testing.assert_array_equal(boxes[0], boxes[1])
+
+
 @pytest.mark.parametrize("fused", [False, True], ids=["split", "fused"])
 def test_a_lower_target_pressure_expands_the_box(fused):
     _needs_native_if(fused)
