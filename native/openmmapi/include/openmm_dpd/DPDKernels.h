@@ -149,8 +149,9 @@ struct DPDStepAcceleration {
     /* The kick of particles [begin, end) from a(t) (kickFrom) and a(t + dt) (acceleration). */
     void kick(std::vector<OpenMM::Vec3>& v, const std::vector<double>& masses, const DPDStepValues& values, int begin,
               int end) const;
-    /* Checks for drift and kick, once per update step (before the particles' ranges). */
-    void checkDrift(const DPDStepValues& values) {
+    /* Once per drift, before the particles' ranges: checks a(t) and marks the drift's step
+       (which the kick checks); once per kick, the kick's check. */
+    void startDrift(const DPDStepValues& values) {
         values.checkDriftAcceleration(valid, step);
         kickFrom.resize(acceleration.size());
         driftStep = values.step;

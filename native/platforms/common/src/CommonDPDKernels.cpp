@@ -408,6 +408,14 @@ double CommonCalcDPDPairForceKernel::executeConservative(ContextImpl& context, c
                     Pass{false, false, true, false, addForces});
 }
 
+/* A mixed-precision argument as the device takes it. */
+static void setMixedArg(ComputeContext& cc, ComputeKernel& kernel, int index, double value) {
+    if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision())
+        kernel->setArg(index, value);
+    else
+        kernel->setArg(index, (float) value);
+}
+
 /* One pass of the pair kernel at the Context's positions (its velocities, or the predicted
    ones); its forces added to OpenMM's buffer where pass.addForces; returns the conservative
    energy where pass.energy.  Only the step's pass (pass.keep) touches the virial and the kept
@@ -434,22 +442,13 @@ double CommonCalcDPDPairForceKernel::pairPass(const DPDStepValues& values, const
         unsigned long long stepKey = dpdStepKey(values.seed, (dpd_u64) values.step);
         double shearVelocity = values.shearRate * box.ly;
         pairKernel->setArg(8, (unsigned long long) stepKey);
-        if (doubles) {
-            pairKernel->setArg(9, values.invSqrtDt());
-            pairKernel->setArg(19, shearVelocity);
-        }
-        else {
-            pairKernel->setArg(9, (float) values.invSqrtDt());
-            pairKernel->setArg(19, (float) shearVelocity);
-        }
+        setMixedArg(cc, pairKernel, 9, values.invSqrtDt());
+        setMixedArg(cc, pairKernel, 19, shearVelocity);
         pairKernel->setArg(12, (int) pass.virial);
         bool predicts = pass.thermostatTerms && values.predicts();
         if (predicts) {
             values.checkPredictorAcceleration(stepValid, stepOfAcceleration);
-            if (doubles)
-                predictKernel->setArg(3, values.lambda * values.dt);
-            else
-                predictKernel->setArg(3, (float) (values.lambda * values.dt));
+            setMixedArg(cc, predictKernel, 3, values.lambda * values.dt);
             predictKernel->execute(cc.getNumAtoms());
         }
         pairKernel->setArg(1, predicts ? predicted : cc.getVelm());
@@ -536,14 +535,6 @@ void CommonCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, con
     saveKernel->execute(cc.getNumAtoms());
     stepValid = true;
     stepOfAcceleration = DPDStepValues::stepOf(context);
-}
-
-/* A mixed-precision argument as the device takes it. */
-static void setMixedArg(ComputeContext& cc, ComputeKernel& kernel, int index, double value) {
-    if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision())
-        kernel->setArg(index, value);
-    else
-        kernel->setArg(index, (float) value);
 }
 
 void CommonCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {

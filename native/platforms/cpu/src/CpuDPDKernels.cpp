@@ -586,7 +586,7 @@ static void inShares(ThreadPool& threads, int n, const Work& work) {
 
 void CpuCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
-    stepAcceleration.checkDrift(values);
+    stepAcceleration.startDrift(values);
     inShares(CpuPlatform::getPlatformData(context).threads, (int) masses.size(), [&](int begin, int end) {
         stepAcceleration.drift(*data.positions, *data.velocities, masses, values, begin, end);
     });

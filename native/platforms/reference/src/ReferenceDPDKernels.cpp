@@ -282,7 +282,7 @@ void ReferenceCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, 
 
 void ReferenceCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
     ReferencePlatform::PlatformData& data = platformData(context);
-    stepAcceleration.checkDrift(values);
+    stepAcceleration.startDrift(values);
     stepAcceleration.drift(*data.positions, *data.velocities, masses, values, 0, (int) masses.size());
 }
 
