@@ -42,9 +42,14 @@ ITERATION_PARAMETER = "dpd_iteration"
 # a(t) of the current state, 2 the step's own, whose predictor velocity v + λ Δt a(t) the kernel
 # forms itself (λ from dpd_lambda), 0 anything else (a query between steps, a minimiser); at
 # the script's update steps, the kernel's own drift and kick of the step (DPDStepValues::DRIFT,
-# KICK)
+# KICK); at two evaluations of its energy alone, the end of a step that kicks in the script
+# (END: the force keeps the state the step left, as the kernel's kick does) and the start of
+# every step (CHECK: energy 1 where the state changed since, see DPDPairForce.h)
 EVALUATION_PARAMETER = "dpd_evaluation"
-DRIFT_MARK, KICK_MARK = 3, 4
+DRIFT_MARK, KICK_MARK, END_MARK, CHECK_MARK = 3, 4, 5, 6
+# the integrator's count of steps, kept by the force with the state a step left: a checkpoint
+# restores it, a State does not
+STEPS_DONE_PARAMETER = "dpd_steps_done"
 LAMBDA_PARAMETER = "dpd_lambda"
 # 1 where the native kernel's drift and kick may take the integrator's a(t) (other forces act
 # too) for a copy on the host (Reference, CPU), 0 on the GPU platforms (set by the force)
@@ -57,6 +62,10 @@ PAIR_FORCE_GROUP = 31
 # reads it, so a minimiser and a Monte Carlo barostat (which evaluate the integration groups)
 # see the conservative energy and forces, and the step reads every term from group 31.
 CONSERVATIVE_GROUP = 29
+# The group whose energy DPDVerletIntegrator's script reads at the marks END and CHECK: it holds
+# no force (the integrator refuses one there), so only the native pair force answers it, and
+# the evaluation runs none of OpenMM's neighbour-list work (DPDPairForce::stateGroup)
+STATE_GROUP = 28
 
 
 _POLYNOMIAL_TYPES = 4  # up to this many types, one-hot sums beat table lookups (3x on CPU)
@@ -215,12 +224,21 @@ class _PairComputation:
         self.last_step: int | None = None
         self._context_ref = None
         self._cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
+        # the velocities a query gets the cached forces at: those the last step left (set by
+        # DPDVerletIntegrator.step), or those of an evaluation between steps
+        self._answered: np.ndarray | None = None
         self.native: _native.NativePairForce | None = None  # the native route, when chosen
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state.update(_context_ref=None, _cache=None, native=None)
+        state.update(_context_ref=None, _cache=None, _answered=None, native=None)
         return state
+
+    def end_step(self, velocities: np.ndarray) -> None:
+        """The velocities the last step left: a query at them gets the step's forces (as
+        the native kernel's markStepEnd)."""
+        if self._cache is not None:
+            self._answered = velocities.copy()
 
     # -- binding to a Context ---------------------------------------------------------------
     def bind(self, context: openmm.Context) -> None:
@@ -253,13 +271,16 @@ class _PairComputation:
         values = state.getParameters()
         step = int(values[STEP_PARAMETER])
         box = state.getPeriodicBoxVectors(asNumpy=True)._value
-        # every input but the velocities: a query between steps gets the step's own forces
+        # every input but the velocities, which are compared with those the step left: a
+        # query between steps gets the step's own forces, one after setVelocities new ones
         key = (tuple(sorted(values.items())), box.tobytes())
         positions = state.getPositions(asNumpy=True)._value
         cache = self._cache
-        if cache is not None and cache[0] == key and np.array_equal(cache[1], positions):
-            return 0.0, cache[2]  # a query between steps: the forces of the step itself
         context = self._context()
+        if cache is not None and cache[0] == key and np.array_equal(cache[1], positions):
+            live = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+            if self._answered is not None and np.array_equal(live, self._answered):
+                return 0.0, cache[2]  # a query between steps: the forces of the step itself
         if self.rigid is not None:
             # OpenMM's CustomIntegrator places virtual sites only at the end of a step, so
             # mid-step the sites sit where the last step left them.  This force is evaluated
@@ -274,6 +295,7 @@ class _PairComputation:
             velocities = live.getVelocities(asNumpy=True)._value
         else:
             velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+        answered = velocities  # an evaluation between steps is answered at its velocities
         box_lengths = np.diag(box).copy()
         tilt = float(box[1, 0])
         if np.count_nonzero(box - np.diag(box_lengths)) > (tilt != 0.0):
@@ -321,6 +343,7 @@ class _PairComputation:
         self.last_step = step
         self.last_virial = virial
         self._cache = (key, positions.copy(), forces)
+        self._answered = answered
         return 0.0, forces
 
 
@@ -454,6 +477,11 @@ class PairForce:
         """Tie this force's computation to ``system``, the System object that holds
         ``self.force`` (:meth:`add_to` and ``build_system`` do it)."""
         setattr(system, _SYSTEM_LINK, self._computation)
+
+    def _end_step(self, velocities: np.ndarray) -> None:
+        """The numba route's end of a step (DPDVerletIntegrator.step): the velocities a query
+        between steps gets the step's forces at (the native force keeps them itself)."""
+        self._computation.end_step(velocities)
 
     @property
     def route(self) -> str:

@@ -14,13 +14,15 @@ One step, with a(t) kept from the previous step in the per-DOF variable ``a``::
 its kernel drifts, forms ṽ and kicks itself and the step is one per-DOF pass; where other
 forces act too (the split path), the same on the Reference and CPU platforms in two passes
 (``predictor`` below).  a(t) is
-recomputed at the start of a step only when the positions differ from where the last step
-left them (first step, ``setPositions``, a minimiser); queries between steps never change the
-trajectory, and a checkpoint restores a and the noise counter, so a restart continues the
-uninterrupted run bit for bit.  On the native route the System and this script hold the whole
-step (the force leans and wraps a sheared box in its update step), so a copy from
-``XmlSerializer`` runs under OpenMM's own C++ ``step``; :meth:`DPDVerletIntegrator.step` adds
-the check for positions moved from outside, which a force cannot pass to the script.  With
+recomputed at the start of a step only when the state differs from the one the last step
+left (first step, ``setPositions``, ``setVelocities``, a minimiser, a State); queries between
+steps never change the trajectory, and a checkpoint restores a and the noise counter, so a
+restart continues the uninterrupted run bit for bit.  On the native route the System and this
+script hold the whole step: the force leans and wraps a sheared box in its update step, and
+tells the script, through its energy at an evaluation marked for it (the one way a force can
+pass a number to a CustomIntegrator within a step), whether the state changed between steps;
+so a copy from ``XmlSerializer`` or any driver of OpenMM's own C++ ``step`` runs the same
+trajectory.  With
 walls (:mod:`openmm_dpd.walls`) the script's one update step sits after the drift (and the
 RATTLE position half), before the predictor: there the force moves the walls' beads and
 bounces back, on the mid-step velocity, the beads that crossed them.
@@ -36,16 +38,20 @@ import openmm
 
 from .errors import InputError
 from .forces import (
+    CHECK_MARK,
     CONSERVATIVE_GROUP,
     DRIFT_MARK,
     DT_PARAMETER,
+    END_MARK,
     EVALUATION_PARAMETER,
     ITERATION_PARAMETER,
     KERNEL_STEPS_PARAMETER,
     KICK_MARK,
     LAMBDA_PARAMETER,
     PAIR_FORCE_GROUP,
+    STATE_GROUP,
     STEP_PARAMETER,
+    STEPS_DONE_PARAMETER,
     UNBOUND,
     _pair_force_index,
     pair_force_of,
@@ -128,6 +134,16 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
     conservative group (29: :data:`openmm_dpd.forces.CONSERVATIVE_GROUP`), in which it reports
     its conservative part alone; the script reads all its terms from group 31 and never reads
     group 29, which no other force may use.
+
+    On the native route each step starts by asking the pair force whether the state is still
+    the one the last step left (its energy in group 28, which holds no force, at
+    ``dpd_evaluation`` = 6: 1 after ``setPositions``, ``setVelocities``, a State or a
+    minimiser), and a(t) is then recomputed; on the fused
+    fluid's one-pass form the force makes that a(t) itself in its update step instead (no
+    evaluation).  The force keeps the state when a step ends (the kernel's kick, or an
+    evaluation of group 28 at mark 5 in the script's own forms), with the integrator's count
+    of steps (``steps_done``, passed as ``dpd_steps_done``), by which it tells a checkpoint
+    (which restores the count with a(t)) from a State (which does not).
     """
 
     def __init__(
@@ -188,7 +204,13 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         ):
             raise InputError(
                 f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
-                "move the other forces to groups 0-30"
+                f"move the other forces to groups 0-{STATE_GROUP - 1} or 30"
+            )
+        if self._native and STATE_GROUP in self._groups:
+            raise InputError(
+                f"force group {STATE_GROUP} is where the DPD integrator asks the pair force "
+                "whether the state changed between steps (its energy there); move the other "
+                f"forces to another group (0-{STATE_GROUP - 1} or 30)"
             )
         # where the fused native force reports its conservative part alone: integrated (a
         # minimiser and a barostat see it) but never read by the script (which reads every
@@ -198,7 +220,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             raise InputError(
                 f"force group {self._conservative_group} is where the fused DPD pair force "
                 "reports its conservative part for minimisers and barostats; move the other "
-                f"forces out of group {self._conservative_group} (groups 0-28 and 30 are free)"
+                f"forces out of group {self._conservative_group} (groups 0-27 and 30 are free)"
             )
         self._shear = self._lees_edwards(system, dt)
         # walls act between the drift and the force evaluation: the update step goes there
@@ -227,7 +249,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         # 1 until a(t) holds the forces of the current positions (see step)
         self.addGlobalVariable("moved", 1.0)
         self.addPerDofVariable("a", 0.0)
-        self.addPerDofVariable("xlast", 0.0)
+        if self._native:
+            # the steps made, which a checkpoint restores and a State does not (the native
+            # force tells a checkpoint's a(t) from a state changed between steps by it)
+            self.addGlobalVariable("steps_done", 0.0)
+        if self._native and not self._kernel_predictor:
+            self.addGlobalVariable("changed", 0.0)  # the pair force's answer (CHECK_MARK)
+        if self._moves or not self._native:
+            self.addPerDofVariable("xlast", 0.0)
         # a computation may read one force group only: with other groups (or iterations) the
         # pair acceleration is kept in a_pair; alone (the fused fluid) it is read directly
         self._keeps_pair_acceleration = self._pair is not None and (
@@ -336,12 +365,24 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputeGlobal(DT_PARAMETER, "dt")
         if self._kernel_predictor or self._kernel_steps:
             self.addComputeGlobal(LAMBDA_PARAMETER, "lambda_")
+        if self._native:
+            self.addComputeGlobal(STEPS_DONE_PARAMETER, "steps_done")
         if self._kernel_predictor:
-            self.addComputeGlobal(EVALUATION_PARAMETER, "1")  # a recomputed a(t) is kept
+            # a recomputed a(t) is kept; the force makes it itself in its update step where
+            # the state changed between steps
+            self.addComputeGlobal(EVALUATION_PARAMETER, "1")
+        elif self._native:
+            # the pair force says whether the state is still the one the last step left (its
+            # energy at this mark): setPositions, setVelocities, a State or a minimiser since
+            # make a(t) that of the current state
+            self.addComputeGlobal(EVALUATION_PARAMETER, str(CHECK_MARK))
+            self.addComputeGlobal("changed", f"energy{STATE_GROUP}")
+            self.addComputeGlobal("moved", "max(moved, changed)")
+            self.addComputeGlobal(EVALUATION_PARAMETER, "0")
         if (self._updates or self._native) and not self._walls:
-            # barostats, CMMotionRemover and the native pair force (the shear's box and wrap)
-            # act here; a Monte Carlo move that was accepted moved the particles, and then
-            # a(t) belongs to the old positions
+            # barostats, CMMotionRemover and the native pair force (the shear's box and wrap,
+            # the kernel's a(t)) act here; a Monte Carlo move that was accepted moved the
+            # particles, and then a(t) belongs to the old positions
             self.addUpdateContextState()
             if self._moves:
                 self.addComputeSum("moved_by_update", "(x - xlast)^2")
@@ -425,10 +466,28 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addConstrainVelocities()
             if self._record:
                 self.addComputePerDof("dv_constraint", "v - v_unconstrained")
-        if self._moves:
-            self.addComputePerDof("xlast", "x")
+        self._end_of_step()
         if self._kernel_steps:
             self.endBlock()
+
+    def _end_of_step(self) -> None:
+        """The end of a step the script kicks itself: the native pair force keeps the state
+        the step left (its energy at this mark, 0), at which a query between steps gets the
+        step's own forces and the next step's check starts (the kernel's kick does it in its
+        forms)."""
+        if self._moves:
+            self.addComputePerDof("xlast", "x")
+        if not self._native:
+            return
+        self._count_step()
+        self.addComputeGlobal(EVALUATION_PARAMETER, str(END_MARK))
+        self.addComputeGlobal("changed", f"energy{STATE_GROUP}")
+        self.addComputeGlobal(EVALUATION_PARAMETER, "0")
+
+    def _count_step(self) -> None:
+        """The step is made: its count, which the pair force keeps with the state it left."""
+        self.addComputeGlobal("steps_done", "steps_done + 1")
+        self.addComputeGlobal(STEPS_DONE_PARAMETER, "steps_done")
 
     def _kernel_step(self, pair: str) -> None:
         """The step whose drift and kick the kernel makes (update steps marked DRIFT_MARK and
@@ -443,6 +502,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         else:
             self.addComputePerDof("a_pair", pair)
             self.addComputePerDof("a", self._total("a_pair", self._non_pair_forces()))
+        self._count_step()
         self.addComputeGlobal(EVALUATION_PARAMETER, str(KICK_MARK))
         self.addUpdateContextState()
         self.addComputeGlobal(EVALUATION_PARAMETER, "0")
@@ -513,19 +573,23 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
     def step(self, steps: int) -> None:
         """Advance ``steps`` steps.
 
-        a(t) is carried from step to step; it is recomputed first only where the positions
-        or velocities differ from where the last step left them (first step,
-        ``setPositions``, ``setVelocities``, a minimiser, a State from elsewhere): then it
-        is the force of the current state, as a fresh Context's first step computes it (a
-        new ``dpd_iteration`` makes the pair force evaluate it anew where only the
-        velocities changed, its noise the same).  That check runs here, once per call,
-        instead of a per-DOF pass in every step; where the System has a barostat, the script
-        itself also checks after its update step (a Monte Carlo move).  The end positions
-        are kept in the per-DOF ``xlast`` too, so that a checkpoint carries them (a restored
-        a then stays valid, and the continuation is bit for bit).
+        a(t) is carried from step to step; it is recomputed first only where the positions or
+        velocities are not those the last step left (first step, ``setPositions``,
+        ``setVelocities``, a minimiser, a State from elsewhere): then it is the force of the
+        current state, as a fresh Context's first step computes it (its noise the same); new
+        parameters (dt, kT, the shear rate) or box carry it.  On
+        the native route the script asks the pair force at the start of each step (the
+        evaluation marked CHECK), so OpenMM's own C++ ``step`` does the same; a checkpoint
+        restores a(t) with the state it belongs to, and a restart continues the uninterrupted
+        run bit for bit.  On the numba route the check runs here, once per call: the end
+        positions are kept in the per-DOF ``xlast`` (which a checkpoint carries, so a restored
+        a(t) stays valid) and compared with the positions and velocities at the next call.
         """
         context = self._context()
         self._check_forces(context.getSystem())
+        if self._native:
+            super().step(steps)
+            return
         positions, velocities = self._state_now(context)
         last = self._last_state
         if last is None or not np.array_equal(positions, last[0]):
@@ -534,19 +598,18 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             moved = not np.array_equal(positions, xlast)
             self.setGlobalVariableByName("moved", 1.0 if moved else 0.0)
         elif not np.array_equal(velocities, last[1]):
-            # new velocities at the same positions, dpd_step and box: the pair force would
-            # take the new evaluation for a query and give back the step's forces
+            # new velocities at the same positions: the pair force sees them itself (they are
+            # not those the last step left) and evaluates anew, at the step's noise
             self.setGlobalVariableByName("moved", 1.0)
-            if self._pair is not None:
-                iteration = context.getParameter(ITERATION_PARAMETER)
-                context.setParameter(ITERATION_PARAMETER, iteration + 1)
-        if self._shear is None or self._native:
+        if self._shear is None:
             super().step(steps)
         else:
             self._sheared_steps(context, int(steps))
         positions, velocities = self._state_now(context)
         self.setPerDofVariableByName("xlast", positions)
         self._last_state = positions, velocities
+        if self._pair is not None:
+            self._pair._end_step(velocities)
 
     @staticmethod
     def _state_now(context: openmm.Context) -> tuple[np.ndarray, np.ndarray]:

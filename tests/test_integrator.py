@@ -9,6 +9,7 @@ from openmm_dpd import (
     DPDParameters,
     DPDVerletIntegrator,
     PairForce,
+    _native,
     build_system,
     particle_masses,
     standard_fluid,
@@ -50,6 +51,18 @@ def test_pair_force_group_is_reserved():
     model = standard_fluid(box=5.0)
     model.conservative.setForceGroup(dpd_forces.PAIR_FORCE_GROUP)
     with pytest.raises(ValueError, match="force group 31 is reserved"):
+        DPDVerletIntegrator(model.system, dt=0.04)
+
+
+def test_the_state_group_is_reserved_on_the_native_route():
+    """Group 28's energy is the native pair force's answer to whether the state changed
+    between steps: another force there would add to it."""
+    if _native.availability("Reference") is not None:
+        pytest.skip("the native plugin is not built")
+    model = standard_fluid(box=5.0)
+    model.pair.use_route(model.system, "native")
+    model.conservative.setForceGroup(dpd_forces.STATE_GROUP)
+    with pytest.raises(ValueError, match="force group 28 is where the DPD integrator asks"):
         DPDVerletIntegrator(model.system, dt=0.04)
 
 

@@ -252,31 +252,64 @@ def test_openmms_own_minimiser_minimises_a_fused_context(platform):
     )
 
 
-@pytest.mark.parametrize(("route", "platform"), [("native", "Reference"), ("numba", "Reference")])
+_DRIVERS = [
+    ("native", "Reference", "python"),
+    ("native", "CPU", "python"),
+    ("numba", "Reference", "python"),
+    ("native", "Reference", "c++"),
+    ("native", "CPU", "c++"),
+    ("native", "OpenCL", "c++"),
+]
+
+
+def _change(context: openmm.Context, change: str, earlier: openmm.State) -> None:
+    state = context.getState(getPositions=True, getVelocities=True)
+    if change == "velocities":
+        context.setVelocities(1.5 * state.getVelocities(asNumpy=True)._value)
+    elif change == "positions":
+        context.setPositions(state.getPositions(asNumpy=True)._value + 0.01)
+    else:
+        context.setState(earlier)
+
+
+@pytest.mark.parametrize(("route", "platform", "driver"), _DRIVERS)
+@pytest.mark.parametrize("change", ["velocities", "positions", "state"])
 @pytest.mark.parametrize("fused", [False, True], ids=["split", "fused"])
-def test_a_step_after_set_velocities_is_the_step_of_a_fresh_context(route, platform, fused):
-    """New velocities between steps: a(t) is recomputed at them (as a fresh Context's first
-    step does, same noise), not carried with the old dissipative part.  Equal to rounding
-    (1e-12 of the box; both runs sum the same pairs in the same order)."""
+def test_a_step_after_a_change_between_steps_is_the_step_of_a_fresh_context(
+    route, platform, driver, change, fused
+):
+    """New velocities or positions between steps, an earlier State set: a(t) is
+    recomputed at the new state (as a fresh Context's first step does, same noise), not
+    carried from the old one; a driver of OpenMM's C++ step gets the same (the native
+    force tells the script at the step's start, or, on the fused path, makes that a(t)
+    itself; OpenCL in double precision).  One step, equal to rounding: 4e-12 where
+    both runs sum the same pairs in the same order; 1e-6 on the CPU's split path, whose
+    CustomNonbondedForce OpenMM's CPU platform evaluates in single precision, rounded
+    otherwise in a second Context (1.05e-7 measured in the velocities).  a(t) carried from
+    the old state is 2e-2 off in the velocities (measured with no change at all against a
+    fresh Context, which recomputes it)."""
     if route == "native" and _native.availability(platform) is not None:
         pytest.skip("the native plugin is not built")
+    extra = {"precision": "double"} if platform == "OpenCL" else {}
     model = dpd.standard_fluid(box=4.0, seed=7, fused=fused)
-    simulation = dpd.create_simulation(model, platform=platform, route=route, dt=0.02)
-    simulation.step(10)
-    state = simulation.context.getState(getPositions=True, getVelocities=True)
-    x = state.getPositions(asNumpy=True)._value
-    v = 1.5 * state.getVelocities(asNumpy=True)._value
-    simulation.context.setVelocities(v)
-    simulation.step(3)
+    simulation = dpd.create_simulation(model, platform=platform, route=route, dt=0.02, **extra)
+    simulation.step(5)
+    earlier = simulation.context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    simulation.step(5)
+    _change(simulation.context, change, earlier)
+    now = simulation.context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    if driver == "c++":
+        openmm.CustomIntegrator.step(simulation.integrator, 1)
+    else:
+        simulation.step(1)
     fresh_model = dpd.standard_fluid(box=4.0, seed=7, fused=fused)
-    fresh = dpd.create_simulation(fresh_model, platform=platform, route=route, dt=0.02)
-    fresh.context.setPositions(x)
-    fresh.context.setVelocities(v)
-    fresh.context.setParameter("dpd_step", simulation.context.getParameter("dpd_step") - 3)
-    fresh.step(3)
+    fresh = dpd.create_simulation(fresh_model, platform=platform, route=route, dt=0.02, **extra)
+    fresh.context.setState(now)
+    fresh.step(1)
     got = simulation.context.getState(getPositions=True, getVelocities=True)
     want = fresh.context.getState(getPositions=True, getVelocities=True)
+    tolerance = 1e-6 if (platform, fused) == ("CPU", False) else 4e-12
     for a, b in ((got.getPositions, want.getPositions), (got.getVelocities, want.getVelocities)):
         np.testing.assert_allclose(
-            a(asNumpy=True)._value, b(asNumpy=True)._value, rtol=0, atol=4e-12
+            a(asNumpy=True)._value, b(asNumpy=True)._value, rtol=0, atol=tolerance
         )

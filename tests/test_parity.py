@@ -193,6 +193,50 @@ def test_a_resume_from_a_checkpoint_repeats_the_run_bit_for_bit(feature, route, 
         np.testing.assert_array_equal(got, want)
 
 
+def _free_beads(model) -> np.ndarray:
+    """The particles whose queried force is their pair force alone (OpenMM hands a site's
+    force to its frame's particles)."""
+    if model.bodies is None:
+        return np.arange(model.n_particles)
+    frames = np.concatenate([f.particles for f in model.bodies.frames])
+    taken = np.concatenate([frames, model.bodies.site_particles])
+    return np.setdiff1d(np.arange(model.n_particles), taken)
+
+
+@pytest.mark.parametrize(("route", "platform"), ROUTES, ids=[f"{r}-{p}" for r, p in ROUTES])
+@pytest.mark.parametrize(
+    "feature", ["fluid", "mixture", "suspension", "sheared fluid", "fused suspension", "channel"]
+)
+def test_a_query_between_steps_follows_set_velocities(feature, route, platform):
+    """A force query between steps gets the step's own forces (those it evaluated, at the
+    predictor velocities); after setVelocities it gets a fresh Context's forces at the same
+    state (step, noise, box), and the step's forces otherwise: both the kernel's own kick
+    and a script that kicks itself (constraints, walls, OpenCL's split path) keep the
+    velocities the step left.  Equal bit for bit on Reference and CPU (the same kernel sums
+    the same pairs in the same order); on OpenCL to 1e-9 of the largest force (fixed-point
+    sums of a second Context, whose atoms are ordered otherwise)."""
+    if feature in WALLED and route == "numba":
+        pytest.skip("the numba route has no walls (refused: the test above)")
+    model, simulation = _simulation(feature, route, platform)
+    simulation.step(6)
+    context = simulation.context
+    beads = _free_beads(model)
+    query = context.getState(getForces=True, groups={31}).getForces(asNumpy=True)._value
+    np.testing.assert_array_equal(query[beads], model.pair.last_forces[beads])
+    state = context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    context.setVelocities(1.5 * state.getVelocities(asNumpy=True)._value)
+    moved = context.getState(getForces=True, groups={31}).getForces(asNumpy=True)._value
+    _, fresh = _simulation(feature, route, platform)
+    fresh.context.setState(
+        context.getState(getPositions=True, getVelocities=True, getParameters=True)
+    )
+    want = fresh.context.getState(getForces=True, groups={31}).getForces(asNumpy=True)._value
+    scale = np.abs(want[beads]).max()
+    tolerance = 1e-9 * scale if platform == "OpenCL" else 0.0
+    np.testing.assert_allclose(moved[beads], want[beads], rtol=0, atol=tolerance)
+    assert np.abs(moved[beads] - query[beads]).max() > 0.01 * scale  # the query saw them
+
+
 NATIVE = [platform for route, platform in ROUTES if route == "native"]
 
 

@@ -568,6 +568,8 @@ def _profile_command(args: argparse.Namespace) -> int:
     passes, passes_context, count = _script_passes(n, model.box_lengths, args.dt)
     plural = "es" if count != 1 else ""
     passes_label = f"the fused script's {count} per-DOF pass{plural} alone (no force)"
+    check_label = "the state kept and checked: the split path's two evaluations (marks 5, 6)"
+    check, check_context = _state_check(model, positions, velocities, args.dt)
 
     parts = {
         "pair kernel, split (D + R)": kernel(False),
@@ -577,6 +579,8 @@ def _profile_command(args: argparse.Namespace) -> int:
         "OpenMM conservative-only step (VerletIntegrator)": stepping.step,
         passes_label: passes.step,
     }
+    if check is not None:
+        parts[check_label] = check.step
     simulations = []
     for label, fused in (("whole step, split", False), ("whole step, fused", True)):
         built = build_system(model.params, model.bead_types, model.box_lengths, args.seed,
@@ -587,7 +591,7 @@ def _profile_command(args: argparse.Namespace) -> int:
         parts[label] = simulation.integrator.step
     # every part once per round, --repeats rounds, each keeping its best (as step does)
     timings = _round_robin(parts, n, args.min_seconds, args.repeats)
-    del moving, simulations, passes_context
+    del moving, simulations, passes_context, check_context
     split_rest = (
         timings["whole step, split"]
         - timings["pair kernel, split (D + R)"]
@@ -604,6 +608,43 @@ def _profile_command(args: argparse.Namespace) -> int:
             json.dump({"machine": _machine(), "n_particles": n, "route": route,
                        "repeats": args.repeats, "ms": timings}, handle, indent=2)  # fmt: skip
     return 0
+
+
+def _state_check(model, positions, velocities, dt: float):
+    """A CustomIntegrator of the fused fluid's native pair force that only ends a step and
+    checks the state at the next one, as DPDVerletIntegrator's script does (the native
+    force's energy at the marks END and CHECK: the state kept, compared, no forces): what the
+    check costs a step (the kernel's forms keep the state in their kick instead of the
+    evaluation marked END).  None on the numba route, whose check runs in Python per call."""
+    from ..forces import (
+        CHECK_MARK,
+        END_MARK,
+        EVALUATION_PARAMETER,
+        PAIR_FORCE_GROUP,
+        STATE_GROUP,
+        STEPS_DONE_PARAMETER,
+    )
+
+    if _native.default_route() != "native":
+        return None, None
+    built = build_system(model.params, model.bead_types, model.box_lengths, 1,
+                         positions=positions, fused=True)  # fmt: skip
+    integrator = openmm.CustomIntegrator(dt)
+    integrator.addGlobalVariable("steps_done", 0.0)
+    integrator.addGlobalVariable("changed", 0.0)
+    integrator.setIntegrationForceGroups({PAIR_FORCE_GROUP})
+    for mark in (END_MARK, CHECK_MARK):
+        integrator.addComputeGlobal(
+            "steps_done", "steps_done + 1" if mark == END_MARK else "steps_done"
+        )
+        integrator.addComputeGlobal(STEPS_DONE_PARAMETER, "steps_done")
+        integrator.addComputeGlobal(EVALUATION_PARAMETER, str(mark))
+        integrator.addComputeGlobal("changed", f"energy{STATE_GROUP}")
+    integrator.addComputeGlobal(EVALUATION_PARAMETER, "0")
+    context = openmm.Context(built.system, integrator, openmm.Platform.getPlatformByName("CPU"))
+    context.setPositions(positions)
+    context.setVelocities(velocities)
+    return integrator, context
 
 
 def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, openmm.Context, int]:

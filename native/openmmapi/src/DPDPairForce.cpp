@@ -314,13 +314,23 @@ void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInva
         DPDStepValues values = DPDStepValues::read(context, owner);
         if (mark == DPDStepValues::DRIFT)
             kernel().drift(context, values);
-        else
-            kernel().kick(context, values);
+        else {
+            kernel().kick(context, values);  // which keeps the state it leaves (markStepEnd)
+            recordStepEnd(context);
+        }
         forcesInvalid = true;  // the forces belong to the old positions and velocities
         return;
     }
-    if (predicts && ownsEveryForce)
+    if (predicts && ownsEveryForce) {
+        // the step's start (mark 1): where the state changed since the last step ended, a(t)
+        // of the current state, which the force alone makes (an evaluation of its own
+        // group, which keeps F/m), in place of the script's check (the evaluation marked CHECK)
+        if (changedSinceStepEnd(context)) {
+            context.calcForcesAndEnergy(true, false, 1 << owner.getForceGroup());
+            forcesInvalid = true;
+        }
         keepStepAcceleration(context);
+    }
     if (owner.getShearing())
         shear(context);
     if (owner.getWalls())
@@ -513,10 +523,40 @@ void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
     context.systemChanged();
 }
 
+/* The step's end, besides the state the kernel keeps: the integrator's count of steps. */
+void DPDPairForceImpl::recordStepEnd(ContextImpl& context) {
+    stepEndKnown = true;
+    stepEndToken = (long long) context.getParameter(DPDPairForce::stepsDoneParameter());
+}
+
+/* Whether the integrator's a(t) no longer belongs to the Context's state (the evaluation marked
+   CHECK): not where no step has ended in this Context (a new one, whose integrator computes
+   a(t) at its first step, or holds one from a checkpoint) or where the integrator's count of
+   steps is not the one kept (a checkpoint restored the integrator, its a(t) and the state it
+   belongs to); else where the positions or the velocities changed since.  A new dt, kT,
+   shear rate, box or table carries a(t) (its random part drawn at the old values, one
+   step's transient), as a step that changes dt in the script does. */
+bool DPDPairForceImpl::changedSinceStepEnd(ContextImpl& context) {
+    if (!stepEndKnown || (long long) context.getParameter(DPDPairForce::stepsDoneParameter()) != stepEndToken)
+        return false;
+    return !kernel().leftAsStepEnded(context);
+}
+
 /* The force's own group: every term; else its conservative group (DPDPairForce::setConservativeGroup):
    the conservative part alone. */
 double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeForces, bool includeEnergy, int groups) {
     bool own = (groups & (1 << owner.getForceGroup())) != 0;
+    if (groups == 1 << DPDPairForce::stateGroup()) {
+        int mark = (int) context.getParameter(DPDPairForce::evaluationParameter());
+        if (mark == DPDStepValues::END) {
+            kernel().markStepEnd(context);
+            recordStepEnd(context);
+            return 0.0;
+        }
+        if (mark == DPDStepValues::CHECK)
+            return changedSinceStepEnd(context) ? 1.0 : 0.0;
+        return 0.0;
+    }
     int conservativeGroup = owner.getConservativeGroup();
     bool conservativeOnly = !own && owner.getConservative() && conservativeGroup >= 0 &&
                             (groups & (1 << conservativeGroup)) != 0;
@@ -537,7 +577,8 @@ map<string, double> DPDPairForceImpl::getDefaultParameters() {
                                       {DPDPairForce::iterationParameter(), 0.0},
                                       {DPDPairForce::evaluationParameter(), 0.0},
                                       {DPDPairForce::lambdaParameter(), 0.0},
-                                      {DPDPairForce::kernelStepsParameter(), hostPlatform ? 1.0 : 0.0}};
+                                      {DPDPairForce::kernelStepsParameter(), hostPlatform ? 1.0 : 0.0},
+                                      {DPDPairForce::stepsDoneParameter(), 0.0}};
     if (owner.getShearing())
         parameters[DPDPairForce::shearRateParameter()] = owner.getDefaultShearRate();
     return parameters;

@@ -44,6 +44,10 @@ struct DPDStepValues {
     /* Marks of the integrator's update steps where the kernel makes the step's drift (3) and
        kick (4) itself (DPDPairForce::evaluationParameter). */
     static constexpr int DRIFT = 3, KICK = 4;
+    /* Marks of the energy evaluations that end a step whose script makes its own kick (after
+       it and the velocity constraints: markStepEnd) and that start every step (whether the
+       state is the one the last step left): DPDPairForce::evaluationParameter. */
+    static constexpr int END = 5, CHECK = 6;
     /* Whether its F/m is the integrator's next a(t). */
     bool keepsAcceleration() const { return evaluation == 1 || evaluation == 2; }
     /* The a(t) a predicted evaluation forms its velocities from: the one kept (`valid`) at
@@ -86,20 +90,33 @@ struct DPDStepValues {
 };
 
 /* What every kernel keeps of its last evaluation to tell a query between steps (the same
-   step, parameters and box) from a new evaluation; each kernel also compares the positions,
-   where it holds them (host array or device buffer). */
+   step, parameters, box, positions and velocities) from a new evaluation; each kernel
+   compares the positions and velocities, where it holds them (host arrays or device
+   buffers). */
 struct DPDLastEvaluation {
     bool valid = false;
     DPDStepValues values{};
     std::array<OpenMM::Vec3, 3> box;
     bool energyKnown = false;  // whether it computed the conservative energy, `energy`
     double energy = 0.0;
+    /* Whether the kernel holds the velocities a query gets this evaluation's forces at: an
+       evaluation outside a step (dpd_evaluation 0) is answered at its own; the step's, from
+       the step's end on, at those the step left (CalcDPDPairForceKernel::markStepEnd), not at
+       the predictor velocities it was made at. */
+    bool velocitiesKnown = false;
     bool sameStepAndBox(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b,
                         const OpenMM::Vec3& c) const {
         return valid && now.same(values) && a == box[0] && b == box[1] && c == box[2];
     }
-    /* energy: the conservative energy it computed, if it did. */
-    void record(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c,
+    /* Whether an evaluation at the same step, parameters, box and positions gets this one's
+       forces: an energy alone always (the conservative part does not see velocities); forces
+       at the velocities it answers at (sameVelocities: the kernel's comparison with them). */
+    bool answers(bool includeForces, bool sameVelocities) const {
+        return !includeForces || (velocitiesKnown && sameVelocities);
+    }
+    /* energy: the conservative energy it computed, if it did.  Returns whether the kernel
+       keeps the Context's velocities as those it answers at (velocitiesKnown). */
+    bool record(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c,
                 const double* energy = nullptr) {
         valid = true;
         values = now;
@@ -107,11 +124,25 @@ struct DPDLastEvaluation {
         energyKnown = energy != nullptr;
         if (energyKnown)
             this->energy = *energy;
+        velocitiesKnown = now.evaluation == 0;
+        return velocitiesKnown;
+    }
+    /* At the step's end (markStepEnd, the kick): whether the kernel keeps the Context's
+       velocities as those its evaluation answers at. */
+    bool endStep() {
+        velocitiesKnown = valid;
+        return velocitiesKnown;
     }
     void recordEnergy(double value) {
         energyKnown = true;
         energy = value;
     }
+};
+
+/* The host kernels' positions and velocities as the last step left them (markStepEnd). */
+struct DPDStepEnd {
+    bool known = false;
+    std::vector<OpenMM::Vec3> positions, velocities;
 };
 
 /* The host kernels' a(t) for the predictor (DPDPairForce::evaluationParameter): F/m of the
@@ -210,7 +241,17 @@ public:
        own arrays, from the a(t) and a(t + dt) it kept (where the pair force owns every force)
        or was given (setStepAcceleration, from the integrator's a). */
     virtual void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) = 0;
+    /* The kick also keeps the velocities it leaves, as markStepEnd does. */
     virtual void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) = 0;
+    /* Keeps the Context's positions and velocities as those the step left (the evaluation
+       marked DPDStepValues::END).  A query between steps at the last evaluation's step,
+       parameters, box and positions gets that evaluation's forces while the velocities are
+       these (or those it was itself evaluated at, outside a step); at others (setVelocities)
+       it is a new evaluation, as a fresh Context's would be. */
+    virtual void markStepEnd(OpenMM::ContextImpl& context) = 0;
+    /* Whether a step has ended in this Context (markStepEnd) and the positions and velocities
+       are still those it left. */
+    virtual bool leftAsStepEnded(OpenMM::ContextImpl& context) = 0;
     /* See DPDPairForce::getLast. */
     virtual bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) = 0;
 };

@@ -54,7 +54,20 @@ public:
        keep F/m as the next a(t).  At the script's update steps, 3 and 4 mark where the kernel
        makes the step's drift x <- x + dt (v + dt/2 a(t)) (before the evaluation marked 2)
        and kick v <- v + dt/2 (a(t) + a(t + dt)) (after it) itself, so that the fused fluid's
-       step has one per-DOF pass. */
+       step has one per-DOF pass.  Two marks of evaluations of the force's energy alone tie
+       the step to what happened between steps (evaluations of stateGroup(); the kernel's
+       kick does 5's part itself):
+       5 ends a step whose script kicks itself: the force keeps the positions and velocities
+       the step left (a query between steps at them gets the step's forces; one after
+       setVelocities is a new evaluation) and the integrator's count of steps
+       (stepsDoneParameter); its energy is 0.  6 starts a step: the energy is 1 where the
+       Context's positions or velocities are no longer those the last step left (setPositions,
+       setVelocities, a State, a minimiser: the integrator then recomputes a(t); new
+       parameters, box or tables carry it), else 0; 0
+       too where the count of steps is not the one kept (a checkpoint restored the
+       integrator's own a(t)) or no step has ended in this Context.  Neither computes forces.
+       The fused fluid's one-pass script has no 6: where the force owns every force, its
+       update step at the step's start checks the same and makes a(t) itself. */
     static const char* evaluationParameter() { return "dpd_evaluation"; }
     static const char* lambdaParameter() { return "dpd_lambda"; }
     /* 1 where the kernel's drift and kick may take the integrator's a(t) (marks 3 and 4 where
@@ -63,6 +76,14 @@ public:
        (the integrator's script then runs its own per-DOF form there).  Set by the force when
        a Context is made. */
     static const char* kernelStepsParameter() { return "dpd_kernel_steps"; }
+    /* The integrator's count of the steps it made, which its script sets before a step ends
+       and before the evaluation marked 6 (a checkpoint restores the count, a State does
+       not: see evaluationParameter). */
+    static const char* stepsDoneParameter() { return "dpd_steps_done"; }
+    /* The force group whose energy the integrator evaluates at the marks 5 and 6 (see
+       evaluationParameter): one that holds no force, which the force answers alone, so that
+       the evaluation runs none of the platform's neighbour-list work. */
+    static int stateGroup() { return 28; }
     /* The integrator's per-DOF variable holding a(t): read where the kernel's own a(t) does
        not belong to the Context's step and positions (a checkpoint loaded, a new Context). */
     static const char* accelerationVariable() { return "a"; }

@@ -68,7 +68,7 @@ public:
         if (!owner.last.valid)
             return;
         DPDBox box = DPDBox::of(owner.last.box[0], owner.last.box[1], owner.last.box[2]);
-        for (ComputeArray* saved : {&owner.savedPosq, &owner.stepPosq}) {
+        for (ComputeArray* saved : {&owner.savedPosq, &owner.stepPosq, &owner.endPosq}) {
             if (owner.cc.getUseDoublePrecision())
                 owner.keepPositionsThroughReorder<mm_double4>(*saved, box);
             else
@@ -136,6 +136,9 @@ void CommonCalcDPDPairForceKernel::initialize(const System& system, const DPDPai
     stepAcceleration.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdStepAcceleration");
     predicted.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdPredicted");
     kickFrom.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdKickFrom");
+    answeredVelm.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdAnsweredVelm");
+    endPosq.initialize(cc, cc.getPaddedNumAtoms(), 4 * realSize, "dpdEndPosq");
+    endVelm.initialize(cc, cc.getPaddedNumAtoms(), 4 * mixedSize, "dpdEndVelm");
     differs.initialize<int>(cc, 1, "dpdDiffers");
     lastForce.initialize<long long>(cc, 3 * cc.getPaddedNumAtoms(), "dpdLastForce");
     errorFlag.initialize<int>(cc, 1, "dpdErrorFlag");
@@ -228,6 +231,8 @@ void CommonCalcDPDPairForceKernel::compile() {
     saveKernel = program->createKernel("dpdSavePositions");
     driftKernel = program->createKernel("dpdDriftAtoms");
     kickKernel = program->createKernel("dpdKickAtoms");
+    saveVelocitiesKernel = program->createKernel("dpdSaveVelocities");
+    compareStateKernel = program->createKernel("dpdCompareState");
     if (numSites > 0) {
         invertKernel->addArg(cc.getAtomIndexArray());
         invertKernel->addArg(internalIndex);
@@ -307,6 +312,15 @@ void CommonCalcDPDPairForceKernel::compile() {
     saveKernel->addArg(cc.getPosq());
     saveKernel->addArg(cc.getAtomIndexArray());
     saveKernel->addArg(stepPosq);
+    saveVelocitiesKernel->addArg(cc.getVelm());
+    saveVelocitiesKernel->addArg(cc.getAtomIndexArray());
+    saveVelocitiesKernel->addArg(answeredVelm);
+    compareStateKernel->addArg(cc.getPosq());
+    compareStateKernel->addArg(endPosq);
+    compareStateKernel->addArg(cc.getVelm());
+    compareStateKernel->addArg(endVelm);
+    compareStateKernel->addArg(cc.getAtomIndexArray());
+    compareStateKernel->addArg(differs);
     driftKernel->addArg(cc.getPosq());
     driftKernel->addArg(cc.getVelm());
     driftKernel->addArg(cc.getAtomIndexArray());
@@ -378,7 +392,15 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     cc.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (last.sameStepAndBox(values, boxA, boxB, boxC) && !positionsDiffer(savedPosq)) {
+    bool reuse = false;
+    if (last.sameStepAndBox(values, boxA, boxB, boxC)) {
+        // DPDLastEvaluation::answers, with one comparison of positions and velocities on the device
+        if (includeForces)
+            reuse = last.velocitiesKnown && !stateDiffers(savedPosq, answeredVelm);
+        else
+            reuse = !positionsDiffer(savedPosq);
+    }
+    if (reuse) {
         // a query between steps gets the forces of the step itself
         addLastKernel->execute(cc.getNumAtoms());
         if (values.keepsAcceleration())
@@ -390,7 +412,8 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
     last.valid = false;
     double energy = pairPass(values, box, Pass{true, force.getComputeVirial(), includeEnergy && conservative, true, true});
-    last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
+    if (last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr))
+        saveVelocitiesKernel->execute(cc.getNumAtoms());
     if (values.keepsAcceleration())
         keepAcceleration(values.step);
     return energy;
@@ -493,11 +516,17 @@ double CommonCalcDPDPairForceKernel::pairPass(const DPDStepValues& values, const
 }
 
 bool CommonCalcDPDPairForceKernel::positionsDiffer(ComputeArray& saved) {
-    int flag = 0;
-    differs.upload(&flag);
     compareKernel->setArg(1, saved);
-    compareKernel->execute(cc.getNumAtoms());
+    bool result = differ(*compareKernel);
     compareKernel->setArg(1, savedPosq);
+    return result;
+}
+
+/* Runs a comparison kernel (dpdComparePositions, dpdCompareVelocities): whether it found a difference. */
+bool CommonCalcDPDPairForceKernel::differ(ComputeKernelImpl& compare) {
+    cc.clearBuffer(differs);
+    compare.execute(cc.getNumAtoms());
+    int flag;
     differs.download(&flag);
     return flag != 0;
 }
@@ -553,6 +582,36 @@ void CommonCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValue
     setMixedArg(cc, kickKernel, 4, values.dt);
     setMixedArg(cc, kickKernel, 5, values.lambda);
     kickKernel->execute(cc.getNumAtoms());
+    markStepEnd(context);
+}
+
+void CommonCalcDPDPairForceKernel::markStepEnd(ContextImpl& context) {
+    ContextSelector selector(cc);
+    if (!compiled)
+        compile();
+    if (last.endStep())
+        saveVelocitiesKernel->execute(cc.getNumAtoms());
+    saveKernel->setArg(2, endPosq);
+    saveKernel->execute(cc.getNumAtoms());
+    saveKernel->setArg(2, stepPosq);
+    saveVelocitiesKernel->setArg(2, endVelm);
+    saveVelocitiesKernel->execute(cc.getNumAtoms());
+    saveVelocitiesKernel->setArg(2, answeredVelm);
+    stepEnded = true;
+}
+
+/* Compares posq alone: a change of position below single precision, in mixed precision's
+   posqCorrection, passes for none. */
+bool CommonCalcDPDPairForceKernel::leftAsStepEnded(ContextImpl& context) {
+    ContextSelector selector(cc);
+    return stepEnded && !stateDiffers(endPosq, endVelm);
+}
+
+/* Whether the positions or the velocities differ from saved ones (by original index). */
+bool CommonCalcDPDPairForceKernel::stateDiffers(ComputeArray& positions, ComputeArray& velocities) {
+    compareStateKernel->setArg(1, positions);
+    compareStateKernel->setArg(3, velocities);
+    return differ(*compareStateKernel);
 }
 
 bool CommonCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {

@@ -31,6 +31,8 @@ public:
     void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
     void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
     void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
+    void markStepEnd(OpenMM::ContextImpl& context) override;
+    bool leftAsStepEnded(OpenMM::ContextImpl& context) override;
 
 private:
     /* What one pass of the pair kernel computes: the thermostat's terms too (else the
@@ -41,6 +43,8 @@ private:
     };
     double pairPass(const DPDStepValues& values, const DPDBox& box, const Pass& pass);
     bool positionsDiffer(OpenMM::ComputeArray& saved);
+    bool differ(OpenMM::ComputeKernelImpl& compare);
+    bool stateDiffers(OpenMM::ComputeArray& positions, OpenMM::ComputeArray& velocities);
     void keepAcceleration(long long step);
     void upload(const DPDPairForce& force);
     void compile();
@@ -62,10 +66,14 @@ private:
     // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities;
     // the a(t) of the last drift (by original index) and its dpd_step
     OpenMM::ComputeArray stepAcceleration, stepPosq, predicted, kickFrom;
+    OpenMM::ComputeArray answeredVelm;  // the velocities the last evaluation answers at, by original index
+    OpenMM::ComputeArray endPosq, endVelm;  // the state the last step left, by original index
+    bool stepEnded = false;
     bool stepValid = false;
     long long stepOfAcceleration = 0, driftStep = -1;
     OpenMM::ComputeKernel invertKernel, bodyKernel, siteKernel, pairKernel, addKernel, addLastKernel, compareKernel;
     OpenMM::ComputeKernel predictKernel, keepKernel, saveKernel, driftKernel, kickKernel;
+    OpenMM::ComputeKernel saveVelocitiesKernel, compareStateKernel;
     std::vector<int> hostImageY;  // the y parts of OpenMM's posCellOffsets that imageY holds
     // the last evaluation: whether there is one, its parameters and box
     DPDLastEvaluation last;

@@ -149,6 +149,7 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
     forces.assign(3 * numBeads, 0.0);
     lastForce.assign(key.size(), Vec3());
     lastPositions.assign(key.size(), Vec3());
+    lastVelocities.assign(key.size(), Vec3());
     for (vector<int>* array : {&cellOf, &slotOf, &order, &typ, &bod, &nkey})
         array->assign(numBeads, 0);
 }
@@ -412,6 +413,32 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
     copy(x.begin() + begin, x.begin() + end, lastPositions.begin() + begin);
 }
 
+/* work(begin, end) on each thread's share of n particles. */
+template <class Work>
+static void inShares(ThreadPool& threads, int n, const Work& work) {
+    threads.execute([&](ThreadPool&, int t) {
+        int begin, end;
+        chunk(t, threads.getNumThreads(), n, begin, end);
+        work(begin, end);
+    });
+    threads.waitForThreads();
+}
+
+/* Whether a equals b element by element (b as long as a), the threads comparing shares. */
+static bool sameInShares(ThreadPool& threads, const vector<Vec3>& a, const vector<Vec3>& b) {
+    atomic<bool> same(true);
+    inShares(threads, (int) a.size(), [&](int begin, int end) {
+        if (!equal(a.begin() + begin, a.begin() + end, b.begin() + begin))
+            same = false;
+    });
+    return same;
+}
+
+static void copyInShares(ThreadPool& threads, const vector<Vec3>& from, vector<Vec3>& to) {
+    inShares(threads, (int) from.size(),
+             [&](int begin, int end) { copy(from.begin() + begin, from.begin() + end, to.begin() + begin); });
+}
+
 double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairForce& force, bool includeForces,
                                           bool includeEnergy) {
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
@@ -420,35 +447,25 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     const vector<Vec3>& positions = *data.positions;
     const vector<Vec3>& velocities = *data.velocities;
     vector<Vec3>& contextForces = *data.forces;
-    const int numParticles = (int) positions.size();
     const int numBeads = (int) beads.size();
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (last.sameStepAndBox(values, boxA, boxB, boxC)) {
-        atomic<bool> same(true);
+    if (last.sameStepAndBox(values, boxA, boxB, boxC) && sameInShares(threads, positions, lastPositions) &&
+        last.answers(includeForces, sameInShares(threads, velocities, lastVelocities))) {
+        // a query between steps: the forces of the step itself
         threads.execute([&](ThreadPool&, int t) {
             int begin, end;
-            chunk(t, numThreads, numParticles, begin, end);
-            if (!equal(positions.begin() + begin, positions.begin() + end, lastPositions.begin() + begin))
-                same = false;
+            chunk(t, numThreads, numBeads, begin, end);
+            for (int n = begin; n < end; n++)
+                contextForces[beads[n]] += lastForce[beads[n]];
         });
         threads.waitForThreads();
-        if (same) {
-            // a query between steps: the forces of the step itself, not those at other velocities
-            threads.execute([&](ThreadPool&, int t) {
-                int begin, end;
-                chunk(t, numThreads, numBeads, begin, end);
-                for (int n = begin; n < end; n++)
-                    contextForces[beads[n]] += lastForce[beads[n]];
-            });
-            threads.waitForThreads();
-            if (values.keepsAcceleration())
-                stepAcceleration.keep(values.step, lastForce, masses, positions);
-            if (includeEnergy && !last.energyKnown)
-                last.recordEnergy(executeConservative(context, force, false));
-            return includeEnergy ? last.energy : 0.0;
-        }
+        if (values.keepsAcceleration())
+            stepAcceleration.keep(values.step, lastForce, masses, positions);
+        if (includeEnergy && !last.energyKnown)
+            last.recordEnergy(executeConservative(context, force, false));
+        return includeEnergy ? last.energy : 0.0;
     }
     if (!frames.empty())
         context.computeVirtualSites();  // OpenMM's CustomIntegrator places sites only at the step's end
@@ -466,7 +483,8 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     for (int s = 0; s < geometry.grid[0]; s++)
         for (int q = 0; q < 12; q++)
             lastVirial[q] += slabSums[13 * s + q];
-    last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
+    if (last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr))
+        copyInShares(threads, velocities, lastVelocities);
     if (values.keepsAcceleration())
         stepAcceleration.keep(values.step, lastForce, masses, positions);
     return energy;
@@ -573,16 +591,6 @@ void CpuCalcDPDPairForceKernel::setStepAcceleration(ContextImpl& context, const 
     stepAcceleration.take(context, acceleration, *data.positions);
 }
 
-/* work(begin, end) on each thread's share of n particles. */
-template <class Work>
-static void inShares(ThreadPool& threads, int n, const Work& work) {
-    threads.execute([&](ThreadPool&, int t) {
-        int begin, end;
-        chunk(t, threads.getNumThreads(), n, begin, end);
-        work(begin, end);
-    });
-    threads.waitForThreads();
-}
 
 void CpuCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepValues& values) {
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
@@ -597,6 +605,26 @@ void CpuCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& 
     stepAcceleration.checkKick(values);
     inShares(CpuPlatform::getPlatformData(context).threads, (int) masses.size(),
              [&](int begin, int end) { stepAcceleration.kick(*data.velocities, masses, values, begin, end); });
+    markStepEnd(context);
+}
+
+void CpuCalcDPDPairForceKernel::markStepEnd(ContextImpl& context) {
+    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
+    if (last.endStep())
+        copyInShares(threads, *data.velocities, lastVelocities);
+    stepEnd.positions.resize(data.positions->size());
+    stepEnd.velocities.resize(data.velocities->size());
+    copyInShares(threads, *data.positions, stepEnd.positions);
+    copyInShares(threads, *data.velocities, stepEnd.velocities);
+    stepEnd.known = true;
+}
+
+bool CpuCalcDPDPairForceKernel::leftAsStepEnded(ContextImpl& context) {
+    ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+    ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
+    return stepEnd.known && sameInShares(threads, *data.positions, stepEnd.positions) &&
+           sameInShares(threads, *data.velocities, stepEnd.velocities);
 }
 
 bool CpuCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* out) {

@@ -59,6 +59,8 @@ public:
     /* The drift and kick of the Reference kernel, each thread on its share of the particles. */
     void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
     void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
+    void markStepEnd(OpenMM::ContextImpl& context) override;
+    bool leftAsStepEnded(OpenMM::ContextImpl& context) override;
 
     /* The box, its cells and the constants of one evaluation. */
     struct Geometry {
@@ -118,12 +120,14 @@ private:
     std::vector<double> slabSums;  // per slab: its virial (12), then its conservative energy
     std::vector<int> typ, bod, nkey;           // by slot
     std::atomic<bool> finite;
-    // the last evaluation (the step's): its key (parameters, positions, box), virial and forces by atom
+    // the last evaluation (the step's): its key (parameters, positions, box, the velocities it
+    // answers at), virial and forces by atom
     DPDLastEvaluation last;
     std::vector<double> masses;
     DPDStepAcceleration stepAcceleration;
     std::vector<OpenMM::Vec3> predicted;  // the predictor velocities
-    std::vector<OpenMM::Vec3> lastPositions, lastForce;
+    std::vector<OpenMM::Vec3> lastPositions, lastVelocities, lastForce;
+    DPDStepEnd stepEnd;
     std::array<double, 12> lastVirial{};
 };
 

@@ -217,8 +217,9 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     DPDStepValues values = DPDStepValues::read(context, force);
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
-    if (last.sameStepAndBox(values, boxA, boxB, boxC) && positions == lastPositions) {
-        // a query between steps: the forces of the step itself, not those at other velocities
+    if (last.sameStepAndBox(values, boxA, boxB, boxC) && positions == lastPositions &&
+        last.answers(includeForces, *data.velocities == lastVelocities)) {
+        // a query between steps: the forces of the step itself
         for (size_t i = 0; i < positions.size(); i++)
             contextForces[i] += lastForces[i];
         if (values.keepsAcceleration())
@@ -247,7 +248,8 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     for (size_t i = 0; i < positions.size(); i++)
         contextForces[i] += lastForces[i];
     lastPositions = positions;
-    last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr);
+    if (last.record(values, boxA, boxB, boxC, includeEnergy ? &energy : nullptr))
+        lastVelocities = *data.velocities;
     if (values.keepsAcceleration())
         stepAcceleration.keep(values.step, lastForces, masses, positions);
     return energy;
@@ -289,6 +291,21 @@ void ReferenceCalcDPDPairForceKernel::drift(ContextImpl& context, const DPDStepV
 void ReferenceCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& values) {
     stepAcceleration.checkKick(values);
     stepAcceleration.kick(*platformData(context).velocities, masses, values, 0, (int) masses.size());
+    markStepEnd(context);
+}
+
+void ReferenceCalcDPDPairForceKernel::markStepEnd(ContextImpl& context) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    if (last.endStep())
+        lastVelocities = *data.velocities;
+    stepEnd.positions = *data.positions;
+    stepEnd.velocities = *data.velocities;
+    stepEnd.known = true;
+}
+
+bool ReferenceCalcDPDPairForceKernel::leftAsStepEnded(ContextImpl& context) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    return stepEnd.known && *data.positions == stepEnd.positions && *data.velocities == stepEnd.velocities;
 }
 
 bool ReferenceCalcDPDPairForceKernel::getLast(ContextImpl& context, long long& step, double* virial, vector<Vec3>* forces) {

@@ -23,6 +23,8 @@ public:
     void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) override;
     void drift(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
     void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) override;
+    void markStepEnd(OpenMM::ContextImpl& context) override;
+    bool leftAsStepEnded(OpenMM::ContextImpl& context) override;
 
 private:
     void siteVelocities(const std::vector<OpenMM::Vec3>& x, std::vector<OpenMM::Vec3>& v, const DPDBox& box) const;
@@ -34,9 +36,11 @@ private:
     std::vector<double> masses;
     DPDStepAcceleration stepAcceleration;
     std::vector<std::vector<int> > frames;
-    // the last evaluation: its key (parameters, positions, box), forces and virial
+    // the last evaluation: its key (parameters, positions, box, the velocities it answers
+    // at), forces and virial
     DPDLastEvaluation last;
-    std::vector<OpenMM::Vec3> lastPositions, lastForces;
+    std::vector<OpenMM::Vec3> lastPositions, lastVelocities, lastForces;
+    DPDStepEnd stepEnd;
     std::array<double, 12> lastVirial{};
 };
 

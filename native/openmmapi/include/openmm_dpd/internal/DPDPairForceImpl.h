@@ -16,14 +16,21 @@ public:
     void initialize(OpenMM::ContextImpl& context) override;
     const DPDPairForce& getOwner() const override { return owner; }
     /* Between steps: where the script has the kernel form the predictor, the a(t) it forms it
-       from; under shear, the box of the coming step and the wrap.  Neither invalidates the
+       from (where the pair force owns every force and the state changed since the last
+       step ended, that of the current state, made here: the one-pass form's check); under
+       shear, the box of the coming step and the wrap.  Neither invalidates the
        integrator's carried a(t): the wrap moves particles by lattice vectors (the forces do
        not change), and the box leans for the evaluation to come.  With walls, the walls'
        beads move on and the beads that crossed them are reflected (called after the drift).
        At the update steps marked DRIFT and KICK (DPDStepValues; a script whose kernel forms
        the predictor), the kernel's drift and kick of the step instead, from the integrator's
-       a where other forces act too. */
+       a where other forces act too (the kick keeps the state it leaves, as the evaluation
+       marked END does). */
     void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
+    /* The force's own group: every term; its conservative group: the conservative part
+       alone; DPDPairForce::stateGroup() alone, at the marks END and CHECK
+       (DPDPairForce::evaluationParameter): the step's end kept, or 1 returned where the
+       state changed since. */
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
     std::vector<std::string> getKernelNames() override { return {CalcDPDPairForceKernel::Name()}; }
@@ -33,6 +40,8 @@ public:
     std::vector<double> wallMomentum() const { return std::vector<double>(wallImpulse, wallImpulse + 6); }
 
 private:
+    void recordStepEnd(OpenMM::ContextImpl& context);
+    bool changedSinceStepEnd(OpenMM::ContextImpl& context);
     void keepStepAcceleration(OpenMM::ContextImpl& context);
     void takeIntegratorAcceleration(OpenMM::ContextImpl& context);
     void placeWalls(const OpenMM::System& system);
@@ -51,6 +60,8 @@ private:
     bool ownsEveryForce = false;  // fused, and the System's only force: F/m is the whole a(t)
     bool hostPlatform = false;    // Reference or CPU: the integrator's a is a copy away
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
+    bool stepEndKnown = false;  // whether a step ended in this Context (its kernel keeps the state)
+    long long stepEndToken = 0;  // the integrator's count of steps then (DPDPairForce::stepsDoneParameter)
     std::vector<double> mass;  // of each particle: > 0 has a velocity of its own (a wrap remaps
                                // it), and a bounce-back's momentum
 };

@@ -329,6 +329,27 @@ KERNEL void dpdKeepAcceleration(GLOBAL const mm_long* RESTRICT lastForce, GLOBAL
     }
 }
 
+/* The velocities by original index (those the last evaluation answers a query at). */
+KERNEL void dpdSaveVelocities(GLOBAL const mixed4* RESTRICT velm, GLOBAL const int* RESTRICT atomIndex,
+        GLOBAL mixed4* RESTRICT saved) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE)
+        saved[atomIndex[i]] = velm[i];
+}
+
+/* Whether the positions or velocities differ from saved ones (by original index). */
+KERNEL void dpdCompareState(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT savedPosq,
+        GLOBAL const mixed4* RESTRICT velm, GLOBAL const mixed4* RESTRICT savedVelm, GLOBAL const int* RESTRICT atomIndex,
+        GLOBAL int* RESTRICT differs) {
+    for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
+        int orig = atomIndex[i];
+        real4 x = posq[i], xSaved = savedPosq[orig];
+        mixed4 v = velm[i], vSaved = savedVelm[orig];
+        if (x.x != xSaved.x || x.y != xSaved.y || x.z != xSaved.z || v.x != vSaved.x || v.y != vSaved.y ||
+            v.z != vSaved.z)
+            differs[0] = 1;
+    }
+}
+
 /* The positions by original index (those an a(t) taken from the integrator belongs to). */
 KERNEL void dpdSavePositions(GLOBAL const real4* RESTRICT posq, GLOBAL const int* RESTRICT atomIndex,
         GLOBAL real4* RESTRICT saved) {
