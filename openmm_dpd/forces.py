@@ -277,9 +277,10 @@ class _PairComputation:
         positions = state.getPositions(asNumpy=True)._value
         cache = self._cache
         context = self._context()
+        velocities = None
         if cache is not None and cache[0] == key and np.array_equal(cache[1], positions):
-            live = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
-            if self._answered is not None and np.array_equal(live, self._answered):
+            velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
+            if self._answered is not None and np.array_equal(velocities, self._answered):
                 return 0.0, cache[2]  # a query between steps: the forces of the step itself
         if self.rigid is not None:
             # OpenMM's CustomIntegrator places virtual sites only at the end of a step, so
@@ -293,7 +294,7 @@ class _PairComputation:
             live = context.getState(getPositions=True, getVelocities=True)
             positions = live.getPositions(asNumpy=True)._value
             velocities = live.getVelocities(asNumpy=True)._value
-        else:
+        elif velocities is None:
             velocities = context.getState(getVelocities=True).getVelocities(asNumpy=True)._value
         answered = velocities  # an evaluation between steps is answered at its velocities
         box_lengths = np.diag(box).copy()

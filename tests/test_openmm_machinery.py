@@ -282,12 +282,12 @@ def test_a_step_after_a_change_between_steps_is_the_step_of_a_fresh_context(
     recomputed at the new state (as a fresh Context's first step does, same noise), not
     carried from the old one; a driver of OpenMM's C++ step gets the same (the native
     force tells the script at the step's start, or, on the fused path, makes that a(t)
-    itself; OpenCL in double precision).  One step, equal to rounding: 4e-12 where
+    itself; OpenCL in double precision).  Three steps, equal to rounding: 4e-12 where
     both runs sum the same pairs in the same order; 1e-6 on the CPU's split path, whose
     CustomNonbondedForce OpenMM's CPU platform evaluates in single precision, rounded
-    otherwise in a second Context (1.05e-7 measured in the velocities).  a(t) carried from
-    the old state is 2e-2 off in the velocities (measured with no change at all against a
-    fresh Context, which recomputes it)."""
+    otherwise in a second Context (1.05e-7 measured in the velocities after one step).  a(t)
+    carried from the old state is 2e-2 off in the velocities after one step (measured with
+    no change at all against a fresh Context, which recomputes it)."""
     if route == "native" and _native.availability(platform) is not None:
         pytest.skip("the native plugin is not built")
     extra = {"precision": "double"} if platform == "OpenCL" else {}
@@ -299,13 +299,13 @@ def test_a_step_after_a_change_between_steps_is_the_step_of_a_fresh_context(
     _change(simulation.context, change, earlier)
     now = simulation.context.getState(getPositions=True, getVelocities=True, getParameters=True)
     if driver == "c++":
-        openmm.CustomIntegrator.step(simulation.integrator, 1)
+        openmm.CustomIntegrator.step(simulation.integrator, 3)
     else:
-        simulation.step(1)
+        simulation.step(3)
     fresh_model = dpd.standard_fluid(box=4.0, seed=7, fused=fused)
     fresh = dpd.create_simulation(fresh_model, platform=platform, route=route, dt=0.02, **extra)
     fresh.context.setState(now)
-    fresh.step(1)
+    fresh.step(3)
     got = simulation.context.getState(getPositions=True, getVelocities=True)
     want = fresh.context.getState(getPositions=True, getVelocities=True)
     tolerance = 1e-6 if (platform, fused) == ("CPU", False) else 4e-12

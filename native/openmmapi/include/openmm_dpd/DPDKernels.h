@@ -99,23 +99,27 @@ struct DPDLastEvaluation {
     std::array<OpenMM::Vec3, 3> box;
     bool energyKnown = false;  // whether it computed the conservative energy, `energy`
     double energy = 0.0;
-    /* Whether the kernel holds the velocities a query gets this evaluation's forces at: an
-       evaluation outside a step (dpd_evaluation 0) is answered at its own; the step's, from
-       the step's end on, at those the step left (CalcDPDPairForceKernel::markStepEnd), not at
-       the predictor velocities it was made at. */
-    bool velocitiesKnown = false;
+    /* The velocities a query gets this evaluation's forces at: none known; an evaluation
+       outside a step's own (dpd_evaluation 0: the kernel keeps them); the step's, from the
+       step's end on, those the step left (the kernel's CalcDPDPairForceKernel::markStepEnd
+       copy), not the predictor velocities it was made at. */
+    enum class AnsweredAt { None, OwnVelocities, StepEnd };
+    AnsweredAt answeredAt = AnsweredAt::None;
     bool sameStepAndBox(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b,
                         const OpenMM::Vec3& c) const {
         return valid && now.same(values) && a == box[0] && b == box[1] && c == box[2];
     }
     /* Whether an evaluation at the same step, parameters, box and positions gets this one's
        forces: an energy alone always (the conservative part does not see velocities); forces
-       at the velocities it answers at (sameVelocities: the kernel's comparison with them). */
-    bool answers(bool includeForces, bool sameVelocities) const {
-        return !includeForces || (velocitiesKnown && sameVelocities);
+       at the velocities it answers at (sameVelocities(): the kernel's comparison with them,
+       those of the step's end where answersAtStepEnd()). */
+    template <class SameVelocities>
+    bool answers(bool includeForces, SameVelocities sameVelocities) const {
+        return !includeForces || (answeredAt != AnsweredAt::None && sameVelocities());
     }
-    /* energy: the conservative energy it computed, if it did.  Returns whether the kernel
-       keeps the Context's velocities as those it answers at (velocitiesKnown). */
+    bool answersAtStepEnd() const { return answeredAt == AnsweredAt::StepEnd; }
+    /* energy: the conservative energy it computed, if it did.  Returns whether the kernel is
+       to keep the Context's velocities as those it answers at (an evaluation outside a step). */
     bool record(const DPDStepValues& now, const OpenMM::Vec3& a, const OpenMM::Vec3& b, const OpenMM::Vec3& c,
                 const double* energy = nullptr) {
         valid = true;
@@ -124,14 +128,14 @@ struct DPDLastEvaluation {
         energyKnown = energy != nullptr;
         if (energyKnown)
             this->energy = *energy;
-        velocitiesKnown = now.evaluation == 0;
-        return velocitiesKnown;
+        answeredAt = now.evaluation == 0 ? AnsweredAt::OwnVelocities : AnsweredAt::None;
+        return answeredAt == AnsweredAt::OwnVelocities;
     }
-    /* At the step's end (markStepEnd, the kick): whether the kernel keeps the Context's
-       velocities as those its evaluation answers at. */
-    bool endStep() {
-        velocitiesKnown = valid;
-        return velocitiesKnown;
+    /* At the step's end (markStepEnd, the kick): the evaluation is answered at the state the
+       kernel keeps there. */
+    void endStep() {
+        if (valid)
+            answeredAt = AnsweredAt::StepEnd;
     }
     void recordEnergy(double value) {
         energyKnown = true;

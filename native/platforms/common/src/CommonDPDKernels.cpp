@@ -394,9 +394,11 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     cc.getPeriodicBoxVectors(boxA, boxB, boxC);
     bool reuse = false;
     if (last.sameStepAndBox(values, boxA, boxB, boxC)) {
-        // DPDLastEvaluation::answers, with one comparison of positions and velocities on the device
+        // the positions, and for forces the velocities too, in one comparison on the device
         if (includeForces)
-            reuse = last.velocitiesKnown && !stateDiffers(savedPosq, answeredVelm);
+            reuse = last.answers(true, [&] {
+                return !stateDiffers(savedPosq, last.answersAtStepEnd() ? endVelm : answeredVelm);
+            });
         else
             reuse = !positionsDiffer(savedPosq);
     }
@@ -522,7 +524,7 @@ bool CommonCalcDPDPairForceKernel::positionsDiffer(ComputeArray& saved) {
     return result;
 }
 
-/* Runs a comparison kernel (dpdComparePositions, dpdCompareVelocities): whether it found a difference. */
+/* Runs a comparison kernel (dpdComparePositions, dpdCompareState): whether it found a difference. */
 bool CommonCalcDPDPairForceKernel::differ(ComputeKernelImpl& compare) {
     cc.clearBuffer(differs);
     compare.execute(cc.getNumAtoms());
@@ -589,8 +591,7 @@ void CommonCalcDPDPairForceKernel::markStepEnd(ContextImpl& context) {
     ContextSelector selector(cc);
     if (!compiled)
         compile();
-    if (last.endStep())
-        saveVelocitiesKernel->execute(cc.getNumAtoms());
+    last.endStep();
     saveKernel->setArg(2, endPosq);
     saveKernel->execute(cc.getNumAtoms());
     saveKernel->setArg(2, stepPosq);

@@ -66,7 +66,7 @@ private:
     // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities;
     // the a(t) of the last drift (by original index) and its dpd_step
     OpenMM::ComputeArray stepAcceleration, stepPosq, predicted, kickFrom;
-    OpenMM::ComputeArray answeredVelm;  // the velocities the last evaluation answers at, by original index
+    OpenMM::ComputeArray answeredVelm;  // the velocities an evaluation outside a step answers at, by original index
     OpenMM::ComputeArray endPosq, endVelm;  // the state the last step left, by original index
     bool stepEnded = false;
     bool stepValid = false;

@@ -443,7 +443,6 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
                                           bool includeEnergy) {
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
     ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
-    const int numThreads = threads.getNumThreads();
     const vector<Vec3>& positions = *data.positions;
     const vector<Vec3>& velocities = *data.velocities;
     vector<Vec3>& contextForces = *data.forces;
@@ -452,15 +451,14 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
     if (last.sameStepAndBox(values, boxA, boxB, boxC) && sameInShares(threads, positions, lastPositions) &&
-        last.answers(includeForces, sameInShares(threads, velocities, lastVelocities))) {
+        last.answers(includeForces, [&] {
+            return sameInShares(threads, velocities, last.answersAtStepEnd() ? stepEnd.velocities : lastVelocities);
+        })) {
         // a query between steps: the forces of the step itself
-        threads.execute([&](ThreadPool&, int t) {
-            int begin, end;
-            chunk(t, numThreads, numBeads, begin, end);
+        inShares(threads, numBeads, [&](int begin, int end) {
             for (int n = begin; n < end; n++)
                 contextForces[beads[n]] += lastForce[beads[n]];
         });
-        threads.waitForThreads();
         if (values.keepsAcceleration())
             stepAcceleration.keep(values.step, lastForce, masses, positions);
         if (includeEnergy && !last.energyKnown)
@@ -611,8 +609,7 @@ void CpuCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepValues& 
 void CpuCalcDPDPairForceKernel::markStepEnd(ContextImpl& context) {
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
     ThreadPool& threads = CpuPlatform::getPlatformData(context).threads;
-    if (last.endStep())
-        copyInShares(threads, *data.velocities, lastVelocities);
+    last.endStep();
     stepEnd.positions.resize(data.positions->size());
     stepEnd.velocities.resize(data.velocities->size());
     copyInShares(threads, *data.positions, stepEnd.positions);

@@ -218,7 +218,9 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
     if (last.sameStepAndBox(values, boxA, boxB, boxC) && positions == lastPositions &&
-        last.answers(includeForces, *data.velocities == lastVelocities)) {
+        last.answers(includeForces, [&] {
+            return *data.velocities == (last.answersAtStepEnd() ? stepEnd.velocities : lastVelocities);
+        })) {
         // a query between steps: the forces of the step itself
         for (size_t i = 0; i < positions.size(); i++)
             contextForces[i] += lastForces[i];
@@ -296,8 +298,7 @@ void ReferenceCalcDPDPairForceKernel::kick(ContextImpl& context, const DPDStepVa
 
 void ReferenceCalcDPDPairForceKernel::markStepEnd(ContextImpl& context) {
     ReferencePlatform::PlatformData& data = platformData(context);
-    if (last.endStep())
-        lastVelocities = *data.velocities;
+    last.endStep();
     stepEnd.positions = *data.positions;
     stepEnd.velocities = *data.velocities;
     stepEnd.known = true;
