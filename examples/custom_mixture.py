@@ -24,7 +24,8 @@ integrator = dpd.DPDVerletIntegrator(model.system, dt=0.04, lambda_=0.65)
 simulation = app.Simulation(
     model.topology, model.system, integrator, openmm.Platform.getPlatformByName("CPU")
 )
-integrator.bind(simulation.context)  # create_simulation does this itself
+if model.pair.route == "numba":  # no plugin built: its PythonForce reads this Context
+    integrator.bind(simulation.context)
 simulation.context.setPositions(rng.random((len(beads), 3)) * box)
 simulation.context.setVelocitiesToTemperature(dpd.kelvin(1.0), 1)
 simulation.step(300)

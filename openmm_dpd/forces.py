@@ -46,7 +46,12 @@ ITERATION_PARAMETER = "dpd_iteration"
 # (END: the force keeps the state the step left, as the kernel's kick does) and the start of
 # every step (CHECK: energy 1 where the state changed since, see DPDPairForce.h)
 EVALUATION_PARAMETER = "dpd_evaluation"
+PLAIN_MARK, CURRENT_MARK, PREDICTED_MARK = 0, 1, 2
 DRIFT_MARK, KICK_MARK, END_MARK, CHECK_MARK = 3, 4, 5, 6
+# the form of the integrator's step, which its script declares first in every step on the
+# native route (DPDPairForce::formParameter): a sum of these flags (DPDPairForce::Form)
+FORM_PARAMETER = "dpd_form"
+FORM_KERNEL_STEPS, FORM_PAIR_ONLY, FORM_TRACKS_MOVES = 1, 2, 4
 # the integrator's count of steps, kept by the force with the state a step left: a checkpoint
 # restores it, a State does not
 STEPS_DONE_PARAMETER = "dpd_steps_done"
@@ -202,6 +207,20 @@ def bond_force(
     return force
 
 
+UNBOUND = (
+    "the DPD pair force runs on the numba route here (no native plugin was built), whose "
+    "OpenMM PythonForce is handed no velocities and reads them from its Context: call "
+    "integrator.bind(simulation.context) (or integrator.bind(context)) once after creating "
+    "it (openmm_dpd.create_simulation does), or install a C++ compiler and reinstall so that "
+    "the native plugin, which needs no binding, is built"
+)
+READER_UNBOUND = (
+    "the DPD pair force's last evaluation is read from a Context, and none is known: pass "
+    "the simulation's through integrator.bind(simulation.context) (create_simulation and the "
+    "package's reporters do), then read again"
+)
+
+
 class _PairComputation:
     """The callable handed to ``openmm.PythonForce``; holds the kernel's tables and state.
 
@@ -256,14 +275,12 @@ class _PairComputation:
 
     def last_native(self, forces: bool = False):
         """(step, virial, forces) of the native force's last evaluation, or None."""
-        if self._context_ref is None:
-            return None
-        return self.native.last(self._context(), forces)
+        return self.native.last(self._context(READER_UNBOUND), forces)
 
-    def _context(self) -> openmm.Context:
+    def _context(self, unbound: str = UNBOUND) -> openmm.Context:
         context = self._context_ref() if self._context_ref is not None else None
         if context is None:
-            raise RuntimeError(UNBOUND)
+            raise RuntimeError(unbound)
         return context
 
     # -- the force evaluation ---------------------------------------------------------------
@@ -346,13 +363,6 @@ class _PairComputation:
         self._cache = (key, positions.copy(), forces)
         self._answered = answered
         return 0.0, forces
-
-
-UNBOUND = (
-    "the DPD integrator and pair force are not bound to their Context: "
-    "openmm_dpd.create_simulation binds them; with a Simulation or Context of your own, call "
-    "integrator.bind(simulation.context) (or integrator.bind(context)) once after creating it"
-)
 
 
 # The System object (the Python proxy the model and the Simulation hold) carries its pair
@@ -590,7 +600,7 @@ class PairForce:
     def wall_momentum(self) -> np.ndarray:
         """(2, 3): the momentum the bounce-backs gave the lower and the upper wall since
         the bound Context was made (the kinetic part of the walls' stress)."""
-        return self._computation.native.wall_momentum(self._computation._context())
+        return self._computation.native.wall_momentum(self._computation._context(READER_UNBOUND))
 
     @property
     def rigid(self) -> RigidBodies | None:
@@ -624,8 +634,17 @@ class PairForce:
         return self._computation.last_step
 
     def bind(self, context: openmm.Context) -> None:
-        """Tie the force to its Context explicitly (otherwise found on first evaluation)."""
+        """Tie the force to ``context``: the one its numba route reads velocities from, and
+        the one ``last_virial``, ``last_forces`` and ``wall_momentum`` read (see
+        :meth:`DPDVerletIntegrator.bind <openmm_dpd.integrator.DPDVerletIntegrator.bind>`)."""
         self._computation.bind(context)
+
+    def read_from(self, context: openmm.Context) -> None:
+        """Tie the readers to ``context`` unless the force is tied to a live Context already
+        (a reporter's call: it is handed the simulation it reads)."""
+        computation = self._computation
+        if computation._context_ref is None or computation._context_ref() is None:
+            computation.bind(context)
 
 
 def _is_pair_force(force: openmm.Force) -> bool:

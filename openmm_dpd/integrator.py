@@ -40,15 +40,22 @@ from .errors import InputError
 from .forces import (
     CHECK_MARK,
     CONSERVATIVE_GROUP,
+    CURRENT_MARK,
     DRIFT_MARK,
     DT_PARAMETER,
     END_MARK,
     EVALUATION_PARAMETER,
+    FORM_KERNEL_STEPS,
+    FORM_PAIR_ONLY,
+    FORM_PARAMETER,
+    FORM_TRACKS_MOVES,
     ITERATION_PARAMETER,
     KERNEL_STEPS_PARAMETER,
     KICK_MARK,
     LAMBDA_PARAMETER,
     PAIR_FORCE_GROUP,
+    PLAIN_MARK,
+    PREDICTED_MARK,
     STATE_GROUP,
     STEP_PARAMETER,
     STEPS_DONE_PARAMETER,
@@ -358,9 +365,25 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 )
         return [n for n in names if "Barostat" in n or n == "CMMotionRemover"], bool(barostats)
 
+    @property
+    def form(self) -> int:
+        """The form of the step this script makes, as it declares it to the native pair
+        force (``dpd_form``, a sum of the ``FORM_*`` flags of :mod:`openmm_dpd.forces`; 0
+        off the native route)."""
+        if not self._native:
+            return 0
+        return (
+            (FORM_KERNEL_STEPS if self._kernel_predictor or self._kernel_steps else 0)
+            | (FORM_PAIR_ONLY if self._kernel_predictor else 0)
+            | (FORM_TRACKS_MOVES if self._moves else 0)
+        )
+
     def _build_script(self) -> None:
         has_pair = self._pair is not None
         pair = f"f{PAIR_FORCE_GROUP}/m"
+        if self._native:
+            # first: the force reads the form before anything the step asks of it
+            self.addComputeGlobal(FORM_PARAMETER, str(self.form))
         if has_pair:
             self.addComputeGlobal(DT_PARAMETER, "dt")
         if self._kernel_predictor or self._kernel_steps:
@@ -370,7 +393,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         if self._kernel_predictor:
             # a recomputed a(t) is kept; the force makes it itself in its update step where
             # the state changed between steps
-            self.addComputeGlobal(EVALUATION_PARAMETER, "1")
+            self.addComputeGlobal(EVALUATION_PARAMETER, str(CURRENT_MARK))
         elif self._native:
             # the pair force says whether the state is still the one the last step left (its
             # energy at this mark): setPositions, setVelocities, a State or a minimiser since
@@ -378,7 +401,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             self.addComputeGlobal(EVALUATION_PARAMETER, str(CHECK_MARK))
             self.addComputeGlobal("changed", f"energy{STATE_GROUP}")
             self.addComputeGlobal("moved", "max(moved, changed)")
-            self.addComputeGlobal(EVALUATION_PARAMETER, "0")
+            self.addComputeGlobal(EVALUATION_PARAMETER, str(PLAIN_MARK))
         if (self._updates or self._native) and not self._walls:
             # barostats, CMMotionRemover and the native pair force (the shear's box and wrap,
             # the kernel's a(t)) act here; a Monte Carlo move that was accepted moved the
@@ -482,7 +505,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._count_step()
         self.addComputeGlobal(EVALUATION_PARAMETER, str(END_MARK))
         self.addComputeGlobal("changed", f"energy{STATE_GROUP}")
-        self.addComputeGlobal(EVALUATION_PARAMETER, "0")
+        self.addComputeGlobal(EVALUATION_PARAMETER, str(PLAIN_MARK))
 
     def _count_step(self) -> None:
         """The step is made: its count, which the pair force keeps with the state it left."""
@@ -496,7 +519,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.addComputeGlobal(EVALUATION_PARAMETER, str(DRIFT_MARK))
         self.addUpdateContextState()
         self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
-        self.addComputeGlobal(EVALUATION_PARAMETER, "2")
+        self.addComputeGlobal(EVALUATION_PARAMETER, str(PREDICTED_MARK))
         if self._kernel_predictor:
             self.addComputePerDof("a", pair)
         else:
@@ -505,7 +528,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._count_step()
         self.addComputeGlobal(EVALUATION_PARAMETER, str(KICK_MARK))
         self.addUpdateContextState()
-        self.addComputeGlobal(EVALUATION_PARAMETER, "0")
+        self.addComputeGlobal(EVALUATION_PARAMETER, str(PLAIN_MARK))
 
     def _self_consistent_velocity(self, pair: str, rest: str) -> None:
         """v(t+Δt) = v(t+Δt/2) + Δt/2 a(x(t+Δt), v(t+Δt)) solved by fixed-point iteration:
@@ -557,9 +580,15 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         return self.getGlobalVariableByName("lambda_")
 
     def bind(self, context: openmm.Context) -> None:
-        """Tie the integrator and the DPD pair force to ``context``, once, after creating it:
-        ``create_simulation`` does; a Simulation or Context of your own needs
-        ``integrator.bind(simulation.context)`` before its first step."""
+        """Tie the integrator and the DPD pair force to ``context``.
+
+        Needed only on the numba route (no native plugin built), whose pair force is an
+        ``openmm.PythonForce``: OpenMM hands it a State without velocities, so it reads them
+        from the Context it is tied to, and its step checks the state from here.  On the
+        native route the System and the script hold the whole step and a plain
+        ``app.Simulation`` or ``openmm.Context`` runs as it is; ``bind`` there only tells the
+        pair force's readers (``last_virial``, ``last_forces``, ``wall_momentum``) which
+        Context to read, which the package's reporters do themselves."""
         self._context_ref = weakref.ref(context)
         if self._pair is not None:
             self._pair.bind(context)
@@ -577,19 +606,20 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         velocities are not those the last step left (first step, ``setPositions``,
         ``setVelocities``, a minimiser, a State from elsewhere): then it is the force of the
         current state, as a fresh Context's first step computes it (its noise the same); new
-        parameters (dt, kT, the shear rate) or box carry it.  On
-        the native route the script asks the pair force at the start of each step (the
-        evaluation marked CHECK), so OpenMM's own C++ ``step`` does the same; a checkpoint
-        restores a(t) with the state it belongs to, and a restart continues the uninterrupted
-        run bit for bit.  On the numba route the check runs here, once per call: the end
-        positions are kept in the per-DOF ``xlast`` (which a checkpoint carries, so a restored
-        a(t) stays valid) and compared with the positions and velocities at the next call.
+        parameters (dt, kT, the shear rate) or box carry it.  On the native route this is
+        OpenMM's own ``step``: the script asks the pair force at the start of each step (the
+        evaluation marked CHECK), and the force refuses, when the Context is made or at the
+        first step, a force the script would ignore; a checkpoint restores a(t) with the state
+        it belongs to, and a restart continues the uninterrupted run bit for bit.  On the
+        numba route the check runs here, once per call: the end positions are kept in the
+        per-DOF ``xlast`` (which a checkpoint carries, so a restored a(t) stays valid) and
+        compared with the positions and velocities at the next call.
         """
-        context = self._context()
-        self._check_forces(context.getSystem())
         if self._native:
             super().step(steps)
             return
+        context = self._context()
+        self._check_forces(context.getSystem())
         positions, velocities = self._state_now(context)
         last = self._last_state
         if last is None or not np.array_equal(positions, last[0]):

@@ -12,6 +12,7 @@ import numpy as np
 import openmm
 
 from .errors import InputError
+from .forces import STEP_PARAMETER
 from .model import DPDModel, particle_masses
 from .shear import peculiar_velocities
 from .statistics import Estimate, estimate
@@ -180,6 +181,8 @@ class ObservableReporter:
     def describeNextReport(self, simulation) -> dict:
         if not self._checked:  # OpenMM asks before the first step of every step() call
             self._check(simulation)
+        if self.model.pair is not None:  # the virial is read from the simulation's Context
+            self.model.pair.read_from(simulation.context)
         interval = self.reportInterval
         steps = interval - simulation.currentStep % interval
         if self._constraint_part and interval > 1:
@@ -221,7 +224,8 @@ class ObservableReporter:
         if not self._virial:
             return
         positions = state.getPositions(asNumpy=True)._value
-        pair_step = int(simulation.context.getParameter("dpd_step")) if self.model.pair else None
+        pair = self.model.pair
+        pair_step = int(simulation.context.getParameter(STEP_PARAMETER)) if pair else None
         parts = virial_parts(self.model, positions, pair_step, box)
         virial = (parts["conservative"] + parts["dissipative_random"]) + parts["bonds"]
         if constraint_virial is not None:

@@ -594,6 +594,7 @@ class WallStress:
         self._pair: list[float] = []  # F_x,lower − F_x,upper of each step since the cut
 
     def describeNextReport(self, simulation) -> dict:
+        self.model.pair.read_from(simulation.context)  # the forces and momentum are its
         return {"steps": 1, "periodic": False, "include": []}
 
     def report(self, simulation, state) -> None:

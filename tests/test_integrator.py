@@ -257,14 +257,15 @@ def test_runs_inside_a_plain_openmm_simulation_without_binding():
         model.topology, model.system, integrator, openmm.Platform.getPlatformByName("Reference")
     )
     simulation.context.setPositions(rng.random((300, 3)) * [5.0, 5.0, 4.0])
-    with pytest.raises(RuntimeError, match=r"integrator.bind\(simulation.context\)"):
-        simulation.step(1)  # unbound: said by name, and nothing stepped
-    assert simulation.currentStep == 0
-    integrator.bind(simulation.context)
+    if model.pair.route == "numba":  # its PythonForce is handed no velocities
+        integrator.bind(simulation.context)  # (tests/test_plain_openmm.py: refused unbound)
     simulation.step(20)
     _, velocities = state_arrays(simulation)
     assert np.all(np.isfinite(velocities))
     assert np.max(np.abs(velocities)) > 0  # the thermostat heated the resting beads
+    with pytest.raises(RuntimeError, match=r"read from a Context.*bind"):
+        model.pair.last_step  # a reader needs to know which Context
+    model.pair.read_from(simulation.context)
     assert model.pair.last_step == 20
 
 

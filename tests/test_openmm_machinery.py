@@ -125,7 +125,8 @@ def test_the_cm_motion_remover_acts():
 @pytest.mark.parametrize("route", ["numba", "native"])
 def test_a_force_added_after_the_integrator_is_refused_by_name(route):
     """The native force refuses it when the Context is made again (its ForceImpl checks the
-    integrator's groups, whatever drives the step); the numba route at the next step."""
+    integrator's groups, whatever drives the step), a barostat the script has no step for at
+    the first step (the form the script declares); the numba route at the next step."""
     if route == "native" and _native.availability("CPU") is not None:
         pytest.skip("the native plugin is not built")
     model = dpd.standard_fluid(box=4.0, seed=2)
@@ -147,7 +148,8 @@ def test_a_force_added_after_the_integrator_is_refused_by_name(route):
     simulation = dpd.create_simulation(late, platform="CPU", route=route)
     late.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
     simulation.context.reinitialize(preserveState=True)
-    with pytest.raises(InputError, match="MonteCarloBarostat acts between steps"):
+    error = openmm.OpenMMException if route == "native" else InputError
+    with pytest.raises(error, match=r"arostat acts between steps.*added after the integrator"):
         simulation.step(1)
 
 

@@ -130,6 +130,7 @@ NOT_BUILDERS = {
     "Walls.planes": "a query of the reduced box height build_system passes",
     "PairForce.compute_virial": "a switch",
     "PairForce.bind": "ties to a Context",
+    "PairForce.read_from": "ties the readers to a Context",
     "PairForce.add_to": "puts the force into a System",
     "PairForce.attach": "ties the force to a System",
     "PairParameters": "the checked pair record DPDParameters returns (output)",

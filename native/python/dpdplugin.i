@@ -196,6 +196,16 @@ public:
     static const char* dtParameter();
     static const char* iterationParameter();
     static const char* shearRateParameter();
+    static const char* evaluationParameter();
+    enum Mark { Plain = 0, Current = 1, Predicted = 2, Drift = 3, Kick = 4, End = 5, Check = 6 };
+    static const char* lambdaParameter();
+    static const char* kernelStepsParameter();
+    static const char* stepsDoneParameter();
+    static const char* formParameter();
+    enum Form { KernelSteps = 1, PairOnly = 2, TracksMoves = 4 };
+    static int stateGroup();
+    static const char* accelerationVariable();
+    static int wrapInterval();
     static int zigguratSize();
 
     DPDPairForce(const std::vector<int>& type, const std::vector<int>& body, const std::vector<int>& pairKey,

@@ -621,6 +621,7 @@ def _state_check(model, positions, velocities, dt: float):
         END_MARK,
         EVALUATION_PARAMETER,
         PAIR_FORCE_GROUP,
+        PLAIN_MARK,
         STATE_GROUP,
         STEPS_DONE_PARAMETER,
     )
@@ -640,7 +641,7 @@ def _state_check(model, positions, velocities, dt: float):
         integrator.addComputeGlobal(STEPS_DONE_PARAMETER, "steps_done")
         integrator.addComputeGlobal(EVALUATION_PARAMETER, str(mark))
         integrator.addComputeGlobal("changed", f"energy{STATE_GROUP}")
-    integrator.addComputeGlobal(EVALUATION_PARAMETER, "0")
+    integrator.addComputeGlobal(EVALUATION_PARAMETER, str(PLAIN_MARK))
     context = openmm.Context(built.system, integrator, openmm.Platform.getPlatformByName("CPU"))
     context.setPositions(positions)
     context.setVelocities(velocities)

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..errors import UnitsWarning
+from ..forces import DT_PARAMETER, KT_PARAMETER, STEP_PARAMETER
 from ..model import Constraints, DPDModel, create_simulation, particle_masses, suspension
 from ..quaternion import QuaternionRoute
 from ..rigid import sphere
@@ -76,7 +77,7 @@ class _Routes:
         a = np.array(self.rattle.integrator.getPerDofVariableByName("a"))
         self.start_hand_over = hand_over_virial(self.rattle_model, x, self.masses[:, None] * a)
         self.checkpoint = self.rattle.context.createCheckpoint()
-        self.kT = self.rattle.context.getParameter("dpd_kT")
+        self.kT = self.rattle.context.getParameter(KT_PARAMETER)
         template = self.rattle_model.bodies
         sites = template.site_particles
         x_sites = x[sites]
@@ -98,12 +99,12 @@ class _Routes:
         rattle, context = self.rattle, self.rattle.context
         context.loadCheckpoint(self.checkpoint)
         rattle.integrator.setStepSize(dt)
-        self.quaternion.context.setParameter("dpd_kT", self.kT)
-        self.quaternion.context.setParameter("dpd_dt", dt)
+        self.quaternion.context.setParameter(KT_PARAMETER, self.kT)
+        self.quaternion.context.setParameter(DT_PARAMETER, dt)
         x, v = _state(context)
         a = np.array(rattle.integrator.getPerDofVariableByName("a"))
         route = QuaternionRoute(self.quaternion_model, self.quaternion.context, dt, self.lambda_)
-        route.start(x, v, a, int(context.getParameter("dpd_step")))
+        route.start(x, v, a, int(context.getParameter(STEP_PARAMETER)))
         m = self.masses
         hand_r = hand_q = self.start_hand_over
         xq, vq, aq = x.copy(), v.copy(), a.copy()

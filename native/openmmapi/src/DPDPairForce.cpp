@@ -3,6 +3,10 @@
 #include "openmm_dpd/DPDPairForce.h"
 #include "openmm_dpd/internal/DPDPairForceImpl.h"
 #include "openmm/CustomIntegrator.h"
+#include "openmm/MonteCarloAnisotropicBarostat.h"
+#include "openmm/MonteCarloBarostat.h"
+#include "openmm/MonteCarloFlexibleBarostat.h"
+#include "openmm/MonteCarloMembraneBarostat.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/ContextImpl.h"
 #include <algorithm>
@@ -240,23 +244,6 @@ static void checkIntegratedGroups(const System& system, const Integrator& integr
     }
 }
 
-/* Whether the integrator's script has the kernel form the predictor (an evaluation marked 2:
-   DPDPairForce::evaluationParameter). */
-static bool scriptPredicts(Integrator& integrator) {
-    CustomIntegrator* custom = dynamic_cast<CustomIntegrator*>(&integrator);
-    if (custom == nullptr)
-        return false;
-    for (int k = 0; k < custom->getNumComputations(); k++) {
-        CustomIntegrator::ComputationType type;
-        string variable, expression;
-        custom->getComputationStep(k, type, variable, expression);
-        if (type == CustomIntegrator::ComputeGlobal && variable == DPDPairForce::evaluationParameter() &&
-            expression == "2")
-            return true;
-    }
-    return false;
-}
-
 void DPDPairForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     owner.check(system.getNumParticles());
@@ -265,8 +252,6 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
     kernel().initialize(system, owner);
     initialCutoff = owner.getMaxCutoff();
     initialShearing = owner.getShearing();
-    predicts = scriptPredicts(context.getIntegrator());
-    ownsEveryForce = owner.getConservative() && system.getNumForces() == 1;
     const string platform = context.getPlatform().getName();
     hostPlatform = platform == "Reference" || platform == "CPU";
     int numParticles = system.getNumParticles();
@@ -305,7 +290,42 @@ void DPDPairForceImpl::placeWalls(const System& system) {
                               to_string(owner.getWallUpperY()) + " with L_y = " + to_string(b[1]) + ")");
 }
 
+/* A Monte Carlo barostat moves the particles in an update step: the integrator must say it
+   recomputes a(t) then. */
+static bool hasBarostat(const System& system) {
+    for (int k = 0; k < system.getNumForces(); k++) {
+        const Force& force = system.getForce(k);
+        if (dynamic_cast<const MonteCarloBarostat*>(&force) != nullptr ||
+            dynamic_cast<const MonteCarloAnisotropicBarostat*>(&force) != nullptr ||
+            dynamic_cast<const MonteCarloMembraneBarostat*>(&force) != nullptr ||
+            dynamic_cast<const MonteCarloFlexibleBarostat*>(&force) != nullptr)
+            return true;
+    }
+    return false;
+}
+
+/* The form the integrator's script declared at the start of this step (it is the same every
+   step: read, and checked against the System, once per Context).  A form that does not fit
+   the System is a force added after the integrator was made. */
+void DPDPairForceImpl::readForm(ContextImpl& context) {
+    if (form >= 0)
+        return;
+    form = (int) context.getParameter(DPDPairForce::formParameter());
+    predicts = (form & DPDPairForce::KernelSteps) != 0;
+    ownsEveryForce = (form & DPDPairForce::PairOnly) != 0;
+    const System& system = context.getSystem();
+    const string late = ": it was added after the integrator was made; add every force before making the "
+                        "DPDVerletIntegrator (or before create_simulation), then make the simulation again";
+    if (ownsEveryForce && (system.getNumForces() != 1 || !owner.getConservative()))
+        throw OpenMMException("the integrator's script takes the DPD pair force for the System's only force, "
+                              "but the System holds " + to_string(system.getNumForces()) + " forces" + late);
+    if (form > 0 && (form & DPDPairForce::TracksMoves) == 0 && hasBarostat(system))
+        throw OpenMMException("the System's barostat acts between steps, which the integrator's script has no "
+                              "step for" + late);
+}
+
 void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInvalid) {
+    readForm(context);
     int mark = (int) context.getParameter(DPDPairForce::evaluationParameter());
     if (predicts && (mark == DPDStepValues::DRIFT || mark == DPDStepValues::KICK)) {
         // other forces: a(t) before the drift, a(t + dt) after the script summed it
@@ -578,7 +598,8 @@ map<string, double> DPDPairForceImpl::getDefaultParameters() {
                                       {DPDPairForce::evaluationParameter(), 0.0},
                                       {DPDPairForce::lambdaParameter(), 0.0},
                                       {DPDPairForce::kernelStepsParameter(), hostPlatform ? 1.0 : 0.0},
-                                      {DPDPairForce::stepsDoneParameter(), 0.0}};
+                                      {DPDPairForce::stepsDoneParameter(), 0.0},
+                                      {DPDPairForce::formParameter(), 0.0}};
     if (owner.getShearing())
         parameters[DPDPairForce::shearRateParameter()] = owner.getDefaultShearRate();
     return parameters;

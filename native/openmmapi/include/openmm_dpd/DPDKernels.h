@@ -40,16 +40,17 @@ struct DPDStepValues {
         return (long long) context.getParameter(DPDPairForce::stepParameter());
     }
     /* Whether the evaluation forms the predictor velocity itself. */
-    bool predicts() const { return evaluation == 2; }
-    /* Marks of the integrator's update steps where the kernel makes the step's drift (3) and
-       kick (4) itself (DPDPairForce::evaluationParameter). */
-    static constexpr int DRIFT = 3, KICK = 4;
-    /* Marks of the energy evaluations that end a step whose script makes its own kick (after
-       it and the velocity constraints: markStepEnd) and that start every step (whether the
-       state is the one the last step left): DPDPairForce::evaluationParameter. */
-    static constexpr int END = 5, CHECK = 6;
+    bool predicts() const { return evaluation == DPDPairForce::Predicted; }
+    /* Marks of the integrator's update steps where the kernel makes the step's drift and
+       kick itself, and of the energy evaluations that end a step whose script makes its own
+       kick (after it and the velocity constraints: markStepEnd) and that start every step
+       (whether the state is the one the last step left): DPDPairForce::Mark. */
+    static constexpr int DRIFT = DPDPairForce::Drift, KICK = DPDPairForce::Kick;
+    static constexpr int END = DPDPairForce::End, CHECK = DPDPairForce::Check;
     /* Whether its F/m is the integrator's next a(t). */
-    bool keepsAcceleration() const { return evaluation == 1 || evaluation == 2; }
+    bool keepsAcceleration() const {
+        return evaluation == DPDPairForce::Current || evaluation == DPDPairForce::Predicted;
+    }
     /* The a(t) a predicted evaluation forms its velocities from: the one kept (`valid`) at
        `keptStep`, the step before; else the exception naming the stale mark. */
     void checkPredictorAcceleration(bool valid, long long keptStep) const {
@@ -128,7 +129,7 @@ struct DPDLastEvaluation {
         energyKnown = energy != nullptr;
         if (energyKnown)
             this->energy = *energy;
-        answeredAt = now.evaluation == 0 ? AnsweredAt::OwnVelocities : AnsweredAt::None;
+        answeredAt = now.evaluation == DPDPairForce::Plain ? AnsweredAt::OwnVelocities : AnsweredAt::None;
         return answeredAt == AnsweredAt::OwnVelocities;
     }
     /* At the step's end (markStepEnd, the kick): the evaluation is answered at the state the

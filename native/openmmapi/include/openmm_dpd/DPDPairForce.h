@@ -69,6 +69,8 @@ public:
        The fused fluid's one-pass script has no 6: where the force owns every force, its
        update step at the step's start checks the same and makes a(t) itself. */
     static const char* evaluationParameter() { return "dpd_evaluation"; }
+    /* The marks of evaluationParameter, as described above: the only definition of them. */
+    enum Mark { Plain = 0, Current = 1, Predicted = 2, Drift = 3, Kick = 4, End = 5, Check = 6 };
     static const char* lambdaParameter() { return "dpd_lambda"; }
     /* 1 where the kernel's drift and kick may take the integrator's a(t) (marks 3 and 4 where
        other forces act too) at the cost of a copy on the host: the Reference and CPU
@@ -80,6 +82,22 @@ public:
        and before the evaluation marked 6 (a checkpoint restores the count, a State does
        not: see evaluationParameter). */
     static const char* stepsDoneParameter() { return "dpd_steps_done"; }
+    /* The form of the integrator's step, which its script declares by setting this parameter
+       first in every step (a sum of Form flags; 0, the default: an integrator that declares
+       none, which gets plain evaluations).  The force reads the form from here, never from the
+       script's text, the System's force count or the platform's name. */
+    static const char* formParameter() { return "dpd_form"; }
+    enum Form {
+        /* The kernel makes the step's drift and kick (update steps marked 3 and 4) and forms
+           the predictor (the evaluation marked 2). */
+        KernelSteps = 1,
+        /* The pair force's F/m is the whole a(t) (the fused fluid: no other force): the force
+           makes a(t) of a changed state itself in the step's first update step. */
+        PairOnly = 2,
+        /* The script recomputes a(t) after an update step moved the particles (a Monte Carlo
+           barostat's move): a System with a barostat needs it. */
+        TracksMoves = 4
+    };
     /* The force group whose energy the integrator evaluates at the marks 5 and 6 (see
        evaluationParameter): one that holds no force, which the force answers alone, so that
        the evaluation runs none of the platform's neighbour-list work. */

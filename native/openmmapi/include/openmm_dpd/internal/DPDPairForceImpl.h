@@ -56,8 +56,10 @@ private:
     bool initialWalls = false;  // whether the Context was created with walls (its script was)
     std::vector<int> wallSide;  // the wall of each particle: 0 lower, 1 upper, -1 none
     double wallImpulse[6] = {0, 0, 0, 0, 0, 0};  // given to the walls by bounce-backs
-    bool predicts = false;  // whether the integrator's script has the kernel form the predictor
-    bool ownsEveryForce = false;  // fused, and the System's only force: F/m is the whole a(t)
+    void readForm(OpenMM::ContextImpl& context);
+    int form = -1;  // the form the integrator's script declared (DPDPairForce::formParameter), -1 before
+    bool predicts = false;  // the kernel drifts, forms the predictor and kicks (Form::KernelSteps)
+    bool ownsEveryForce = false;  // F/m is the whole a(t) (Form::PairOnly)
     bool hostPlatform = false;    // Reference or CPU: the integrator's a is a copy away
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
     bool stepEndKnown = false;  // whether a step ended in this Context (its kernel keeps the state)
