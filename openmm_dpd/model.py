@@ -79,6 +79,8 @@ class DPDModel:
     shear_rate: float = 0.0
     body_forces: list[BodyForce] = field(default_factory=list)
     walls: WallLayers | None = None
+    # who evaluates the conservative force, and why (see build_system's ``fused``)
+    evaluation: str = ""
 
     @property
     def n_particles(self) -> int:
@@ -167,7 +169,7 @@ def build_system(
     exclude_bonded: bool = False,
     bodies: Sequence[PlacedBody] = (),
     polymers: Sequence[Sequence[int]] = (),
-    fused: bool = False,
+    fused: bool | None = None,
     shear_rate: float | unit.Quantity = 0.0,
     body_forces: Sequence[BodyForce] = (),
     walls: Walls | None = None,
@@ -179,13 +181,17 @@ def build_system(
     repulsion between bonded beads unless ``exclude_bonded``); ``exclusions`` lists further
     bead pairs without repulsion.  ``bodies`` are rigid bodies, appended after the free beads.
     ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
-    must be a contiguous run of indices.  ``fused`` computes the conservative force in the DPD
-    kernel's own pass instead of a ``CustomNonbondedForce`` (faster; no exclusions; the
-    native force reports the conservative energy, alone in force group 29 for minimisers and
-    barostats, the numba route's none).  ``shear_rate`` γ̇ ≠ 0 shears the box
-    (Lees–Edwards, flow along x, gradient along y: :mod:`openmm_dpd.shear`); 0 builds the
-    unsheared System, with no shear code in it.  ``body_forces`` (:class:`ConstantForce`,
-    :class:`PeriodicPoiseuille`) add one external force in its own group
+    must be a contiguous run of indices.  ``fused`` says who evaluates the conservative force:
+    left out (None), the DPD pair kernel in its own pass wherever the native route is built
+    and no pair is excluded (the fast path: the native force reports the conservative
+    energy, alone in force group 29 for minimisers and barostats), else OpenMM's
+    ``CustomNonbondedForce``; ``True`` the kernel's pass (no exclusions; on the numba route
+    it reports no energy); ``False`` the ``CustomNonbondedForce`` (a cross-check of the
+    kernel, or the evaluation exclusions need).  ``model.evaluation`` says which and why.
+    ``shear_rate`` γ̇ ≠ 0 shears the box (Lees–Edwards, flow along x, gradient along y:
+    :mod:`openmm_dpd.shear`); 0 builds the unsheared System, with no shear code in it.
+    ``body_forces`` (:class:`ConstantForce`, :class:`PeriodicPoiseuille`) add one external
+    force in its own group
     (:mod:`openmm_dpd.body_forces`); none adds nothing.  ``walls`` (:class:`Walls`) puts
     planar walls normal to y at the box faces (:mod:`openmm_dpd.walls`): every free bead and
     body must lie between them; their frozen beads are made here, cut from a fluid
@@ -272,8 +278,13 @@ def build_system(
     if fused and exclusions:
         raise InputError(
             "the fused pair path has no exclusions (the kernel computes every pair within "
-            "the cutoff); build with fused=False to exclude pairs"
+            "the cutoff); build with fused=False (or leave fused out) to exclude pairs"
         )
+    # bodies always need the pair force: besides the thermostat it places their sites
+    # mid-step; shear needs it for the rate it holds and the box it leans
+    thermostat = bool(np.any(params.tables(used)["gamma"] > 0))
+    needs_pair = thermostat or rigid is not None or bool(shear_rate) or layers is not None
+    fused, evaluation = _evaluation(fused, exclusions, needs_pair)
     body_of = None
     if rigid is not None:
         body_of = np.full(len(bead_types), -1)
@@ -284,10 +295,7 @@ def build_system(
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
-    # bodies always need it: besides the thermostat it places their sites mid-step; shear
-    # needs it for the rate it holds and the box it leans
-    thermostat = np.any(params.tables(used)["gamma"] > 0)
-    if thermostat or rigid is not None or fused or shear_rate or layers is not None:
+    if needs_pair or fused:
         pair = PairForce(
             params, bead_types, seed, rigid=rigid, conservative=fused,
             shear_rate=shear_rate or None, walls=layers,
@@ -318,7 +326,35 @@ def build_system(
         shear_rate=shear_rate,
         body_forces=body_forces,
         walls=layers,
+        evaluation=evaluation,
     )
+
+
+def _evaluation(fused: bool | None, exclusions: Sequence, needs_pair: bool) -> tuple[bool, str]:
+    """Whether the pair kernel evaluates the conservative force in its own pass, and the
+    model's sentence saying who does and why."""
+    if fused is None:
+        if not needs_pair:
+            return False, (
+                "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
+                "because nothing else needs the DPD pair force (no friction, bodies, shear "
+                "or walls): the System has none"
+            )
+        if exclusions:
+            return False, (
+                "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
+                "because the model excludes pairs (the pair kernel's pass has no exclusions)"
+            )
+        if _native.default_route() != "native":
+            return False, (
+                "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
+                "because the native plugin was not built (the numba route's fused pass "
+                "reports no energy for minimisers and barostats)"
+            )
+        fused = True
+    if fused:
+        return True, "one pass: the DPD pair kernel evaluates the conservative force too"
+    return False, "split: OpenMM's CustomNonbondedForce evaluates the conservative force (asked)"
 
 
 def _body_reach(rigid: RigidBodies | None, positions: np.ndarray) -> list[float]:
@@ -438,7 +474,7 @@ def suspension(
     gamma: float | unit.Quantity = 4.5,
     kT: float | unit.Quantity = 1.0,
     seed: int = 1,
-    fused: bool = False,
+    fused: bool | None = None,
     shear_rate: float | unit.Quantity = 0.0,
 ) -> DPDModel:
     """Rigid bodies of one ``template`` in the standard fluid (solvent type ``W``).
@@ -480,7 +516,7 @@ def standard_fluid(
     gamma: float | unit.Quantity = 4.5,
     kT: float | unit.Quantity = 1.0,
     seed: int = 1,
-    fused: bool = False,
+    fused: bool | None = None,
     shear_rate: float | unit.Quantity = 0.0,
 ) -> DPDModel:
     """Groot & Warren's standard fluid (ρ = 3, a = 25, γ = 4.5) of one bead type ``W``.

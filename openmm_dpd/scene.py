@@ -184,8 +184,10 @@ class IntegratorSpec:
     equilibration steps, platform (CPU or Reference; OpenCL or CUDA through the native
     plugin, in mixed precision), the watchdog's runaway temperature
     ``max_kT`` (default 4 kT: a production run whose kT exceeds it is stopped),
-    ``fused_pairs``: the conservative force in the DPD kernel's own pass (faster, no
-    exclusions) instead of a ``CustomNonbondedForce``, and ``deterministic``: a seeded run is
+    ``fused_pairs``: who evaluates the conservative force (left out: the DPD kernel's own
+    pass wherever the native route is built and no pair is excluded; ``true`` that pass, no
+    exclusions; ``false`` OpenMM's ``CustomNonbondedForce``: see
+    :func:`openmm_dpd.build_system`), and ``deterministic``: a seeded run is
     the same run every time (see :func:`openmm_dpd.create_simulation`)."""
 
     dt: float = 0.04
@@ -196,7 +198,7 @@ class IntegratorSpec:
     platform: str = "CPU"
     threads: int | None = None
     max_kT: float | None = None
-    fused_pairs: bool = False
+    fused_pairs: bool | None = None
     deterministic: bool = True
 
 

@@ -48,7 +48,7 @@ def test_no_pair_force_and_no_predictor_when_gamma_is_zero():
 
 
 def test_pair_force_group_is_reserved():
-    model = standard_fluid(box=5.0)
+    model = standard_fluid(box=5.0, fused=False)
     model.conservative.setForceGroup(dpd_forces.PAIR_FORCE_GROUP)
     with pytest.raises(ValueError, match="force group 31 is reserved"):
         DPDVerletIntegrator(model.system, dt=0.04)
@@ -59,7 +59,7 @@ def test_the_state_group_is_reserved_on_the_native_route():
     between steps: another force there would add to it."""
     if _native.availability("Reference") is not None:
         pytest.skip("the native plugin is not built")
-    model = standard_fluid(box=5.0)
+    model = standard_fluid(box=5.0, fused=False)
     model.pair.use_route(model.system, "native")
     model.conservative.setForceGroup(dpd_forces.STATE_GROUP)
     with pytest.raises(ValueError, match="force group 28 is where the DPD integrator asks"):

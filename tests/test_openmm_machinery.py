@@ -144,7 +144,9 @@ def test_a_force_added_after_the_integrator_is_refused_by_name(route):
         simulation.context.reinitialize(preserveState=True)
         with pytest.raises(InputError, match=refused):
             simulation.step(1)
-    late = dpd.standard_fluid(box=4.0, seed=2)
+    # split: the barostat's group 0 is integrated, so only the script's declared form
+    # (native) or the step's check (numba) can tell that nothing notices its moves
+    late = dpd.standard_fluid(box=4.0, seed=2, fused=False)
     simulation = dpd.create_simulation(late, platform="CPU", route=route)
     late.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
     simulation.context.reinitialize(preserveState=True)

@@ -51,7 +51,8 @@ def test_temperature_bias_at_dt_004_matches_reference_table(equilibrated, lambda
     stats = _measure(equilibrated, 0.04, lambda_)
     ok, detail = _within(stats["kT"], low, high)
     assert ok, detail
-    assert stats["kT"].stderr < 0.003  # the test can tell 1.027 from 1.002 apart
+    # the test can tell λ = 0.5's table from λ = 0.65's: their 3-σ windows do not meet
+    assert 2 * 3.0 * stats["kT"].stderr < 1.026 - 1.003
 
 
 def test_small_dt_temperature_and_pressure(equilibrated):
@@ -78,11 +79,11 @@ def test_a_seeded_cpu_run_is_the_same_run_every_time(fused):
 
 def test_a_deterministic_split_run_refuses_several_openmm_threads():
     with pytest.raises(ValueError, match="deterministic=False"):
-        create_simulation(standard_fluid(box=4.0), platform="CPU", threads=2)
+        create_simulation(standard_fluid(box=4.0, fused=False), platform="CPU", threads=2)
     with pytest.raises(ValueError, match="at least 1"):
-        create_simulation(standard_fluid(box=4.0), platform="CPU", threads=0)
+        create_simulation(standard_fluid(box=4.0, fused=False), platform="CPU", threads=0)
     simulation = create_simulation(
-        standard_fluid(box=4.0), platform="CPU", threads=2, deterministic=False
+        standard_fluid(box=4.0, fused=False), platform="CPU", threads=2, deterministic=False
     )
     assert simulation.context.getPlatform().getPropertyValue(simulation.context, "Threads") == "2"
 

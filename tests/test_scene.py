@@ -164,7 +164,8 @@ def test_no_constraint_steps_and_no_bonds_without_bodies_and_polymers():
     assert "constrain" not in _computations(DPDVerletIntegrator(model.system))
     kinds = {type(f).__name__ for f in model.system.getForces()}
     pair = "PythonForce" if model.pair.route == "numba" else "Force"  # the plugin's, untyped
-    assert kinds == {"CustomNonbondedForce", pair}
+    # the one pass (the default wherever the plugin is built) holds no CustomNonbondedForce
+    assert kinds == ({pair} if model.pair.conservative else {"CustomNonbondedForce", pair})
     full = build(_everything()).model
     assert "constrain-x" in _computations(DPDVerletIntegrator(full.system))
     assert "HarmonicBondForce" in {type(f).__name__ for f in full.system.getForces()}
@@ -241,8 +242,10 @@ def test_integrator_threads_and_determinism_reach_the_cpu_platform(tmp_path):
     several = _file(tmp_path, BASE + "\n[integrator]\nthreads = 2\ndeterministic = false\n")
     simulation = simulation_for(build(load_scene(several)))
     assert simulation.context.getPlatform().getPropertyValue(simulation.context, "Threads") == "2"
-    simulation = simulation_for(build(load_scene(_file(tmp_path, BASE))))
+    # a deterministic run of the split path gives OpenMM's CustomNonbondedForce one thread
+    split = BASE + "\n[integrator]\nfused_pairs = false\n"
+    simulation = simulation_for(build(load_scene(_file(tmp_path, split))))
     assert simulation.context.getPlatform().getPropertyValue(simulation.context, "Threads") == "1"
-    refused = _file(tmp_path, BASE + "\n[integrator]\nthreads = 2\n")
+    refused = _file(tmp_path, split + "threads = 2\n")
     with pytest.raises(ValueError, match=r"integrator\.deterministic = false"):
         simulation_for(build(load_scene(refused)))

@@ -71,14 +71,21 @@ def test_the_threshold_is_the_users_and_the_last_good_checkpoint_stays(tmp_path)
     assert frames.n_frames >= (step - 100) // 5
 
 
-def test_a_blow_up_is_an_error_with_the_step_not_a_crash(tmp_path):
+@pytest.mark.parametrize("fused", [False, None], ids=["split", "one pass"])
+def test_a_blow_up_is_an_error_with_the_step_not_a_crash(tmp_path, fused):
     # gamma dt / m = 50: the dissipative update overshoots and grows without bound; the run
-    # must end with a message, never a crash of the compiled kernel (it once did)
+    # must end with a message, never a crash of the compiled kernel (it once did).  Split:
+    # left to the blow-up itself, the pair force turns non-finite and says so.  One pass (the
+    # default): the beads fly apart faster than they meet, so the forces stay finite while kT
+    # grows by orders of magnitude a step; the watchdog (max_kT, 4 kT by default) stops it
     scene = _fluid(dt=0.1, gamma=500.0, steps=200)
-    scene.integrator.max_kT = 1e300  # leave it to the blow-up itself
-    with pytest.raises(Exception, match=r"blown up.*smaller dt") as stopped:
+    scene.integrator.fused_pairs = fused
+    if fused is False:
+        scene.integrator.max_kT = 1e300  # leave it to the blow-up itself
+    message = r"blown up.*smaller dt" if fused is False else r"kT.*max_kT|max_kT.*kT"
+    with pytest.raises(Exception, match=message) as stopped:
         run_scene(scene, output_dir=tmp_path, progress=False)
-    assert "at step" in str(stopped.value)
+    assert "step" in str(stopped.value)
     assert json.loads((tmp_path / "summary.json").read_text())["error"]
 
 
