@@ -35,15 +35,35 @@ from numba import njit, prange
 
 # numba's workqueue threads sleep between calls and take ~0.15 ms to wake for each parallel
 # region (measured in the fused step at N = 24000: ~5 ms more per step than OpenMP).  OpenMP's
-# workers wake in microseconds; their spin-wait is bounded here so that idle workers give the
+# workers wake in microseconds; their spin-wait is bounded so that idle workers give the
 # cores back to OpenMM's threads (with another process holding a core, a spin count of 2e4
-# kept the step at its idle-machine time, 2e5 cost 40 %).  The count takes effect only if this
-# process has not started numba's OpenMP runtime yet; workqueue is the fallback (TBB, tried
-# last, spins as well).
-SETS_SPINCOUNT = "GOMP_SPINCOUNT" not in os.environ  # so that a peer can be run without it
-os.environ.setdefault("GOMP_SPINCOUNT", "20000")
-numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
-numba.config.THREADING_LAYER = "default"
+# kept the step at its idle-machine time, 2e5 cost 40 %).  Both are set at the numba route's
+# first parallel call (start_threads), not at import: a process that never runs this kernel
+# keeps its environment and numba's configuration as they were.  The count takes effect only
+# if this process has not started numba's OpenMP runtime yet; workqueue is the fallback (TBB,
+# tried last, spins as well).
+_SPIN_COUNT = "20000"
+_threads = {"started": False, "set_spin_count": False}
+
+
+def start_threads() -> None:
+    """Bound OpenMP's spin-wait (``GOMP_SPINCOUNT``, unless the user set one) and prefer
+    numba's OpenMP threading layer, once, before the first parallel region of this kernel."""
+    if _threads["started"]:
+        return
+    if "GOMP_SPINCOUNT" not in os.environ:
+        os.environ["GOMP_SPINCOUNT"] = _SPIN_COUNT
+        _threads["set_spin_count"] = True
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+    numba.config.THREADING_LAYER = "default"
+    _threads["started"] = True
+
+
+def spin_count_is_ours() -> bool:
+    """Whether ``GOMP_SPINCOUNT`` is this package's bound rather than the user's (a peer such
+    as LAMMPS is then run without it)."""
+    return _threads["set_spin_count"] and os.environ.get("GOMP_SPINCOUNT") == _SPIN_COUNT
+
 
 __all__ = ["pair_forces", "pair_gaussian"]
 
@@ -437,6 +457,7 @@ def pair_forces(
     W_ab = Σ_{i<j} r_ij,a F_ij,b.  Pairs of one rigid body (equal body index ≥ 0) are skipped;
     a pair at r = 0 adds nothing.
     """
+    start_threads()
     positions = np.ascontiguousarray(positions, dtype=np.float64)
     velocities = np.ascontiguousarray(velocities, dtype=np.float64)
     n = positions.shape[0]

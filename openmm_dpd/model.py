@@ -183,8 +183,9 @@ def build_system(
     ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
     must be a contiguous run of indices.  ``fused`` says who evaluates the conservative force:
     left out (None), the DPD pair kernel in its own pass wherever the native route is built
-    and no pair is excluded (the fast path: the native force reports the conservative
-    energy, alone in force group 29 for minimisers and barostats), else OpenMM's
+    and no pair is excluded (the fast path, with or without friction: the native force
+    reports the conservative energy, alone in force group 29 for minimisers and barostats),
+    else OpenMM's
     ``CustomNonbondedForce``; ``True`` the kernel's pass (no exclusions; on the numba route
     it reports no energy); ``False`` the ``CustomNonbondedForce`` (a cross-check of the
     kernel, or the evaluation exclusions need).  ``model.evaluation`` says which and why.
@@ -284,7 +285,7 @@ def build_system(
     # mid-step; shear needs it for the rate it holds and the box it leans
     thermostat = bool(np.any(params.tables(used)["gamma"] > 0))
     needs_pair = thermostat or rigid is not None or bool(shear_rate) or layers is not None
-    fused, evaluation = _evaluation(fused, exclusions, needs_pair)
+    fused, evaluation = _evaluation(fused, exclusions)
     body_of = None
     if rigid is not None:
         body_of = np.full(len(bead_types), -1)
@@ -330,16 +331,10 @@ def build_system(
     )
 
 
-def _evaluation(fused: bool | None, exclusions: Sequence, needs_pair: bool) -> tuple[bool, str]:
+def _evaluation(fused: bool | None, exclusions: Sequence) -> tuple[bool, str]:
     """Whether the pair kernel evaluates the conservative force in its own pass, and the
     model's sentence saying who does and why."""
     if fused is None:
-        if not needs_pair:
-            return False, (
-                "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
-                "because nothing else needs the DPD pair force (no friction, bodies, shear "
-                "or walls): the System has none"
-            )
         if exclusions:
             return False, (
                 "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "

@@ -214,11 +214,11 @@ def test_bench_step_times_every_engine_side_by_side(tmp_path):
     assert bench([*argv, "--suspension", "2500", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())["rows"]
     engines = {row["engine"] for row in rows}
-    assert {"openmm-dpd", "openmm-dpd/fused", "openmm-verlet", "openmm-dpdintegrator"} <= engines
-    assert "openmm-dpd/deterministic" in engines  # --deterministic: the split path's default
-    assert {"openmm-dpd/suspension", "openmm-dpd/fused-suspension"} <= engines
+    assert {"openmm-dpd", "openmm-dpd/split", "openmm-verlet", "openmm-dpdintegrator"} <= engines
+    assert "openmm-dpd/split-deterministic" in engines  # --deterministic: one OpenMM thread
+    assert {"openmm-dpd/suspension", "openmm-dpd/split-suspension"} <= engines
     assert all(row["ms_per_step"] > 0 for row in rows)
-    assert "ratio_fused_over_b" in rows[1] and "ratio_a_over_b" in rows[0]
+    assert "ratio_split_over_b" in rows[1] and "ratio_a_over_b" in rows[0]
 
 
 def test_bench_effects_keeps_each_scenes_best_round(tmp_path):

@@ -39,7 +39,10 @@ def test_script_has_constraint_steps_with_constraints():
 
 
 def test_no_pair_force_and_no_predictor_when_gamma_is_zero():
-    model = standard_fluid(box=5.0, gamma=0.0)
+    # the one pass evaluates the conservative force alone there: no friction, no noise
+    default = standard_fluid(box=5.0, gamma=0.0).pair
+    assert default is None or (default.conservative and not default.thermostat)
+    model = standard_fluid(box=5.0, gamma=0.0, fused=False)
     assert model.pair is None
     integrator = DPDVerletIntegrator(model.system, dt=0.04)
     script = integrator.pretty_format()
@@ -98,7 +101,7 @@ def _run_positions(integrator_factory, dt, steps, with_pair_force):
     params = DPDParameters(kT=1.0)
     params.add_type("W")
     params["W", "W"] = dict(a=25.0, gamma=0.0)
-    model = build_system(params, ["W"] * 375, 5.0, seed=3)
+    model = build_system(params, ["W"] * 375, 5.0, seed=3, fused=False)
     if with_pair_force:  # gamma = 0 through the whole predictor path: F^D = F^R = 0
         model.pair = PairForce(params, model.bead_types, seed=3)
         model.pair.add_to(model.system)

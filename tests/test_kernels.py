@@ -9,6 +9,7 @@ scale of the quantity (stated at each test): 70x or more above the worst error s
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -611,3 +612,26 @@ def test_a_box_too_thin_to_shear_is_refused() -> None:
     s, tilt, shear = sheared_system((6.0, 2.5, 8.0), 0.2, seed=3)
     with pytest.raises(ValueError, match=r"sheared box needs L_y >= 3 r_cut"):
         sheared_kernel(s, s.positions, s.velocities, 1, 1, tilt, shear)
+
+
+def test_importing_the_package_sets_nothing_in_the_environment():
+    # the OpenMP spin bound is the numba route's, set at its first parallel call only
+    import subprocess
+    import sys
+
+    code = (
+        "import os, numpy as np, openmm_dpd\n"
+        "from openmm_dpd import _kernels\n"
+        "print('GOMP_SPINCOUNT' in os.environ)\n"
+        "x = np.random.default_rng(1).random((50, 3)) * 3.0\n"
+        "t = np.zeros((1, 1))\n"
+        "_kernels.pair_forces(x, np.zeros_like(x), np.zeros(50, np.int64),\n"
+        "    np.full(50, -1, np.int64), np.full(3, 3.0), t + 4.5, t + 3.0, t + 25.0,\n"
+        "    t + 1.0, 1, 1, 0.04)\n"
+        "print(os.environ.get('GOMP_SPINCOUNT'))\n"
+    )
+    environment = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=environment, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.split() == ["False", "20000"]

@@ -148,7 +148,12 @@ def _fluid(**pair) -> Scene:
 
 
 def test_no_pair_force_and_no_predictor_without_friction():
-    model = build(_fluid(a=25.0, gamma=0.0, kT=0.0)).model
+    # the one pass evaluates the conservative force alone there: no friction, no noise
+    default = build(_fluid(a=25.0, gamma=0.0, kT=0.0)).model.pair
+    assert default is None or (default.conservative and not default.thermostat)
+    split = _fluid(a=25.0, gamma=0.0, kT=0.0)
+    split.integrator.fused_pairs = False
+    model = build(split).model
     assert model.pair is None
     assert not any(isinstance(f, openmm.PythonForce) for f in model.system.getForces())
     script = _computations(DPDVerletIntegrator(model.system))

@@ -41,8 +41,12 @@ def test_configurational_stress_matches_openmm_finite_strain(bond_kind):
                 x[start + k + 1] = x[start + k] + rng.normal(scale=0.3, size=3)
                 bonds.append((start + k, start + k + 1))
     kwargs = dict(bond_kind=bond_kind, bond_k=30.0, bond_r_max=1.5) if bond_kind == "fene" else {}
-    model = build_system(params, types, box, seed=1, positions=x % box, bonds=bonds, **kwargs)
-    assert model.pair is None  # gamma = 0: no thermostat, a conservative-only configuration
+    # the split path: OpenMM's barostat reads the conservative force from the System's own
+    # CustomNonbondedForce (gamma = 0: no thermostat, a conservative-only configuration)
+    model = build_system(
+        params, types, box, seed=1, positions=x % box, bonds=bonds, fused=False, **kwargs
+    )
+    assert model.pair is None
     barostat = openmm.MonteCarloFlexibleBarostat(1.0, 300.0)
     barostat.setScaleMoleculesAsRigid(False)  # the atomic virial, bonds included
     model.system.addForce(barostat)
@@ -179,7 +183,7 @@ def test_four_massive_beads_and_their_frame_give_the_same_stress():
     sim_f.context.setVelocities(v_f)
     sites = framed.bodies.site_particles
     beads = np.concatenate([solvent, x_f[sites]])
-    massive = build_system(params, ["W"] * n + ["C"] * 4, box, seed=7, positions=beads)
+    massive = build_system(params, ["W"] * n + ["C"] * 4, box, seed=7, positions=beads, fused=False)
     for a in range(4):
         for b in range(a + 1, 4):
             length = float(np.linalg.norm(beads[n + a] - beads[n + b]))

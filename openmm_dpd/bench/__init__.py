@@ -1,24 +1,28 @@
 """Benchmarks, run side by side in one process: ``python -m openmm_dpd.bench step`` and
 ``python -m openmm_dpd.bench effects``.
 
-``step`` times, on the standard fluid at each size, (a) this package's full DPD step (and
-the same with the fused pair path, ``openmm-dpd/fused``), (b) OpenMM's ``VerletIntegrator``
+``step`` times, on the standard fluid at each size, (a) this package's full DPD step as
+``create_simulation(standard_fluid(...))`` makes it by default (``openmm-dpd``: the native
+kernel's one pass where it is built), and the split path that OpenMM's
+``CustomNonbondedForce`` evaluates the conservative force on (``openmm-dpd/split``,
+``fused=False``), (b) OpenMM's ``VerletIntegrator``
 with the same conservative force only, and (c) OpenMM's built-in ``DPDIntegrator`` with the
 same conservative force and γ, and (d) LAMMPS from the PyPI ``lammps`` package when it is
 installed (``pair_style dpd`` with ``fix mvv/dpd``, and with ``fix nve``; 2 OpenMP threads),
 and prints ms/step, particle-steps per second, the cost per particle-step (linearity) and the
-ratios a/b, fused/b, c/a and to LAMMPS; then a ~10 % suspension on both pair paths against
+ratios a/b, split/b, c/a and to LAMMPS; then a ~10 % suspension on both pair paths against
 the pure fluid.  All engines of a size stay alive and are timed in turn, ``--repeats``
 rounds, each keeping its best round, so that a slow spell of a shared machine cannot favour
 one engine.  ``--platform`` (CPU default; OpenCL, CUDA through the native plugin, with
 ``--precision``) runs the package and OpenMM's peers on that platform (LAMMPS rows only on the
 CPU); ``--routes`` adds, on Reference/CPU, the numba route (the fallback where no compiler was
-found) beside the default native plugin (``openmm-dpd/numba``, ``openmm-dpd/fused-numba``).
-Every engine runs with OpenMM's default CPU threads (``deterministic=False``):
-``create_simulation``'s deterministic default gives the split path's ``CustomNonbondedForce``
-one thread; ``--deterministic`` adds that
-split path (``openmm-dpd/deterministic``) beside the rest, so the row's ratio to
-``openmm-dpd`` is what determinism costs.
+found) beside the default native plugin (``openmm-dpd/numba``, ``openmm-dpd/split-numba``).
+The default row runs as ``create_simulation`` makes it (deterministic; the one pass needs
+no cut of threads for that); the split rows with OpenMM's default CPU threads
+(``deterministic=False``), since ``create_simulation``'s deterministic default gives the split
+path's ``CustomNonbondedForce`` one thread; ``--deterministic`` adds that split path
+(``openmm-dpd/split-deterministic``) beside the rest, so the row's ratio to
+``openmm-dpd/split`` is what determinism costs there.
 
 ``profile`` splits one step at N = 24000 into the pair kernel, OpenMM's conservative force
 and the rest (the integrator script and the PythonForce round trip), its parts timed in turn,
@@ -123,19 +127,20 @@ def _bench_size(
     box = round((n_target / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, seed)
     n = model.n_particles
-    on = dict(platform=platform, precision=precision, deterministic=False)
+    on = dict(platform=platform, precision=precision)
     simulations = {}
     for engine, fused, route in (
-        ("openmm-dpd", False, None),
-        ("openmm-dpd/fused", True, None),
-        *((("openmm-dpd/numba", False, "numba"), ("openmm-dpd/fused-numba", True, "numba"))
+        ("openmm-dpd", None, None),
+        ("openmm-dpd/split", False, None),
+        *((("openmm-dpd/numba", None, "numba"), ("openmm-dpd/split-numba", False, "numba"))
           if routes else ()),
-        *((("openmm-dpd/deterministic", False, None),) if deterministic else ()),
+        *((("openmm-dpd/split-deterministic", False, None),) if deterministic else ()),
     ):  # fmt: skip
         built = build_system(model.params, model.bead_types, model.box_lengths, seed,
                              positions=positions, fused=fused)  # fmt: skip
-        # the deterministic split path: create_simulation's default (one OpenMM thread)
-        chosen = dict(on, deterministic=True) if engine.endswith("deterministic") else on
+        # the default as create_simulation makes it (deterministic), and the split path's
+        # own deterministic row (one OpenMM thread); the other split rows on every thread
+        chosen = dict(on, deterministic=fused is None or engine.endswith("deterministic"))
         simulation = create_simulation(built, dt=dt, route=route, **chosen)
         simulation.context.setVelocities(velocities)
         simulations[engine] = simulation
@@ -168,7 +173,7 @@ def _bench_size(
         if platform in _native.NATIVE_PLATFORMS:
             row["precision"] = precision or "mixed"
     out[0]["ratio_a_over_b"] = ms["openmm-dpd"] / ms["openmm-verlet"]
-    out[1]["ratio_fused_over_b"] = ms["openmm-dpd/fused"] / ms["openmm-verlet"]
+    out[1]["ratio_split_over_b"] = ms["openmm-dpd/split"] / ms["openmm-verlet"]
     out[0]["ratio_c_over_a"] = ms["openmm-dpdintegrator"] / ms["openmm-dpd"]
     if "lammps" in ms:
         for row in out[:2]:
@@ -184,7 +189,7 @@ def _lammps(threads: int = 2):
 
     # LAMMPS loads its own OpenMP runtime, which reads GOMP_SPINCOUNT as it loads: it gets
     # the environment the user gave, not the package's bound (measured: 2-5 % slower with it)
-    ours = os.environ.pop("GOMP_SPINCOUNT") if _kernels.SETS_SPINCOUNT else None
+    ours = os.environ.pop("GOMP_SPINCOUNT") if _kernels.spin_count_is_ours() else None
     try:
         return open_lammps(["-log", "none", "-screen", "none", "-sf", "omp", "-pk", "omp",
                             str(threads)])  # fmt: skip
@@ -245,8 +250,8 @@ def _bench_suspension(
     models = {
         "openmm-dpd": standard_fluid(box=box, seed=seed),
         "openmm-dpd/suspension": suspension(template, n_bodies, box=box, seed=seed),
-        "openmm-dpd/fused-suspension": suspension(
-            template, n_bodies, box=box, seed=seed, fused=True
+        "openmm-dpd/split-suspension": suspension(
+            template, n_bodies, box=box, seed=seed, fused=False
         ),
     }
     simulations = {
@@ -314,7 +319,7 @@ def _print_table(rows: list[dict]) -> None:
                 f"{row['ratio_to_lammps']:.2f}"
             )
     sizes = sorted({row["n_particles"] for row in rows})
-    for engine in ("openmm-dpd", "openmm-dpd/fused"):
+    for engine in ("openmm-dpd", "openmm-dpd/split"):
         cost = {r["n_particles"]: 1 / r["particle_steps_per_s"] for r in rows
                 if r["engine"] == engine}  # fmt: skip
         if len(sizes) >= 2 and all(n in cost for n in sizes[-2:]):
@@ -330,10 +335,10 @@ def _print_table(rows: list[dict]) -> None:
                 f"{row['ratio_a_over_b']:.2f}, c/a (openmm-dpdintegrator / openmm-dpd) = "
                 f"{row['ratio_c_over_a']:.1f}"
             )
-        if "ratio_fused_over_b" in row:
+        if "ratio_split_over_b" in row:
             print(
-                f"N = {row['n_particles']}: openmm-dpd/fused / openmm-verlet = "
-                f"{row['ratio_fused_over_b']:.2f}"
+                f"N = {row['n_particles']}: openmm-dpd/split / openmm-verlet = "
+                f"{row['ratio_split_over_b']:.2f}"
             )
 
 
@@ -419,8 +424,8 @@ def _effect_scenes(box: float):
     def output(**changes):
         return dataclasses.replace(base.output, **changes)
 
-    fused = dataclasses.replace(
-        base, integrator=dataclasses.replace(base.integrator, fused_pairs=True)
+    split = dataclasses.replace(
+        base, integrator=dataclasses.replace(base.integrator, fused_pairs=False)
     )
     n_chains = round(0.2 * 3.0 * box**3 / 10)
     polymers = dataclasses.replace(
@@ -435,10 +440,10 @@ def _effect_scenes(box: float):
         pairs={"default": PairSpec(a=25.0, gamma=GAMMA)},
         bodies=[BodySpec(shape="sphere", type="C", radius=1.5, count=round(8 * (box / 10) ** 3))],
     )
-    pushed = dataclasses.replace(fused, forces=[ForceSpec(force=[0.02, 0.0, 0.0])])
+    pushed = dataclasses.replace(base, forces=[ForceSpec(force=[0.02, 0.0, 0.0])])
     # the same fluid between two walls 1 thick: the box 2 taller, its 600 frozen beads added
     walled = dataclasses.replace(
-        fused,
+        base,
         box=[box, box + 2.0, box],
         types={"W": TypeSpec(density=3.0), "Wl": TypeSpec()},
         pairs={"default": PairSpec(a=25.0, gamma=GAMMA)},
@@ -447,13 +452,14 @@ def _effect_scenes(box: float):
     couette = dataclasses.replace(walled, walls=WallsSpec(type="Wl", lower_speed=-1.0,
                                                           upper_speed=1.0))  # fmt: skip
     walls = [  # walls act in the native plugin only: a machine without it has no such rows
-        ("fused, between walls at rest (+ their frozen beads)", walled),
-        ("fused, a Couette cell (walls at -1 and +1)", couette),
+        ("+ walls at rest (+ their frozen beads)", walled),
+        ("+ walls: a Couette cell (walls at -1 and +1)", couette),
     ] if _native.default_route() == "native" else []  # fmt: skip
     return [
         ("conservative only (gamma = 0)", dataclasses.replace(
             base, pairs={"W-W": PairSpec(a=25.0, gamma=0.0)})),
-        ("+ thermostat (gamma = 4.5)", base),
+        ("+ thermostat (gamma = 4.5): the one pass", base),
+        ("the split path (OpenMM evaluates C)", split),
         ("+ pressure every step", dataclasses.replace(
             base, output=output(observables=["kT", "pressure"], interval=1))),
         ("+ trajectory every 10 steps (.h5)", dataclasses.replace(
@@ -462,9 +468,7 @@ def _effect_scenes(box: float):
             base, shear=ShearSpec(rate=0.2))),
         ("+ shear and its stress every 10 steps", dataclasses.replace(
             base, shear=ShearSpec(rate=0.2), output=output(observables=["kT", "stress"]))),
-        ("fused pair path (gamma = 4.5)", fused),
-        ("fused, + shear (rate 0.2)", dataclasses.replace(fused, shear=ShearSpec(rate=0.2))),
-        ("fused, + a body force on every bead", pushed),
+        ("+ a body force on every bead", pushed),
         *walls,
         ("+ bonds (20 % of beads in chains of 10)", polymers),
         ("+ rigid bodies (spheres R = 1.5, ~10 %)", bodies),

@@ -46,7 +46,7 @@ def _environment() -> dict[str, str]:
     from .. import _kernels
 
     environment = dict(os.environ)
-    if _kernels.SETS_SPINCOUNT:
+    if _kernels.spin_count_is_ours():
         environment.pop("GOMP_SPINCOUNT", None)
     return environment
 
