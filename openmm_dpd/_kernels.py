@@ -263,13 +263,16 @@ def _image(d, length, half, one_layer):
 @njit(inline="never", cache=True)
 def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_velocity,
                 grid, cell_start, offsets, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt,
-                compute_virial, conservative, rc2_max, fx, fy, fz, out_virial):  # fmt: skip
+                compute_virial, conservative, rc2_max, ex_start, ex_partner, fx, fy, fz,
+                out_virial):  # fmt: skip
     """The half-shell pairs of one x-slab of cells: forces added to (fx, fy, fz), the
     slab's conservative and dissipative + random virial (Voigt order) into ``out_virial``.
     A neighbour cell across a periodic face is searched with its image shift (across y: the
     box vector b, whose image moves with ``shear_velocity`` in x), so no pair needs a
     minimum-image test (except along a dimension of one layer); the neighbours' bounds and
-    shifts are found once per cell, not per bead."""
+    shifts are found once per cell, not per bead.  An excluded pair (bead ``oi``'s partners
+    ``ex_partner[ex_start[oi]:ex_start[oi + 1]]``) has no conservative term, in the forces
+    and the virial alike."""
     lx, ly, lz = box[0], box[1], box[2]
     hx, hy, hz = 0.5 * lx, 0.5 * ly, 0.5 * lz
     gx, gy, gz = grid[0], grid[1], grid[2]
@@ -329,6 +332,9 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_
                             -gamma[ti, tj] * w * e_dot_v + sigma[ti, tj] * theta * inv_sqrt_dt
                         ) * w
                         f_c = a[ti, tj] * w
+                        for k_ex in range(ex_start[oi], ex_start[oi + 1]):
+                            if ex_partner[k_ex] == oj:
+                                f_c = 0.0
                         f = f_dr + f_c if conservative else f_dr
                         fxj, fyj, fzj = f * ex, f * ey, f * ez
                         fxi += fxj
@@ -354,7 +360,7 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_
 def _colour_slabs(
     px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_velocity, grid, cell_start,
     offsets, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
-    rc2_max, fx, fy, fz, slab_virial,
+    rc2_max, ex_start, ex_partner, fx, fy, fz, slab_virial,
 ):  # fmt: skip
     """The slabs in parallel, coloured so that no two slabs run at once that write the same
     beads: slab k writes slabs k and k + 1, so even slabs, then odd, then (for odd counts)
@@ -370,14 +376,15 @@ def _colour_slabs(
                 continue
             _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt,
                         shear_velocity, grid, cell_start, offsets, gamma, sigma, a, r_cut,
-                        step_key, inv_sqrt_dt, compute_virial, conservative, rc2_max, fx, fy,
-                        fz, slab_virial[slab])  # fmt: skip
+                        step_key, inv_sqrt_dt, compute_virial, conservative, rc2_max,
+                        ex_start, ex_partner, fx, fy, fz, slab_virial[slab])  # fmt: skip
 
 
 @njit(cache=True)
 def _dpd_pairs(
     wrapped, velocities, fold_vx, types, bodies, box, tilt, shear_velocity, grid, cell_start,
     order, gamma, sigma, a, r_cut, step_key, inv_sqrt_dt, compute_virial, conservative,
+    ex_start, ex_partner,
 ):  # fmt: skip
     """All pairs: bead data copied into cell order (one array per component) so that memory
     follows space, the slabs' pairs, and the forces and virial back in the caller's order."""
@@ -407,8 +414,8 @@ def _dpd_pairs(
     rc2_max = np.max(r_cut) ** 2
     _colour_slabs(px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_velocity, grid,
                   cell_start, _forward_offsets(grid), gamma, sigma, a, r_cut, step_key,
-                  inv_sqrt_dt, compute_virial, conservative, rc2_max, fx, fy, fz,
-                  slab_virial)  # fmt: skip
+                  inv_sqrt_dt, compute_virial, conservative, rc2_max, ex_start, ex_partner,
+                  fx, fy, fz, slab_virial)  # fmt: skip
     forces = np.empty((n, 3))
     for s in range(n):
         i = order[s]
@@ -421,6 +428,18 @@ def _dpd_pairs(
             total[0, k] += slab_virial[slab, k]
             total[1, k] += slab_virial[slab, 6 + k]
     return forces, total
+
+
+def exclusion_table(exclusions: np.ndarray | None, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The excluded pairs as one table by bead, both ways: bead i's partners are
+    ``partner[start[i]:start[i + 1]]`` (the native kernels' DPDExclusionTable)."""
+    pairs = np.zeros((0, 2), np.int64) if exclusions is None else np.asarray(exclusions, np.int64)
+    pairs = pairs.reshape(-1, 2)
+    both = np.concatenate([pairs, pairs[:, ::-1]])
+    both = both[np.argsort(both[:, 0], kind="stable")]
+    start = np.zeros(n + 1, np.int64)
+    np.add.at(start, both[:, 0] + 1, 1)
+    return np.cumsum(start), np.ascontiguousarray(both[:, 1])
 
 
 def _voigt_to_tensor(v6: np.ndarray) -> np.ndarray:
@@ -445,9 +464,14 @@ def pair_forces(
     conservative: bool = False,
     tilt: float = 0.0,
     shear_velocity: float = 0.0,
+    exclusions: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Dissipative + random forces on every bead (with ``conservative``, the conservative
     a w e too), and optionally the pair virials.
+
+    ``exclusions`` (M, 2): bead pairs without a conservative term (bonded neighbours with
+    ``exclude_bonded``), left out of the forces and of the conservative virial; their
+    dissipative and random terms stay.
 
     ``tilt`` is the x-component of the box vector b (a sheared box; |tilt| <= L_x/2) and
     ``shear_velocity`` the x-velocity of the image one box up in y, γ̇ L_y (Lees–Edwards).
@@ -492,6 +516,7 @@ def pair_forces(
     wrapped, fold_vx, cell_start, order = _bin_into_cells(
         positions, box, grid, tilt, shear_velocity
     )
+    ex_start, ex_partner = exclusion_table(exclusions, n)
     forces, virial = _dpd_pairs(
         wrapped,
         velocities,
@@ -512,6 +537,8 @@ def pair_forces(
         1.0 / math.sqrt(dt),
         compute_virial,
         conservative,
+        ex_start,
+        ex_partner,
     )
     if not compute_virial:
         return forces, None

@@ -267,6 +267,8 @@ class NativePairForce:
         )  # fmt: skip
         for frame in body_frames:
             force.addBodyFrame(_int_list(frame))
+        if len(tables["exclusions"]):
+            force.setExclusions(_int_list(tables["exclusions"]))
         self.index = system.addForce(force)  # the System owns it from here on
         self._adopt(force)
 

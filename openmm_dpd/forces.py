@@ -227,8 +227,10 @@ class _PairComputation:
     It is not picklable with its Context (an XmlSerializer round trip keeps the tables only).
     """
 
-    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative, shears):
+    def __init__(self, gamma, a, r_cut, type_index, body_index, beads, rigid, conservative, shears,
+                 exclusions):  # fmt: skip
         self.beads = beads  # particles that take part (None: all); frames do not
+        self.exclusions = exclusions  # (M, 2) bead numbers of the pairs without C
         self.rigid = rigid
         self.shears = bool(shears)  # Lees–Edwards: the context holds the rate
         self.thermostat = bool(np.any(gamma > 0))
@@ -353,6 +355,7 @@ class _PairComputation:
             self.conservative,
             tilt,
             shear_velocity,
+            self.exclusions,
         )
         if self.beads is not None:
             everything = np.zeros_like(positions)
@@ -393,6 +396,10 @@ class PairForce:
     walls : WallLayers, optional
         Planar walls normal to y (:mod:`openmm_dpd.walls`), native route only: the force
         moves their frozen beads and bounces back the beads that cross them.
+    exclusions : iterable of (i, j), optional
+        Pairs without a conservative term (the ``CustomNonbondedForce``'s exclusions, e.g.
+        bonded neighbours): left out of the forces with ``conservative`` and of the
+        conservative virial always; their dissipative and random terms stay.
 
     ``force`` is the ``openmm.PythonForce`` to add to the System.  Set ``compute_virial`` to
     have each evaluation also store the conservative and dissipative + random pair virials in
@@ -411,8 +418,10 @@ class PairForce:
         conservative: bool = False,
         shear_rate: float | openmm.unit.Quantity | None = None,
         walls: WallLayers | None = None,
+        exclusions: Iterable[tuple[int, int]] = (),
     ) -> None:
         bead_types = list(bead_types)
+        excluded = np.asarray(list(exclusions), dtype=np.int64).reshape(-1, 2)
         if shear_rate is not None:
             shear_rate = to_reduced(shear_rate, "rate", "shear_rate")
         if (
@@ -430,6 +439,13 @@ class PairForce:
             body_of[rigid.site_particles] = rigid.site_body
         else:
             rigid = None
+        # what the native force needs: per particle, its table row, body and noise index
+        key = np.full(len(bead_types), -1, dtype=np.int64)
+        key[is_bead] = np.arange(int(is_bead.sum()))
+        if len(excluded) and np.any(key[excluded] < 0):
+            raise InputError(
+                "an excluded pair names a rigid body's frame particle, which has no pairs"
+            )
         self._computation = _PairComputation(
             tables["gamma"],
             tables["a"],
@@ -440,15 +456,13 @@ class PairForce:
             rigid,
             conservative,
             shear_rate is not None,
+            key[excluded],
         )
-        # what the native force needs: per particle, its table row, body and noise index
-        key = np.full(len(bead_types), -1, dtype=np.int64)
-        key[is_bead] = np.arange(int(is_bead.sum()))
         type_of = np.zeros(len(bead_types), dtype=np.int64)
         type_of[is_bead] = self._computation.type_index
         self._native_tables = dict(
             type=type_of, body=body_of, key=key, gamma=tables["gamma"], a=tables["a"],
-            r_cut=tables["r_cut"],
+            r_cut=tables["r_cut"], exclusions=excluded.ravel(),
         )  # fmt: skip
         self._frames = [frame.particles for frame in rigid.frames] if rigid is not None else []
         self._seed = int(seed)
@@ -712,11 +726,12 @@ def _native_computation(force) -> _PairComputation:
     key = np.asarray(force.getPairKeys(), dtype=np.int64)
     is_bead = key >= 0
     beads = None if is_bead.all() else np.flatnonzero(is_bead)
+    excluded = np.asarray(force.getExclusions(), dtype=np.int64).reshape(-1, 2)
     computation = _PairComputation(
         gamma, a, r_cut,
         np.asarray(force.getTypes(), dtype=np.int64)[is_bead],
         np.asarray(force.getBodies(), dtype=np.int64)[is_bead],
-        beads, None, force.getConservative(), force.getShearing(),
+        beads, None, force.getConservative(), force.getShearing(), key[excluded],
     )  # fmt: skip
     computation.compute_virial = force.getComputeVirial()
     computation.native = _native.NativePairForce.of(force)

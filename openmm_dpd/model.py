@@ -182,13 +182,12 @@ def build_system(
     bead pairs without repulsion.  ``bodies`` are rigid bodies, appended after the free beads.
     ``polymers`` groups free beads into molecules for the topology (a chain each); a polymer
     must be a contiguous run of indices.  ``fused`` says who evaluates the conservative force:
-    left out (None), the DPD pair kernel in its own pass wherever the native route is built
-    and no pair is excluded (the fast path, with or without friction: the native force
+    left out (None), the DPD pair kernel in its own pass (exclusions included) wherever the
+    native route is built (the fast path, with or without friction: the native force
     reports the conservative energy, alone in force group 29 for minimisers and barostats),
-    else OpenMM's
-    ``CustomNonbondedForce``; ``True`` the kernel's pass (no exclusions; on the numba route
-    it reports no energy); ``False`` the ``CustomNonbondedForce`` (a cross-check of the
-    kernel, or the evaluation exclusions need).  ``model.evaluation`` says which and why.
+    else OpenMM's ``CustomNonbondedForce``; ``True`` the kernel's pass (on the numba route
+    without an energy); ``False`` the ``CustomNonbondedForce`` (a cross-check of the
+    kernel).  ``model.evaluation`` says which and why.
     ``shear_rate`` γ̇ ≠ 0 shears the box (Lees–Edwards, flow along x, gradient along y:
     :mod:`openmm_dpd.shear`); 0 builds the unsheared System, with no shear code in it.
     ``body_forces`` (:class:`ConstantForce`, :class:`PeriodicPoiseuille`) add one external
@@ -276,16 +275,11 @@ def build_system(
             system.addParticle(0.0)  # frozen: the walls move their beads themselves
         params = frozen_parameters(params, walls.type)
     exclusions = list(exclusions) + (bonds if exclude_bonded else [])
-    if fused and exclusions:
-        raise InputError(
-            "the fused pair path has no exclusions (the kernel computes every pair within "
-            "the cutoff); build with fused=False (or leave fused out) to exclude pairs"
-        )
     # bodies always need the pair force: besides the thermostat it places their sites
     # mid-step; shear needs it for the rate it holds and the box it leans
     thermostat = bool(np.any(params.tables(used)["gamma"] > 0))
     needs_pair = thermostat or rigid is not None or bool(shear_rate) or layers is not None
-    fused, evaluation = _evaluation(fused, exclusions)
+    fused, evaluation = _evaluation(fused)
     body_of = None
     if rigid is not None:
         body_of = np.full(len(bead_types), -1)
@@ -299,7 +293,7 @@ def build_system(
     if needs_pair or fused:
         pair = PairForce(
             params, bead_types, seed, rigid=rigid, conservative=fused,
-            shear_rate=shear_rate or None, walls=layers,
+            shear_rate=shear_rate or None, walls=layers, exclusions=exclusions,
         )  # fmt: skip
         pair.add_to(system)
         pair.use_route(system, _native.default_route())
@@ -331,15 +325,10 @@ def build_system(
     )
 
 
-def _evaluation(fused: bool | None, exclusions: Sequence) -> tuple[bool, str]:
+def _evaluation(fused: bool | None) -> tuple[bool, str]:
     """Whether the pair kernel evaluates the conservative force in its own pass, and the
     model's sentence saying who does and why."""
     if fused is None:
-        if exclusions:
-            return False, (
-                "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
-                "because the model excludes pairs (the pair kernel's pass has no exclusions)"
-            )
         if _native.default_route() != "native":
             return False, (
                 "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
@@ -348,7 +337,10 @@ def _evaluation(fused: bool | None, exclusions: Sequence) -> tuple[bool, str]:
             )
         fused = True
     if fused:
-        return True, "one pass: the DPD pair kernel evaluates the conservative force too"
+        return True, (
+            "one pass: the DPD pair kernel evaluates the conservative force too (its "
+            "exclusions included)"
+        )
     return False, "split: OpenMM's CustomNonbondedForce evaluates the conservative force (asked)"
 
 

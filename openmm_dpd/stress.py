@@ -68,8 +68,9 @@ def _conservative_pass(
     model: DPDModel, positions: np.ndarray, box: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Conservative forces on every particle (frames: 0) and the conservative pair virial, by
-    a kernel pass with the thermostat off; pairs inside one body are left out, as in the
-    System's own conservative force.  ``box``: the state's box vectors (a sheared box)."""
+    a kernel pass with the thermostat off; pairs inside one body and the model's excluded
+    pairs are left out, as in the System's own conservative force.  ``box``: the state's box
+    vectors (a sheared box)."""
     params = model.params
     is_bead = np.array([t != FRAME_TYPE for t in model.bead_types])
     beads = [t for t in model.bead_types if t != FRAME_TYPE]
@@ -79,6 +80,12 @@ def _conservative_pass(
     if model.bodies is not None:
         body_of[model.bodies.site_particles] = model.bodies.site_body
     n = len(beads)
+    conservative = model.conservative
+    excluded = np.array(
+        [conservative.getExclusionParticles(k) for k in range(conservative.getNumExclusions())],
+        dtype=np.int64,
+    ).reshape(-1, 2)
+    bead_number = np.cumsum(is_bead) - 1  # the kernel's numbering of the beads
     forces, virial = _kernels.pair_forces(
         positions[is_bead],
         np.zeros((n, 3)),
@@ -95,6 +102,7 @@ def _conservative_pass(
         True,
         True,
         0.0 if box is None else float(box[1][0]),
+        exclusions=bead_number[excluded],
     )
     everything = np.zeros_like(positions)
     everything[is_bead] = forces

@@ -5,7 +5,6 @@ import dataclasses
 
 import numpy as np
 import openmm
-import pytest
 
 from openmm_dpd import build_system, create_simulation, sphere, suspension
 from openmm_dpd.observables import ObservableReporter, estimate
@@ -59,13 +58,6 @@ def test_fused_suspension_matches_the_split_one():
     f_split, _ = _forces(model(False))
     f_fused, _ = _forces(model(True))
     assert np.abs(f_fused - f_split).max() < 1e-9 * np.abs(f_split).max()
-
-
-def test_fused_refuses_exclusions():
-    split = build(_scene(False)).model
-    with pytest.raises(ValueError, match="no exclusions"):
-        build_system(split.params, split.bead_types, 5.0, seed=1, positions=split.positions,
-                     exclusions=[(0, 1)], fused=True)  # fmt: skip
 
 
 def test_fused_path_keeps_temperature_and_pressure():

@@ -390,26 +390,29 @@ def test_xml_serializer_keeps_a_sheared_forces_shearing_and_rate():
 
 @needs_plugin
 def test_older_versions_read_back_without_shear_walls_or_conservative_group():
-    """Version 1 predates shear, 2 walls, 3 the conservative group: each reads back without
-    them (a version 3 fused force then reports its conservative part in no group of its own,
-    and a barostat on it is refused by name); a version newer than this build's is refused
-    by number."""
-    assert _plugin().serializationVersion() == 4
+    """Version 1 predates shear, 2 walls, 3 the conservative group, 4 exclusions: each reads
+    back without them (a version 3 fused force then reports its conservative part in no group
+    of its own, and a barostat on it is refused by name); a version newer than this build's
+    is refused by number (tests/test_exclusions.py reads a version 4 back without its
+    exclusions)."""
+    assert _plugin().serializationVersion() == 5
     model, _ = _native_simulation(lambda: _fluid(fused=True))
     xml = openmm.XmlSerializer.serialize(_native_force(model.system))
-    assert 'version="4"' in xml and f'conservativeGroup="{CONSERVATIVE_GROUP}"' in xml
-    assert 'shearing="0"' in xml and 'walls="0"' in xml
-    three = xml.replace('version="4"', 'version="3"').replace(
+    assert 'version="5"' in xml and f'conservativeGroup="{CONSERVATIVE_GROUP}"' in xml
+    assert 'shearing="0"' in xml and 'walls="0"' in xml and "<Exclusions/>" in xml
+    four = xml.replace('version="5"', 'version="4"').replace("<Exclusions/>", "")
+    three = four.replace('version="4"', 'version="3"').replace(
         f' conservativeGroup="{CONSERVATIVE_GROUP}"', ""
     )
     two = three.replace('version="3"', 'version="2"').replace(' walls="0"', "")
     one = two.replace('version="2"', 'version="1"').replace(' shearing="0"', "")
     one = one.replace(' shearRate="0"', "")
     assert "shear" not in one and "walls" not in two and "conservativeGroup" not in three
-    for old in (one, two, three):
+    for old in (one, two, three, four):
         force = _plugin().DPDPairForce.cast(openmm.XmlSerializer.deserialize(old))
         assert not force.getShearing() and force.getDefaultShearRate() == 0.0
-        assert not force.getWalls() and force.getConservativeGroup() == -1
+        assert not force.getWalls() and force.getNumExclusions() == 0
+        assert force.getConservativeGroup() == (CONSERVATIVE_GROUP if old is four else -1)
         assert force.getNumParticles() == model.n_particles
     system = openmm.XmlSerializer.clone(model.system)
     system.removeForce(_pair_index(system))
@@ -417,8 +420,8 @@ def test_older_versions_read_back_without_shear_walls_or_conservative_group():
     system.addForce(openmm.MonteCarloBarostat(394 * openmm.unit.bar, dpd.kelvin(1.0)))
     with pytest.raises(InputError, match=r"setConservativeGroup\(29\)"):
         dpd.DPDVerletIntegrator(system, 0.01)
-    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 5"):
-        openmm.XmlSerializer.deserialize(xml.replace('version="4"', 'version="5"'))
+    with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 6"):
+        openmm.XmlSerializer.deserialize(xml.replace('version="5"', 'version="6"'))
 
 
 def _pair_index(system: openmm.System) -> int:

@@ -237,6 +237,9 @@ public:
     const std::vector<double>& getZigguratF() const;
     void setZiggurat(const std::vector<double>& zigX, const std::vector<double>& zigF);
 
+    void setExclusions(const std::vector<int>& pairs);
+    const std::vector<int>& getExclusions() const;
+    int getNumExclusions() const;
     bool getConservative() const;
     void setConservative(bool conservative);
     bool getThermostat() const;

@@ -5,7 +5,8 @@
 ``create_simulation(standard_fluid(...))`` makes it by default (``openmm-dpd``: the native
 kernel's one pass where it is built), and the split path that OpenMM's
 ``CustomNonbondedForce`` evaluates the conservative force on (``openmm-dpd/split``,
-``fused=False``), (b) OpenMM's ``VerletIntegrator``
+``fused=False``), and a polymer solution on the default path (``openmm-dpd/polymer``: 20 % of
+the beads in chains of 10 with their bonded pairs excluded), (b) OpenMM's ``VerletIntegrator``
 with the same conservative force only, and (c) OpenMM's built-in ``DPDIntegrator`` with the
 same conservative force and γ, and (d) LAMMPS from the PyPI ``lammps`` package when it is
 installed (``pair_style dpd`` with ``fix mvv/dpd``, and with ``fix nve``; 2 OpenMP threads),
@@ -40,6 +41,7 @@ effects it calls for.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform as _platform
@@ -82,6 +84,24 @@ def _equilibrated(box: float, seed: int) -> tuple[DPDModel, np.ndarray, np.ndarr
     simulation.step(100)
     state = simulation.context.getState(getPositions=True, getVelocities=True)
     return model, state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
+
+
+def _polymer_solution(model: DPDModel, positions: np.ndarray, seed: int) -> DPDModel:
+    """The fluid with 20 % of its beads in chains of 10 (harmonic k = 4, r0 = 0, the bonded
+    pairs' conservative term excluded), each chain laid as a random walk of steps 0.5 from
+    its first bead's place: the cost of bonds and exclusions on the default one pass."""
+    n = model.n_particles
+    chains = [list(range(k, k + 10)) for k in range(0, (n // 5) // 10 * 10, 10)]
+    walked = positions.copy()
+    rng = np.random.default_rng(seed)
+    for chain in chains:
+        for a, b in itertools.pairwise(chain):
+            walked[b] = walked[a] + rng.normal(scale=0.5 / np.sqrt(3.0), size=3)
+    walked %= model.box_lengths
+    bonds = [(c[m], c[m + 1]) for c in chains for m in range(9)]
+    return build_system(model.params, model.bead_types, model.box_lengths, seed,
+                        positions=walked, bonds=bonds, exclude_bonded=True,
+                        polymers=chains)  # fmt: skip
 
 
 def _peer_context(model: DPDModel, integrator: openmm.Integrator, positions, velocities,
@@ -144,6 +164,9 @@ def _bench_size(
         simulation = create_simulation(built, dt=dt, route=route, **chosen)
         simulation.context.setVelocities(velocities)
         simulations[engine] = simulation
+    polymer = create_simulation(_polymer_solution(model, positions, seed), dt=dt, **on)
+    polymer.step(20)  # the walks' first steps relax the chains
+    simulations["openmm-dpd/polymer"] = polymer
     verlet = openmm.VerletIntegrator(dt)
     dpd = openmm.DPDIntegrator(kelvin(model.params.kT), GAMMA, 1.0, dt)
     contexts = [_peer_context(model, integrator, positions, velocities, platform, precision)
@@ -178,6 +201,8 @@ def _bench_size(
     if "lammps" in ms:
         for row in out[:2]:
             row["ratio_to_lammps"] = ms["lammps"] / row["ms_per_step"]
+    polymer_row = next(row for row in out if row["engine"] == "openmm-dpd/polymer")
+    polymer_row["ratio_per_bead_to_openmm_dpd"] = polymer_row["ratio_to_openmm_dpd"]
     return out
 
 
@@ -318,6 +343,13 @@ def _print_table(rows: list[dict]) -> None:
                 f"N = {row['n_particles']}: {row['engine']} throughput / lammps (mvv/dpd) = "
                 f"{row['ratio_to_lammps']:.2f}"
             )
+    for row in rows:
+        if "ratio_per_bead_to_openmm_dpd" in row:
+            print(
+                f"N = {row['n_particles']}: openmm-dpd/polymer (20 % in chains of 10, bonded "
+                f"pairs excluded) costs {row['ratio_per_bead_to_openmm_dpd']:.2f}x the fluid "
+                "per bead"
+            )
     sizes = sorted({row["n_particles"] for row in rows})
     for engine in ("openmm-dpd", "openmm-dpd/split"):
         cost = {r["n_particles"]: 1 / r["particle_steps_per_s"] for r in rows
@@ -377,7 +409,7 @@ def _step_command(args: argparse.Namespace) -> int:
                 f"{bodies['engine']}: {bodies['bodies']} spheres of {bodies['beads_per_body']} "
                 f"beads (~10 % volume) in the N = {fluid['n_particles']} box: "
                 f"{bodies['ms_per_step']:.2f} ms/step vs {fluid['ms_per_step']:.2f} for pure "
-                f"fluid (split path), ratio {bodies['ratio_to_fluid']:.2f}"
+                f"fluid (the default, one pass), ratio {bodies['ratio_to_fluid']:.2f}"
             )
         rows.extend(suspended)
     if args.json:

@@ -107,6 +107,16 @@ void DPDPairForce::setBodyFrames(const vector<vector<int> >& frames) {
     this->frames = frames;
 }
 
+void DPDPairForce::setExclusions(const vector<int>& pairs) {
+    if (pairs.size() % 2 != 0)
+        throw OpenMMException("DPDPairForce: exclusions are pairs: p1, p2, p1, p2, ...");
+    for (size_t k = 0; k < pairs.size(); k += 2)
+        if (pairs[k] < 0 || pairs[k + 1] < 0 || pairs[k] == pairs[k + 1])
+            throw OpenMMException("DPDPairForce: an exclusion joins two different particles (got " +
+                                  to_string(pairs[k]) + ", " + to_string(pairs[k + 1]) + ")");
+    exclusions = pairs;
+}
+
 void DPDPairForce::setZiggurat(const vector<double>& zigX, const vector<double>& zigF) {
     checkZiggurat(zigX, zigF);
     this->zigX = zigX;
@@ -180,6 +190,10 @@ void DPDPairForce::check(int numParticles) const {
         for (int p : frame)
             if (p < 0 || p >= numParticles)
                 throw OpenMMException("DPDPairForce: a body frame names a particle outside the System");
+    for (int p : exclusions)
+        if (p >= numParticles || pairKey[p] < 0)
+            throw OpenMMException("DPDPairForce: exclusion of particle " + to_string(p) +
+                                  (p >= numParticles ? ", outside the System" : ", which takes no part in the pairs"));
     if (!walls)
         return;
     if (shearing)

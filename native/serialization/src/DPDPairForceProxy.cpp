@@ -44,6 +44,10 @@ void DPDPairForceProxy::serialize(const void* object, SerializationNode& node) c
                 .setDoubleProperty("a", force.getA()[k])
                 .setDoubleProperty("rCut", force.getRCut()[k]);
         }
+    SerializationNode& exclusions = node.createChildNode("Exclusions");
+    const vector<int>& excluded = force.getExclusions();
+    for (size_t k = 0; k < excluded.size(); k += 2)
+        exclusions.createChildNode("Exclusion").setIntProperty("p1", excluded[k]).setIntProperty("p2", excluded[k + 1]);
     SerializationNode& frames = node.createChildNode("BodyFrames");
     for (const vector<int>& frame : force.getBodyFrames()) {
         SerializationNode& f = frames.createChildNode("Frame");
@@ -133,6 +137,14 @@ void* DPDPairForceProxy::deserialize(const SerializationNode& node) const {
                 reach.push_back(r.getDoubleProperty("reach"));
             force->setWalls(walls.getDoubleProperty("lowerY"), walls.getDoubleProperty("upperY"), beads[0], beads[1],
                             walls.getDoubleProperty("lowerSpeed"), walls.getDoubleProperty("upperSpeed"), reach);
+        }
+        if (stored >= 5) {  // versions 1 to 4 predate exclusions
+            vector<int> excluded;
+            for (const SerializationNode& e : node.getChildNode("Exclusions").getChildren()) {
+                excluded.push_back(e.getIntProperty("p1"));
+                excluded.push_back(e.getIntProperty("p2"));
+            }
+            force->setExclusions(excluded);
         }
         force->setComputeVirial(node.getBoolProperty("computeVirial", false));
         force->setConservativeGroup(node.getIntProperty("conservativeGroup", -1));  // from version 4

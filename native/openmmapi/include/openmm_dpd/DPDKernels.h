@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "openmm_dpd/internal/dpd_exclusions.h"
+
 namespace OpenMMDPD {
 
 /* The global parameters of one evaluation, read from the Context. */
@@ -209,6 +211,7 @@ struct DPDTables {
     int numTypes = 0;
     std::vector<double> gamma, a, rCut, zigX, zigF;
     bool conservative = false, thermostat = false;
+    DPDExclusionTable exclusions;  // by particle index (DPDPairForce::setExclusions)
     void read(const DPDPairForce& force) {
         numTypes = force.getNumTypes();
         gamma = force.getGamma();
@@ -218,7 +221,11 @@ struct DPDTables {
         zigF = force.getZigguratF();
         conservative = force.getConservative();
         thermostat = force.getThermostat();
+        exclusions = DPDExclusionTable::of(force.getExclusions(), force.getNumParticles());
     }
+    /* The pair's conservative strength a: 0 where the pair is excluded (its w e stays out of the
+       force, the virial and the energy alike). */
+    double pairA(int t, int i, int j) const { return exclusions.empty() || !exclusions.excludes(i, j) ? a[t] : 0.0; }
 };
 
 class CalcDPDPairForceKernel : public OpenMM::KernelImpl {

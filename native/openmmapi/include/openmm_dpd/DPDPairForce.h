@@ -152,6 +152,18 @@ public:
 
     bool getConservative() const { return conservative; }
     void setConservative(bool conservative) { this->conservative = conservative; }
+
+    /*
+     * Pairs without a conservative term (a CustomNonbondedForce's exclusions: bonded
+     * neighbours with exclude_bonded): left out of the forces of a fused force and of the
+     * conservative part of the virial of either (the split path's CustomNonbondedForce
+     * excludes them from its forces); their dissipative and random terms stay.  `pairs` is
+     * flat: p1, p2, p1, p2, ... (particle indices, each pair once, p1 != p2, neither inert).
+     * Reaches a live Context through updateParametersInContext.
+     */
+    void setExclusions(const std::vector<int>& pairs);
+    const std::vector<int>& getExclusions() const { return exclusions; }
+    int getNumExclusions() const { return (int) exclusions.size() / 2; }
     bool getThermostat() const;
     double getMaxCutoff() const;
     /* The default of dpd_seed (an integer 0 <= seed < 2^53, kept as a double parameter). */
@@ -259,6 +271,7 @@ private:
     int numTypes;
     std::vector<double> gamma, a, rCut, zigX, zigF;
     std::vector<std::vector<int> > frames;
+    std::vector<int> exclusions;
     bool conservative, computeVirial, shearing = false, walls = false;
     int conservativeGroup = -1;
     double seed, kT, shearRate = 0.0;

@@ -161,7 +161,7 @@ void CommonCalcDPDPairForceKernel::copyParametersToContext(ContextImpl& context,
 
 void CommonCalcDPDPairForceKernel::upload(const DPDPairForce& force) {
     int oldTypes = numTypes, oldSites = numSites, oldBodies = numBodies;
-    bool oldConservative = conservative;
+    bool oldConservative = conservative, oldExcludes = !exclusions.empty();
     read(force);
     int n = (int) force.getTypes().size();
     vector<mm_int4> infoVec(n);
@@ -193,10 +193,19 @@ void CommonCalcDPDPairForceKernel::upload(const DPDPairForce& force) {
         changed |= ensureArray(cc, bodyVelocity, numBodies, 4 * mixedSize, "dpdBodyVelocity");
         changed |= ensureArray(cc, bodyOmega, numBodies, 4 * mixedSize, "dpdBodyOmega");
     }
+    // the exclusions' table (a one-element array where there are none: the program then
+    // compiles without their lookup)
+    changed |= ensureArray(cc, exclusionStart, n + 1, sizeof(int), "dpdExclusionStart");
+    changed |= ensureArray(cc, exclusionPartner, max(1, (int) exclusions.partner.size()), sizeof(int),
+                           "dpdExclusionPartner");
+    exclusionStart.upload(exclusions.start);
+    if (!exclusions.empty())
+        exclusionPartner.upload(exclusions.partner);
     tableKT = -1.0;  // upload the table at the next evaluation
-    // the program is specialised on the number of types and the conservative flag, and its
-    // kernels hold the arrays: compile again where either changed
-    if (changed || numTypes != oldTypes || conservative != oldConservative || numSites != oldSites || numBodies != oldBodies)
+    // the program is specialised on the number of types, the conservative flag and whether
+    // there are exclusions, and its kernels hold the arrays: compile again where one changed
+    if (changed || numTypes != oldTypes || conservative != oldConservative || numSites != oldSites ||
+        numBodies != oldBodies || oldExcludes != !exclusions.empty())
         compiled = false;
 }
 
@@ -216,6 +225,8 @@ void CommonCalcDPDPairForceKernel::compile() {
         defines["CONSERVATIVE"] = "1";
     if (shearing)
         defines["SHEARING"] = "1";
+    if (!exclusions.empty())
+        defines["EXCLUSIONS"] = "1";
     ComputeProgram program = cc.compileProgram(DPDKernelSources::preamble + DPDKernelSources::noise + DPDKernelSources::rigid +
                                                  DPDKernelSources::pair + DPDKernelSources::verlet + DPDKernelSources::pairs,
                                                  defines);
@@ -284,6 +295,8 @@ void CommonCalcDPDPairForceKernel::compile() {
     pairKernel->addArg();  // the thermostat's terms too (else the conservative alone)
     pairKernel->addArg();  // compute the conservative energy
     pairKernel->addArg(energyPerThread);
+    pairKernel->addArg(exclusionStart);
+    pairKernel->addArg(exclusionPartner);
     addKernel->addArg(pairForce);
     addKernel->addArg(cc.getLongForceBuffer());
     addKernel->addArg(cc.getAtomIndexArray());

@@ -63,6 +63,7 @@ private:
     OpenMM::ComputeArray info, table, pairForce, lastForce, virialBuffer, siteVelocity, zigXArray, zigFArray;
     OpenMM::ComputeArray frames, sites, internalIndex, bodyCentre, bodyVelocity, bodyOmega, savedPosq, differs;
     OpenMM::ComputeArray imageY, errorFlag, energyPerThread;
+    OpenMM::ComputeArray exclusionStart, exclusionPartner;  // DPDExclusionTable, by original index
     // the predictor's a(t) by original index, the positions it belongs to, the predicted velocities;
     // the a(t) of the last drift (by original index) and its dpd_step
     OpenMM::ComputeArray stepAcceleration, stepPosq, predicted, kickFrom;

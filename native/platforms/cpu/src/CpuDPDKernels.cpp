@@ -134,6 +134,7 @@ void CpuCalcDPDPairForceKernel::initialize(const System& system, const DPDPairFo
             siteIndex[i] = numSites++;
         }
     }
+    keyExclusions = DPDExclusionTable::of(force.getExclusions(), *max_element(key.begin(), key.end()) + 1, key);
     conservativeTable.clear();
     for (size_t t = 0; t < gamma.size(); t++) {
         table.push_back(Entry{gamma[t], 0.0, a[t], rCut[t], rCut[t] * rCut[t]});
@@ -199,6 +200,7 @@ struct Walk {
     const int* start;
     const double *X, *Y, *Z, *VX, *VY, *VZ;
     const int *T, *B, *K;
+    const DPDExclusionTable* excluded;  // by pair key; null where the force excludes nothing
     double* F;
 };
 
@@ -337,6 +339,7 @@ void CpuCalcDPDPairForceKernel::slabPairs(int cx, const Pass& pass) {
     w.T = typ.data();
     w.B = bod.data();
     w.K = nkey.data();
+    w.excluded = keyExclusions.empty() ? nullptr : &keyExclusions;
     w.F = forces.data();
     ops[simd]->walk(w, cx, &slabSums[13 * cx]);
 }

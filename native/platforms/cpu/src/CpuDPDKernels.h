@@ -106,6 +106,7 @@ private:
     std::vector<int> beads, type, body, key, siteIndex;
     std::vector<std::array<int, 4> > frames;
     std::vector<Entry> table, conservativeTable;  // conservativeTable: gamma = sigma = 0
+    DPDExclusionTable keyExclusions;  // the exclusions by pair key, the walk's bead label
     double rcMax = 0;
     int simd = 0;  // the pair walk's instruction set: 0 baseline, 1 AVX2, 2 AVX-512
     // of one evaluation, kept between calls

@@ -51,7 +51,7 @@ DPD_INLINE void flush(const Walk& w, const Range* ranges, Batch& b, int count) {
         b.dvz[n] = VZ[si] - VZ[sj];
         b.gamma[n] = e.gamma;
         b.sigma[n] = e.sigma;
-        b.a[n] = e.a;
+        b.a[n] = w.excluded != nullptr && w.excluded->excludes(K[si], K[sj]) ? 0.0 : e.a;  // no C for an excluded pair
         b.rc[n] = e.rc;
         n += !(r2 >= e.rc2) & !(bi >= 0 && B[sj] == bi);  // a NaN distance stays: its force reports it
     }

@@ -154,8 +154,9 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
             return;
         int lo = min(key[i], key[j]), hi = max(key[i], key[j]);
         double theta = thermostatTerms ? dpdGaussian(stepKey, (dpd_u64) lo, (dpd_u64) hi, zigX.data(), zigF.data()) : 0.0;
+        double aij = pairA(t, i, j);
         DPDPair p = dpdPairForce(d[0], d[1], d[2], r2, v[i][0] - up * shearVelocity - v[j][0], v[i][1] - v[j][1],
-                                 v[i][2] - v[j][2], friction[t], sigma[t], a[t], rc, theta, invSqrtDt);
+                                 v[i][2] - v[j][2], friction[t], sigma[t], aij, rc, theta, invSqrtDt);
         double f = dpdPairTotal(p, conservative);
         Vec3 force(f * p.ex, f * p.ey, f * p.ez);
         forces[i] += force;
@@ -169,7 +170,7 @@ void ReferenceCalcDPDPairForceKernel::pairs(const vector<Vec3>& x, const vector<
             }
         }
         if (energy != nullptr && conservative)
-            *energy += dpdPairEnergy(p.r, a[t], rc);
+            *energy += dpdPairEnergy(p.r, aij, rc);
     };
     for (int cx = 0; cx < grid[0]; cx++)
         for (int cy = 0; cy < grid[1]; cy++)

@@ -117,7 +117,8 @@ DEVICE void dpdOnePair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, 
         GLOBAL const real4* RESTRICT table, GLOBAL mm_ulong* RESTRICT pairForce, mm_ulong stepKey, mixed invSqrtDt,
         GLOBAL const dpd_real* RESTRICT zigX, GLOBAL const dpd_real* RESTRICT zigF, int computeVirial, mm_long* f1,
         mm_long* vir, mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS,
-        int thermostatTerms, int computeEnergy, mixed* energy) {
+        int thermostatTerms, int computeEnergy, mixed* energy, GLOBAL const int* RESTRICT exclusionStart,
+        GLOBAL const int* RESTRICT exclusionPartner) {
     int orig1 = atomIndex[atom1];
     int orig2 = atomIndex[atom2];
     int4 p1 = info[orig1];
@@ -133,6 +134,11 @@ DEVICE void dpdOnePair(int atom1, int atom2, GLOBAL const real4* RESTRICT posq, 
     real4 t = table[p1.x * NUM_TYPES + p2.x];  // gamma, sigma, a, r_cut
     if (r2 >= t.w * t.w || r2 == 0)
         return;
+#ifdef EXCLUSIONS
+    for (int k = exclusionStart[orig1]; k < exclusionStart[orig1 + 1]; k++)
+        if (exclusionPartner[k] == orig2)
+            t.z = 0;  // an excluded pair: no conservative term (DPDPairForce::setExclusions)
+#endif
     mixed4 v1 = (p1.y >= 0 ? siteVelocity[orig1] : velm[atom1]);
     mixed4 v2 = (p2.y >= 0 ? siteVelocity[orig2] : velm[atom2]);
 #ifdef SHEARING
@@ -190,7 +196,7 @@ DEVICE void dpdFlush(int atom1, mm_long* f1, GLOBAL mm_ulong* RESTRICT pairForce
 
 #define DPD_PAIR_ARGS posq, velm, atomIndex, info, siteVelocity, table, pairForce, stepKey, invSqrtDt, zigX, zigF, \
         computeVirial, f1, vir, shearVelocity, imageY, errorFlag, periodicBoxSize, invPeriodicBoxSize, periodicBoxVecX, \
-        periodicBoxVecY, periodicBoxVecZ, thermostatTerms, computeEnergy, &energy
+        periodicBoxVecY, periodicBoxVecZ, thermostatTerms, computeEnergy, &energy, exclusionStart, exclusionPartner
 
 KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RESTRICT velm, GLOBAL const int* RESTRICT atomIndex,
         GLOBAL const int4* RESTRICT info, GLOBAL const mixed4* RESTRICT siteVelocity, GLOBAL const real4* RESTRICT table,
@@ -199,7 +205,8 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
         GLOBAL const int2* RESTRICT exclusionTiles, int numExclusionTiles, GLOBAL const int* RESTRICT tiles,
         GLOBAL const unsigned int* RESTRICT interactionCount, GLOBAL const int* RESTRICT interactingAtoms, unsigned int maxTiles,
         mixed shearVelocity, GLOBAL const int* RESTRICT imageY, GLOBAL int* RESTRICT errorFlag, DPD_BOX_ARGS,
-        int thermostatTerms, int computeEnergy, GLOBAL mixed* RESTRICT energyPerThread) {
+        int thermostatTerms, int computeEnergy, GLOBAL mixed* RESTRICT energyPerThread,
+        GLOBAL const int* RESTRICT exclusionStart, GLOBAL const int* RESTRICT exclusionPartner) {
     const int totalWarps = GLOBAL_SIZE / TILE_SIZE;
     const int warp = GLOBAL_ID / TILE_SIZE;
     const int tgx = GLOBAL_ID & (TILE_SIZE - 1);

@@ -20,7 +20,7 @@ namespace OpenMMDPD {
 
 class DPDPairForceProxy : public OpenMM::SerializationProxy {
 public:
-    static int version() { return 4; }
+    static int version() { return 5; }
     DPDPairForceProxy();
     void serialize(const void* object, OpenMM::SerializationNode& node) const override;
     void* deserialize(const OpenMM::SerializationNode& node) const override;

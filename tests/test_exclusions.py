@@ -1,0 +1,168 @@
+"""Exclusions on the one pass: the pair kernel leaves out the conservative term of an excluded
+pair (bonded neighbours with ``exclude_bonded``) and keeps its dissipative and random terms,
+as the split path does (its ``CustomNonbondedForce`` excludes the pair; its pair force leaves
+the pair out of the conservative virial only).  At one state (positions, velocities,
+``dpd_step`` and Δt of a running split simulation) the forces and the conservative energy
+of every group of the one-pass System on each native platform equal those of the split System
+on the Reference platform: to 1e-12 of the largest force in double precision (what differs is
+the order of the sums; 7.8e-16 measured), 1e-9 on OpenCL, whose fixed-point force buffers
+(2^-32) round every pair's force to 2.3e-10 (2.0e-11 measured).  The numba route's one pass
+(the native kernels' oracle) excludes the same pairs, and the conservative virial of either
+path leaves them out, as the pressure must.  The models: a
+polymer solution and a suspension with polymers (bodies, sites and exclusions in one pass).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import openmm
+import pytest
+from test_parity import NATIVE
+
+import openmm_dpd as dpd
+from openmm_dpd import _native
+from openmm_dpd.model import build_system, outside_bodies
+from openmm_dpd.rigid import place_bodies
+
+BOX = 6.0
+
+
+def _model(bodies: bool, fused: bool | None):
+    base = dpd.standard_fluid(box=BOX, seed=8)
+    placed = place_bodies([dpd.sphere(1.2, "W")] * 2, BOX, seed=8, gap=0.0) if bodies else []
+    solvent = base.positions[outside_bodies(base.positions, placed, BOX)] if bodies else None
+    positions = base.positions if solvent is None else solvent
+    # chains of 8 whose beads start near each other (a bond's partners are within reach)
+    chains = [list(range(k, k + 8)) for k in range(0, 160, 8)]
+    positions = positions.copy()
+    rng = np.random.default_rng(3)
+    for chain in chains:
+        for a, b in itertools.pairwise(chain):
+            positions[b] = (positions[a] + rng.normal(scale=0.3, size=3)) % BOX
+    bonds = [(c[m], c[m + 1]) for c in chains for m in range(7)]
+    return build_system(
+        base.params, ["W"] * len(positions), BOX, 8, positions=positions, bonds=bonds,
+        exclude_bonded=True, polymers=chains, bodies=placed, fused=fused,
+    )  # fmt: skip
+
+
+def _state(bodies: bool) -> openmm.State:
+    """A state some steps into a split run: velocities, dpd_step and dpd_dt set."""
+    model = _model(bodies, fused=False)
+    simulation = dpd.create_simulation(model, dt=0.01, platform="Reference")
+    simulation.step(5)
+    return simulation.context.getState(getPositions=True, getVelocities=True, getParameters=True)
+
+
+def _forces_and_energy(model, platform: str, state: openmm.State):
+    integrator = dpd.DPDVerletIntegrator(model.system, dt=0.01)
+    properties = {"Precision": "double"} if platform == "OpenCL" else {}
+    context = openmm.Context(
+        model.system, integrator, openmm.Platform.getPlatformByName(platform), properties
+    )
+    context.setState(state)
+    everything = context.getState(getForces=True, getEnergy=True)
+    return everything.getForces(asNumpy=True)._value, everything.getPotentialEnergy()._value
+
+
+def _needs_plugin() -> None:
+    if _native.availability("Reference") is not None:
+        pytest.skip("the native plugin is not built (the numba route's one pass has none)")
+
+
+@pytest.mark.parametrize("platform", NATIVE)
+@pytest.mark.parametrize("bodies", [False, True], ids=["polymer", "polymer suspension"])
+def test_the_one_pass_with_exclusions_gives_the_split_paths_forces(platform, bodies):
+    _needs_plugin()
+    one_pass = _model(bodies, fused=None)
+    assert one_pass.pair.conservative and "one pass" in one_pass.evaluation
+    assert not any(isinstance(f, openmm.CustomNonbondedForce) for f in one_pass.system.getForces())
+    state = _state(bodies)
+    expected, expected_energy = _forces_and_energy(_model(bodies, fused=False), "Reference", state)
+    forces, energy = _forces_and_energy(one_pass, platform, state)
+    tolerance = 1e-9 if platform == "OpenCL" else 1e-12
+    scale = np.abs(expected).max()
+    assert np.abs(forces - expected).max() < tolerance * scale
+    assert abs(energy - expected_energy) < 1e-12 * abs(expected_energy)
+    # without its exclusions the one pass adds the bonded pairs' repulsion: the test can see it
+    unexcluded = _model(bodies, fused=None)
+    unexcluded.pair.force.setExclusions([])
+    forces, _ = _forces_and_energy(unexcluded, platform, state)
+    assert np.abs(forces - expected).max() > 1e-3 * scale
+
+
+def test_exclusions_make_an_xml_round_trip_and_older_versions_read_back_without():
+    _needs_plugin()
+    model = _model(False, fused=None)
+    xml = openmm.XmlSerializer.serialize(model.system)
+    copy = openmm.XmlSerializer.deserialize(xml)
+    force = dpd.forces.pair_force_of(copy).force
+    assert force.getNumExclusions() == 20 * 7
+    assert list(force.getExclusions()) == list(model.pair.force.getExclusions())
+    old = xml.replace('version="5"', 'version="4"')
+    assert (
+        dpd.forces.pair_force_of(openmm.XmlSerializer.deserialize(old)).force.getNumExclusions()
+        == 0
+    )
+
+
+@pytest.mark.parametrize("platform", ["Reference", "CPU"])
+def test_the_numba_routes_one_pass_excludes_the_same_pairs(platform):
+    # the oracle of the native kernels: its one pass, Reference's split path at one state
+    state = _state(False)
+    expected, _ = _forces_and_energy(_model(False, fused=False), "Reference", state)
+    model = _model(False, fused=True)
+    model.pair.use_route(model.system, "numba")
+    simulation = dpd.create_simulation(model, dt=0.01, platform=platform, route="numba")
+    context = simulation.context
+    context.setPositions(state.getPositions())
+    context.setVelocities(state.getVelocities())
+    for name in context.getParameters():  # the numba route's force has fewer parameters
+        context.setParameter(name, state.getParameters()[name])
+    forces = simulation.context.getState(getForces=True).getForces(asNumpy=True)._value
+    assert np.abs(forces - expected).max() < 1e-12 * np.abs(expected).max()
+
+
+@pytest.mark.parametrize("fused", [False, None], ids=["split", "one pass"])
+def test_the_pressure_leaves_the_excluded_pairs_conservative_virial_out(fused):
+    # the kernel's conservative virial, on either path, against the configurational virial
+    # of the model's own CustomNonbondedForce (excluded pairs left out), by finite strain
+    model = _model(False, fused=fused)
+    model.pair.compute_virial = True
+    simulation = dpd.create_simulation(model, dt=0.01, platform="Reference")
+    simulation.step(3)
+    positions = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    model.pair.read_from(simulation.context)
+    kernel = np.diag(model.pair.last_virial[0])
+    reference = _finite_strain_virial(model, positions)
+    # central differences at h = 1e-6: truncation ~h^2, rounding ~1e-16/h of the energy
+    assert np.abs(kernel - reference).max() < 1e-6 * np.abs(reference).max()
+
+
+def _finite_strain_virial(model, positions) -> np.ndarray:
+    """W_aa = -dU/d(eps_aa) of the model's own CustomNonbondedForce (excluded pairs left
+    out), by central differences of a stretch of positions and box along a (the box stays
+    rectangular, as OpenMM needs)."""
+    system = openmm.System()
+    for _ in range(model.n_particles):
+        system.addParticle(1.0)
+    box = np.diag(model.box_lengths)
+    system.setDefaultPeriodicBoxVectors(*(box * openmm.unit.nanometer))
+    system.addForce(openmm.XmlSerializer.clone(model.conservative))
+    context = openmm.Context(
+        system, openmm.VerletIntegrator(0.01), openmm.Platform.getPlatformByName("Reference")
+    )
+    virial = np.zeros(3)
+    h = 1e-6
+    for a in range(3):
+        energies = []
+        for sign in (1, -1):
+            strain = np.eye(3)
+            strain[a, a] += sign * h
+            context.setPeriodicBoxVectors(*((box @ strain) * openmm.unit.nanometer))
+            context.setPositions(positions @ strain)
+            energies.append(context.getState(getEnergy=True).getPotentialEnergy()._value)
+        virial[a] = -(energies[0] - energies[1]) / (2 * h)
+    return virial
