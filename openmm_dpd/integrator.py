@@ -710,6 +710,30 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         """The Lees–Edwards shear this integrator drives (None: the System does not shear)."""
         return self._shear
 
+    def per_dof_passes(self) -> dict[str, int]:
+        """The per-DOF passes (``ComputePerDof`` steps) the script runs in a step that carries
+        a(t) (not those that make it anew after a change between steps), on the host
+        platforms (Reference, CPU) and on the device ones (OpenCL, CUDA, HIP), which differ
+        where the split path's kernel form has its device branch; a self-consistent
+        iteration's passes count once."""
+        counts = {"host": 0, "device": 0}
+        conditions: list[str] = []
+        blocks = (openmm.CustomIntegrator.IfBlockStart, openmm.CustomIntegrator.WhileBlockStart)
+        for k in range(self.getNumComputations()):
+            kind, _, expression = self.getComputationStep(k)
+            if kind in blocks:
+                conditions.append(expression)
+            elif kind == openmm.CustomIntegrator.BlockEnd:
+                conditions.pop()
+            elif kind == openmm.CustomIntegrator.ComputePerDof:
+                if any("moved" in c for c in conditions):
+                    continue
+                host = not any(f"{KERNEL_STEPS_PARAMETER} < " in c for c in conditions)
+                device = not any(f"{KERNEL_STEPS_PARAMETER} > " in c for c in conditions)
+                counts["host"] += host
+                counts["device"] += device
+        return counts
+
     def pretty_format(self) -> str:
         """The integrator script, one computation per line."""
         lines = []

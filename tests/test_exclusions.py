@@ -23,6 +23,7 @@ from test_parity import NATIVE
 
 import openmm_dpd as dpd
 from openmm_dpd import _native
+from openmm_dpd.forces import CONSERVATIVE_GROUP
 from openmm_dpd.model import build_system, outside_bodies
 from openmm_dpd.rigid import place_bodies
 
@@ -166,3 +167,23 @@ def _finite_strain_virial(model, positions) -> np.ndarray:
             energies.append(context.getState(getEnergy=True).getPotentialEnergy()._value)
         virial[a] = -(energies[0] - energies[1]) / (2 * h)
     return virial
+
+
+@pytest.mark.parametrize("route", ["native", "numba"])
+@pytest.mark.parametrize("fused", [None, False], ids=["one pass", "split"])
+def test_a_query_of_every_group_counts_the_conservative_term_once(route, fused):
+    # every group at once against the groups the step reads (the pair force's 31, the
+    # bonds' and, on the split path, the CustomNonbondedForce's): the same forces and energy
+    if route == "native":
+        _needs_plugin()
+    model = _model(False, fused=fused)
+    simulation = dpd.create_simulation(model, dt=0.01, platform="Reference", route=route)
+    simulation.step(3)
+    read = {f.getForceGroup() for f in model.system.getForces()} - {CONSERVATIVE_GROUP}
+    parts = [simulation.context.getState(getForces=True, getEnergy=True, groups={g}) for g in read]
+    forces = sum(p.getForces(asNumpy=True)._value for p in parts)
+    energy = sum(p.getPotentialEnergy()._value for p in parts)
+    every = simulation.context.getState(getForces=True, getEnergy=True)
+    scale = np.abs(forces).max()
+    assert np.abs(every.getForces(asNumpy=True)._value - forces).max() < 1e-12 * scale
+    assert abs(every.getPotentialEnergy()._value - energy) <= 1e-12 * abs(energy)

@@ -69,3 +69,13 @@ def test_the_script_and_the_kernels_name_their_marks():
     for path in sources:
         text = path.read_text()
         assert not re.search(r"(evaluation|mark) [!=]= [0-9]", text), path
+
+
+def test_the_force_takes_its_form_from_the_declaration_alone():
+    # not from the script's text, nor the platform's name (the force count only checks the
+    # declared form against the System: a force added after the integrator was made)
+    api = [p for p in (ROOT / "native" / "openmmapi").rglob("*") if p.suffix in {".h", ".cpp"}]
+    for path in api:
+        text = path.read_text()
+        assert "getComputationStep" not in text, path
+        assert "getPlatform().getName()" not in text, path

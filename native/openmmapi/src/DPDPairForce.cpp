@@ -266,8 +266,7 @@ void DPDPairForceImpl::initialize(ContextImpl& context) {
     kernel().initialize(system, owner);
     initialCutoff = owner.getMaxCutoff();
     initialShearing = owner.getShearing();
-    const string platform = context.getPlatform().getName();
-    hostPlatform = platform == "Reference" || platform == "CPU";
+    hostArrays = kernel().onHostArrays();
     int numParticles = system.getNumParticles();
     bodyOf.assign(numParticles, -1);
     mass.resize(numParticles);
@@ -611,7 +610,7 @@ map<string, double> DPDPairForceImpl::getDefaultParameters() {
                                       {DPDPairForce::iterationParameter(), 0.0},
                                       {DPDPairForce::evaluationParameter(), 0.0},
                                       {DPDPairForce::lambdaParameter(), 0.0},
-                                      {DPDPairForce::kernelStepsParameter(), hostPlatform ? 1.0 : 0.0},
+                                      {DPDPairForce::kernelStepsParameter(), hostArrays ? 1.0 : 0.0},
                                       {DPDPairForce::stepsDoneParameter(), 0.0},
                                       {DPDPairForce::formParameter(), 0.0}};
     if (owner.getShearing())

@@ -246,6 +246,10 @@ public:
     /* Whether the kernel's a(t) for the predictor belongs to the Context's dpd_step and
        positions; and, where not, the integrator's a(t) to take instead. */
     virtual bool hasStepAcceleration(OpenMM::ContextImpl& context) = 0;
+    /* Whether the Context's arrays are host memory, where the kernel's drift and kick may take
+       the integrator's a(t) at the cost of a copy (DPDPairForce::kernelStepsParameter): the
+       host kernels' answer; a device kernel's is false. */
+    virtual bool onHostArrays() const { return true; }
     virtual void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) = 0;
     /* The step's drift and kick (update steps marked DPDStepValues::DRIFT, before dpd_step is
        raised, and KICK): the integrator's script has the kernel move the particles (x <- x +

@@ -19,6 +19,7 @@ typedef void (*DPDRebuildNeighbourList)(OpenMM::ComputeContext& cc);
 
 class CommonCalcDPDPairForceKernel : public CalcDPDPairForceKernel, private DPDTables {
 public:
+    bool onHostArrays() const override { return false; }  // the device's arrays
     CommonCalcDPDPairForceKernel(std::string name, const OpenMM::Platform& platform, OpenMM::ComputeContext& cc,
                                  DPDRebuildNeighbourList rebuild)
         : CalcDPDPairForceKernel(name, platform), cc(cc), rebuild(rebuild) {}

@@ -60,7 +60,7 @@ private:
     int form = -1;  // the form the integrator's script declared (DPDPairForce::formParameter), -1 before
     bool predicts = false;  // the kernel drifts, forms the predictor and kicks (Form::KernelSteps)
     bool ownsEveryForce = false;  // F/m is the whole a(t) (Form::PairOnly)
-    bool hostPlatform = false;    // Reference or CPU: the integrator's a is a copy away
+    bool hostArrays = false;  // the kernel's arrays are the host's: the integrator's a is a copy away
     std::vector<int> bodyOf;  // the rigid body of each particle (frame or site), -1 for none
     bool stepEndKnown = false;  // whether a step ended in this Context (its kernel keeps the state)
     long long stepEndToken = 0;  // the integrator's count of steps then (DPDPairForce::stepsDoneParameter)
