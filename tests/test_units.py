@@ -120,6 +120,7 @@ NOT_BUILDERS = {
     "DPDVerletIntegrator.bind": "ties to a Context",
     "DPDVerletIntegrator.step": "a step count",
     "DPDVerletIntegrator.pretty_format": "a listing",
+    "DPDVerletIntegrator.per_dof_passes": "a listing",
     "Estimate": "a statistical result (output)",
     "ObservableReporter": "a reporter: an interval in steps and switches",
     "ObservableReporter.describeNextReport": "OpenMM's reporter protocol",
