@@ -63,6 +63,8 @@ def _forces_and_energy(model, platform: str, state: openmm.State):
     context = openmm.Context(
         model.system, integrator, openmm.Platform.getPlatformByName(platform), properties
     )
+    if model.pair.route == "numba":  # its PythonForce reads the velocities from its Context
+        integrator.bind(context)
     context.setState(state)
     everything = context.getState(getForces=True, getEnergy=True)
     return everything.getForces(asNumpy=True)._value, everything.getPotentialEnergy()._value
