@@ -51,7 +51,7 @@ DRIFT_MARK, KICK_MARK, END_MARK, CHECK_MARK = 3, 4, 5, 6
 # the form of the integrator's step, which its script declares first in every step on the
 # native route (DPDPairForce::formParameter): a sum of these flags (DPDPairForce::Form)
 FORM_PARAMETER = "dpd_form"
-FORM_KERNEL_STEPS, FORM_PAIR_ONLY, FORM_TRACKS_MOVES = 1, 2, 4
+FORM_KERNEL_STEPS, FORM_PAIR_ONLY, FORM_TRACKS_MOVES, FORM_DECLARED = 1, 2, 4, 8
 # the integrator's count of steps, kept by the force with the state a step left: a checkpoint
 # restores it, a State does not
 STEPS_DONE_PARAMETER = "dpd_steps_done"

@@ -45,6 +45,7 @@ from .forces import (
     DT_PARAMETER,
     END_MARK,
     EVALUATION_PARAMETER,
+    FORM_DECLARED,
     FORM_KERNEL_STEPS,
     FORM_PAIR_ONLY,
     FORM_PARAMETER,
@@ -373,7 +374,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         if not self._native:
             return 0
         return (
-            (FORM_KERNEL_STEPS if self._kernel_predictor or self._kernel_steps else 0)
+            FORM_DECLARED
+            | (FORM_KERNEL_STEPS if self._kernel_predictor or self._kernel_steps else 0)
             | (FORM_PAIR_ONLY if self._kernel_predictor else 0)
             | (FORM_TRACKS_MOVES if self._moves else 0)
         )

@@ -232,7 +232,8 @@ def test_bench_effects_keeps_each_scenes_best_round(tmp_path):
     from openmm_dpd.bench import _effect_scenes
 
     scenes = _effect_scenes(8.0)
-    assert result["repeats"] == 2 and len(result["rows"]) == len(scenes) >= 13
+    # 14 scenes, 12 where the plugin (and so walls) is missing
+    assert result["repeats"] == 2 and len(result["rows"]) == len(scenes) >= 12
     assert [row["effect"] for row in result["rows"]] == [label for label, _ in scenes]
     for row in result["rows"]:
         assert len(row["ms_per_step_rounds"]) == 2

@@ -149,3 +149,19 @@ def test_the_numba_route_alone_needs_bind_and_says_so(platform):
     simulation.step(STEPS)
     reference.step(STEPS)
     _assert_same(simulation, state_arrays(reference))
+
+
+@pytest.mark.parametrize("platform", NATIVE)
+def test_a_late_barostat_is_refused_by_the_scripts_own_form_too(platform):
+    # the RATTLE script's form declares no kernel steps, and is still checked (Declared);
+    # split, so that the barostat's group 0 is integrated and only the form can tell
+    _needs("suspension")
+    model = dpd.suspension(dpd.sphere(1.2, "W"), n_bodies=2, box=6.0, seed=1, fused=False)
+    integrator = dpd.DPDVerletIntegrator(model.system, dt=0.01)
+    model.system.addForce(openmm.MonteCarloBarostat(23.0, 120.0, 5))
+    simulation = app.Simulation(
+        model.topology, model.system, integrator, openmm.Platform.getPlatformByName(platform)
+    )
+    simulation.context.setPositions(model.positions)
+    with pytest.raises(openmm.OpenMMException, match="barostat acts between steps.*added after"):
+        simulation.step(1)

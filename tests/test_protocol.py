@@ -42,6 +42,7 @@ NUMBERS = {
     "FORM_KERNEL_STEPS": "KernelSteps",
     "FORM_PAIR_ONLY": "PairOnly",
     "FORM_TRACKS_MOVES": "TracksMoves",
+    "FORM_DECLARED": "Declared",
 }
 
 

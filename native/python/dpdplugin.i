@@ -202,7 +202,7 @@ public:
     static const char* kernelStepsParameter();
     static const char* stepsDoneParameter();
     static const char* formParameter();
-    enum Form { KernelSteps = 1, PairOnly = 2, TracksMoves = 4 };
+    enum Form { KernelSteps = 1, PairOnly = 2, TracksMoves = 4, Declared = 8 };
     static int stateGroup();
     static const char* accelerationVariable();
     static int wrapInterval();

@@ -332,7 +332,7 @@ void DPDPairForceImpl::readForm(ContextImpl& context) {
     if (ownsEveryForce && (system.getNumForces() != 1 || !owner.getConservative()))
         throw OpenMMException("the integrator's script takes the DPD pair force for the System's only force, "
                               "but the System holds " + to_string(system.getNumForces()) + " forces" + late);
-    if (form > 0 && (form & DPDPairForce::TracksMoves) == 0 && hasBarostat(system))
+    if ((form & DPDPairForce::Declared) != 0 && (form & DPDPairForce::TracksMoves) == 0 && hasBarostat(system))
         throw OpenMMException("the System's barostat acts between steps, which the integrator's script has no "
                               "step for" + late);
 }

@@ -96,7 +96,10 @@ public:
         PairOnly = 2,
         /* The script recomputes a(t) after an update step moved the particles (a Monte Carlo
            barostat's move): a System with a barostat needs it. */
-        TracksMoves = 4
+        TracksMoves = 4,
+        /* Set by every DPDVerletIntegrator script (whose other flags may all be 0): its form
+           is declared, and the System is checked against it. */
+        Declared = 8
     };
     /* The force group whose energy the integrator evaluates at the marks 5 and 6 (see
        evaluationParameter): one that holds no force, which the force answers alone, so that
