@@ -163,5 +163,5 @@ def test_a_late_barostat_is_refused_by_the_scripts_own_form_too(platform):
         model.topology, model.system, integrator, openmm.Platform.getPlatformByName(platform)
     )
     simulation.context.setPositions(model.positions)
-    with pytest.raises(openmm.OpenMMException, match="barostat acts between steps.*added after"):
+    with pytest.raises(openmm.OpenMMException, match=r"barostat acts between steps.*added after"):
         simulation.step(1)
