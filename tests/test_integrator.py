@@ -266,9 +266,10 @@ def test_runs_inside_a_plain_openmm_simulation_without_binding():
     _, velocities = state_arrays(simulation)
     assert np.all(np.isfinite(velocities))
     assert np.max(np.abs(velocities)) > 0  # the thermostat heated the resting beads
-    with pytest.raises(RuntimeError, match=r"read from a Context.*bind"):
-        model.pair.last_step  # a reader needs to know which Context
-    model.pair.read_from(simulation.context)
+    if model.pair.route == "native":  # unbound there: a reader needs to know which Context
+        with pytest.raises(RuntimeError, match=r"read from a Context.*bind"):
+            model.pair.last_step
+        model.pair.read_from(simulation.context)
     assert model.pair.last_step == 20
 
 
