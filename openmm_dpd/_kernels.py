@@ -302,6 +302,7 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_
                 xi, yi, zi = px[si], py[si], pz[si]
                 uxi, uyi, uzi = vx[si], vy[si], vz[si]
                 ti, bi, oi = typ[si], bod[si], order[si]
+                ex_first, ex_last = ex_start[oi], ex_start[oi + 1]  # once per bead, not pair
                 fxi = fyi = fzi = 0.0
                 first[0] = si + 1
                 last[0] = cell_start[c + 1]
@@ -332,7 +333,7 @@ def _slab_pairs(slab, px, py, pz, vx, vy, vz, typ, bod, order, box, tilt, shear_
                             -gamma[ti, tj] * w * e_dot_v + sigma[ti, tj] * theta * inv_sqrt_dt
                         ) * w
                         f_c = a[ti, tj] * w
-                        for k_ex in range(ex_start[oi], ex_start[oi + 1]):
+                        for k_ex in range(ex_first, ex_last):
                             if ex_partner[k_ex] == oj:
                                 f_c = 0.0
                         f = f_dr + f_c if conservative else f_dr

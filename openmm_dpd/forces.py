@@ -444,7 +444,8 @@ class PairForce:
         key[is_bead] = np.arange(int(is_bead.sum()))
         if len(excluded) and np.any(key[excluded] < 0):
             raise InputError(
-                "an excluded pair names a rigid body's frame particle, which has no pairs"
+                "an excluded pair names a rigid body's frame particle, which has no pairs; "
+                "exclude pairs of beads only"
             )
         self._computation = _PairComputation(
             tables["gamma"],

@@ -1,8 +1,9 @@
 #ifndef OPENMM_DPD_EXCLUSIONS_H_
 #define OPENMM_DPD_EXCLUSIONS_H_
 
-/* The pairs whose conservative term the fused force leaves out (DPDPairForce::setExclusions),
-   as one table by particle for the host kernels and the device's upload: particle i's
+/* The pairs without a conservative term (DPDPairForce::setExclusions: out of a fused force's
+   forces and of either path's conservative virial), as one table by particle for the host
+   kernels and the device's upload (the CPU kernel's relabelled by pair key): particle i's
    partners are partner[start[i]] .. partner[start[i + 1] - 1], both ways.  Built once per
    change of the force; a lookup scans a bead's few partners (bonded neighbours). */
 
