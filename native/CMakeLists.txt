@@ -31,6 +31,11 @@ function(dpd_write_build_info)
     install(FILES "${CMAKE_BINARY_DIR}/build_info.json" DESTINATION ${DPD_INSTALL_DIR})
 endfunction()
 
+# the step's protocol, which Python reads (openmm_dpd/_protocol.py): beside the plugin in a
+# wheel, with or without a compiler
+install(FILES "${CMAKE_CURRENT_SOURCE_DIR}/openmmapi/include/openmm_dpd/DPDProtocol.h"
+        DESTINATION ${DPD_INSTALL_DIR})
+
 include(CheckLanguage)
 check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)

@@ -26,6 +26,7 @@ import openmm
 #include "openmm/RPMDIntegrator.h"
 #include "openmm/RPMDMonteCarloBarostat.h"
 #include "openmm/serialization/XmlSerializer.h"
+#include "openmm_dpd/DPDProtocol.h"
 #include "openmm_dpd/DPDPairForce.h"
 #include "openmm_dpd/serialization/DPDPairForceProxy.h"
 #include <sstream>
@@ -175,6 +176,9 @@ static int DPD_SequenceToVecDouble(PyObject* obj, std::vector<double>& out) {
     }
 }
 
+/* The step's protocol: its constants become module attributes (StepParameter, Plain, ...). */
+%include "openmm_dpd/DPDProtocol.h"
+
 namespace OpenMMDPD {
 
 %feature("docstring") DPDPairForce "The dissipative and random DPD pair forces (fused: with the conservative one) as a
@@ -197,12 +201,10 @@ public:
     static const char* iterationParameter();
     static const char* shearRateParameter();
     static const char* evaluationParameter();
-    enum Mark { Plain = 0, Current = 1, Predicted = 2, Drift = 3, Kick = 4, End = 5, Check = 6 };
     static const char* lambdaParameter();
     static const char* kernelStepsParameter();
     static const char* stepsDoneParameter();
     static const char* formParameter();
-    enum Form { KernelSteps = 1, PairOnly = 2, TracksMoves = 4, Declared = 8 };
     static int stateGroup();
     static const char* accelerationVariable();
     static int wrapInterval();
