@@ -22,56 +22,28 @@ import numpy as np
 import openmm
 
 from . import _kernels, _native
+from ._protocol import SHEAR_RATE_PARAMETER
 from .errors import InputError, SetupError
 from .params import DPDParameters
 from .rigid import FRAME_TYPE, RigidBodies
-from .shear import SHEAR_RATE_PARAMETER
 from .units import to_reduced
 from .walls import WallLayers
 
 __all__ = ["PairForce", "bond_force", "conservative_force", "pair_force_of"]
 
-STEP_PARAMETER = "dpd_step"
-SEED_PARAMETER = "dpd_seed"
-KT_PARAMETER = "dpd_kT"
-DT_PARAMETER = "dpd_dt"
-# the self-consistent scheme re-evaluates the pair force within a step: a new iteration
-# number invalidates OpenMM's forces (velocities alone would not) and the force's cache
-ITERATION_PARAMETER = "dpd_iteration"
-# the native force's marks of what an evaluation is for (DPDPairForce::evaluationParameter): 1
-# a(t) of the current state, 2 the step's own, whose predictor velocity v + λ Δt a(t) the kernel
-# forms itself (λ from dpd_lambda), 0 anything else (a query between steps, a minimiser); at
-# the script's update steps, the kernel's own drift and kick of the step (DPDStepValues::DRIFT,
-# KICK); at two evaluations of its energy alone, the end of a step that kicks in the script
-# (END: the force keeps the state the step left, as the kernel's kick does) and the start of
-# every step (CHECK: energy 1 where the state changed since, see DPDPairForce.h)
-EVALUATION_PARAMETER = "dpd_evaluation"
-PLAIN_MARK, CURRENT_MARK, PREDICTED_MARK = 0, 1, 2
-DRIFT_MARK, KICK_MARK, END_MARK, CHECK_MARK = 3, 4, 5, 6
-# the form of the integrator's step, which its script declares first in every step on the
-# native route (DPDPairForce::formParameter): a sum of these flags (DPDPairForce::Form)
-FORM_PARAMETER = "dpd_form"
-FORM_KERNEL_STEPS, FORM_PAIR_ONLY, FORM_TRACKS_MOVES, FORM_DECLARED = 1, 2, 4, 8
-# the integrator's count of steps, kept by the force with the state a step left: a checkpoint
-# restores it, a State does not
-STEPS_DONE_PARAMETER = "dpd_steps_done"
-LAMBDA_PARAMETER = "dpd_lambda"
-# 1 where the native kernel's drift and kick may take the integrator's a(t) (other forces act
-# too) for a copy on the host (Reference, CPU), 0 on the GPU platforms (set by the force)
-KERNEL_STEPS_PARAMETER = "dpd_kernel_steps"
-# The pair force has a force group of its own so that the integrator evaluates it alone: its
-# kernel then has every core, and it reads the velocities before anything else changes them.
-PAIR_FORCE_GROUP = 31
-# The group in which the fused native force reports its conservative part alone
-# (DPDPairForce::setConservativeGroup): DPDVerletIntegrator integrates it but its script never
-# reads it, so a minimiser and a Monte Carlo barostat (which evaluate the integration groups)
-# see the conservative energy and forces, and the step reads every term from group 31.
-CONSERVATIVE_GROUP = 29
-# The group whose energy DPDVerletIntegrator's script reads at the marks END and CHECK: it holds
-# no force (the integrator refuses one there), so only the native pair force answers it, and
-# the evaluation runs none of OpenMM's neighbour-list work (DPDPairForce::stateGroup)
-STATE_GROUP = 28
-
+# The step's protocol (context parameters, marks, form flags, reserved groups): defined once, in
+# the native header DPDProtocol.h (see openmm_dpd._protocol).  The pair force has a group of its
+# own (PAIR_FORCE_GROUP) so that the integrator evaluates it alone: its kernel then has every
+# core, and it reads the velocities before anything else changes them.
+from ._protocol import (
+    CONSERVATIVE_GROUP,
+    DT_PARAMETER,
+    ITERATION_PARAMETER,
+    KT_PARAMETER,
+    PAIR_FORCE_GROUP,
+    SEED_PARAMETER,
+    STEP_PARAMETER,
+)
 
 _POLYNOMIAL_TYPES = 4  # up to this many types, one-hot sums beat table lookups (3x on CPU)
 
@@ -544,8 +516,9 @@ class PairForce:
                 native.set_shearing(self._shear_rate)
             if self._walls is not None:
                 native.set_walls(self._walls)
-            if self.conservative:
-                native.force.setConservativeGroup(CONSERVATIVE_GROUP)
+            # where the CustomNonbondedForce that defines the conservative term is (every
+            # System build_system makes carries it there)
+            native.force.setConservativeGroup(CONSERVATIVE_GROUP)
             self._computation.native = native
             self.force = native.force
             self._label(self.force)
@@ -577,11 +550,12 @@ class PairForce:
 
     @property
     def conservative_group(self) -> int | None:
-        """The force group in which the fused native force reports its conservative part
-        alone (:data:`CONSERVATIVE_GROUP` as built; a System from XML keeps its own), or None
-        (the split path, the numba route, a force from XML without one)."""
+        """The native force's conservative group (``DPDPairForce::setConservativeGroup``):
+        where the ``CustomNonbondedForce`` that defines the conservative term is
+        (:data:`CONSERVATIVE_GROUP` as built; a System from XML keeps its own), or None (the
+        numba route, a force from XML without one)."""
         native = self._computation.native
-        if native is None or not self.conservative:
+        if native is None:
             return None
         group = native.force.getConservativeGroup()
         return group if group >= 0 else None
@@ -715,6 +689,30 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
     view = PairForce.__new__(PairForce)
     view.force, view._computation = force, computation
     return view
+
+
+def acts_between_steps(force: openmm.Force) -> bool:
+    """Whether ``force`` acts through the integrator's update step and exerts no force: a
+    Monte Carlo barostat or a ``CMMotionRemover``."""
+    name = type(force).__name__
+    return "Barostat" in name or name == "CMMotionRemover"
+
+
+def read_force_groups(system: openmm.System) -> list[int]:
+    """The force groups a DPD step reads besides the pair force's own: every group of the
+    System's forces but the pair force's, and but the conservative group where the pair
+    kernel evaluates the conservative term itself (the ``CustomNonbondedForce`` there defines
+    it for OpenMM's own queries), and but groups that hold only forces that act between steps
+    (barostats, ``CMMotionRemover``: they exert no force).  Sorted."""
+    groups = {f.getForceGroup() for f in system.getForces() if not acts_between_steps(f)}
+    pair = pair_force_of(system)
+    if pair is None:
+        return sorted(groups)
+    groups.discard(PAIR_FORCE_GROUP)
+    if pair.conservative:
+        group = pair.conservative_group
+        groups.discard(CONSERVATIVE_GROUP if group is None else group)
+    return sorted(groups)
 
 
 def _native_computation(force) -> _PairComputation:

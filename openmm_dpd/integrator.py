@@ -36,42 +36,41 @@ import weakref
 import numpy as np
 import openmm
 
-from .errors import InputError
-from .forces import (
+from ._protocol import (
     CHECK_MARK,
     CONSERVATIVE_GROUP,
     CURRENT_MARK,
+    DECLARED_FORM,
     DRIFT_MARK,
     DT_PARAMETER,
     END_MARK,
     EVALUATION_PARAMETER,
-    FORM_DECLARED,
-    FORM_KERNEL_STEPS,
-    FORM_PAIR_ONLY,
     FORM_PARAMETER,
-    FORM_TRACKS_MOVES,
     ITERATION_PARAMETER,
+    KERNEL_STEPS_FORM,
     KERNEL_STEPS_PARAMETER,
     KICK_MARK,
     LAMBDA_PARAMETER,
     PAIR_FORCE_GROUP,
+    PAIR_ONLY_FORM,
     PLAIN_MARK,
     PREDICTED_MARK,
+    SHEAR_RATE_PARAMETER,
     STATE_GROUP,
     STEP_PARAMETER,
     STEPS_DONE_PARAMETER,
+    TRACKS_MOVES_FORM,
+    WRAP_INTERVAL,
+)
+from .errors import InputError
+from .forces import (
     UNBOUND,
     _pair_force_index,
+    acts_between_steps,
     pair_force_of,
+    read_force_groups,
 )
-from .shear import (
-    MAX_STRAIN_PER_STEP,
-    SHEAR_RATE_PARAMETER,
-    WRAP_INTERVAL,
-    LeesEdwards,
-    box_vectors,
-    next_tilt,
-)
+from .shear import MAX_STRAIN_PER_STEP, LeesEdwards, box_vectors, next_tilt
 from .units import particle_masses, to_reduced, warn_if_unusual
 
 __all__ = ["PREDICTORS", "SCHEMES", "DPDVerletIntegrator"]
@@ -138,10 +137,14 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         System gets.
 
     The integration force groups (what a minimiser minimises and a barostat weighs) are the
-    System's groups but the pair force's 31, plus, on the fused native path, the pair force's
-    conservative group (29: :data:`openmm_dpd.forces.CONSERVATIVE_GROUP`), in which it reports
-    its conservative part alone; the script reads all its terms from group 31 and never reads
-    group 29, which no other force may use.
+    System's groups but the pair force's 31.  Group 29
+    (:data:`openmm_dpd._protocol.CONSERVATIVE_GROUP`) holds the ``CustomNonbondedForce`` that
+    defines the conservative term, and nothing else: where the pair kernel evaluates that
+    term in its one pass, the script reads every term from group 31 and never reads group 29
+    (integrated all the same, so OpenMM's own queries see it); on the split path it reads it
+    as any other group.  A query of every group counts the conservative term once on the
+    native route (the pair force leaves its own out when group 29 is evaluated with it); the
+    numba route's fused kernel cannot tell, and counts it twice in such a query's forces.
 
     On the native route each step starts by asking the pair force whether the state is still
     the one the last step left (its energy in group 28, which holds no force, at
@@ -200,36 +203,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._record = bool(record_constraint_forces) and self._constrained
         self.scheme = scheme
         self._iterate = scheme == "self-consistent" and self._pair is not None
-        self._groups = sorted(
-            {f.getForceGroup() for f in system.getForces()} - {PAIR_FORCE_GROUP}
-            if self._pair is not None
-            else {f.getForceGroup() for f in system.getForces()}
-        )
-        pair_index = _pair_force_index(system)
-        if self._pair is not None and any(
-            f.getForceGroup() == PAIR_FORCE_GROUP and k != pair_index
-            for k, f in enumerate(system.getForces())
-        ):
-            raise InputError(
-                f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
-                f"move the other forces to groups 0-{STATE_GROUP - 1} or 30"
-            )
-        if self._native and STATE_GROUP in self._groups:
-            raise InputError(
-                f"force group {STATE_GROUP} is where the DPD integrator asks the pair force "
-                "whether the state changed between steps (its energy there); move the other "
-                f"forces to another group (0-{STATE_GROUP - 1} or 30)"
-            )
-        # where the fused native force reports its conservative part alone: integrated (a
-        # minimiser and a barostat see it) but never read by the script (which reads every
-        # term from the pair force's own group), so no other force may share it
-        self._conservative_group = self._pair.conservative_group if self._native else None
-        if self._conservative_group in self._groups:
-            raise InputError(
-                f"force group {self._conservative_group} is where the fused DPD pair force "
-                "reports its conservative part for minimisers and barostats; move the other "
-                f"forces out of group {self._conservative_group} (groups 0-27 and 30 are free)"
-            )
+        self._groups, self._conservative_group = self._force_groups(system)
         self._shear = self._lees_edwards(system, dt)
         # walls act between the drift and the force evaluation: the update step goes there
         self._walls = self._pair is not None and self._pair.walls
@@ -248,10 +222,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self._kernel_steps = kernel_form and not self._kernel_predictor
         # the integration groups: what f means, and what a minimiser minimises and a barostat
         # weighs (the conservative energy, not the pair force's dissipative and random parts)
-        integrated = set(self._groups)
-        if self._conservative_group is not None:
-            integrated.add(self._conservative_group)
-        self.setIntegrationForceGroups(integrated if integrated else 0)
+        self._integrated = self._integrated_groups(system)
+        self.setIntegrationForceGroups(self._integrated if self._integrated else 0)
         self.setConstraintTolerance(constraint_tolerance)
         self.addGlobalVariable("lambda_", lambda_)
         # 1 until a(t) holds the forces of the current positions (see step)
@@ -289,6 +261,70 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             for name in ("dx_constraint", "dv_constraint", "v_unconstrained"):
                 self.addPerDofVariable(name, 0.0)
         self._build_script()
+
+    def _force_groups(self, system: openmm.System) -> tuple[list[int], int | None]:
+        """The force groups the script reads, and the group it integrates without reading it
+        (None: none).
+
+        The script reads every group but the pair force's own (which it evaluates by itself),
+        and, where the pair kernel evaluates the conservative term in its one pass, but the
+        conservative group: the ``CustomNonbondedForce`` there defines that term for OpenMM's
+        own queries (a minimiser, a Monte Carlo barostat, the System's energy), so it is
+        integrated, never read.  A System serialized before every System carried that force
+        has none there; its fused native pair force reports its conservative part in the
+        group itself.
+        """
+        if self._pair is None:
+            return read_force_groups(system), None
+        pair_index = _pair_force_index(system)
+        in_group = {
+            group: [k for k, f in enumerate(system.getForces()) if f.getForceGroup() == group]
+            for group in (PAIR_FORCE_GROUP, CONSERVATIVE_GROUP, STATE_GROUP)
+        }
+        if in_group[PAIR_FORCE_GROUP] != [pair_index]:
+            raise InputError(
+                f"force group {PAIR_FORCE_GROUP} is reserved for the DPD pair force; "
+                f"move the other forces to groups 0-{STATE_GROUP - 1} or 30"
+            )
+        if self._native and in_group[STATE_GROUP]:
+            raise InputError(
+                f"force group {STATE_GROUP} is where the DPD integrator asks the pair force "
+                "whether the state changed between steps (its energy there); move the other "
+                f"forces to another group (0-{STATE_GROUP - 1} or 30)"
+            )
+        defining = [system.getForce(k) for k in in_group[CONSERVATIVE_GROUP]]
+        if defining and (
+            len(defining) > 1 or not isinstance(defining[0], openmm.CustomNonbondedForce)
+        ):
+            raise InputError(
+                f"force group {CONSERVATIVE_GROUP} holds the CustomNonbondedForce that defines "
+                "the DPD conservative term, and nothing else; move the System's other forces "
+                f"out of group {CONSERVATIVE_GROUP} (groups 0-27 and 30 are free)"
+            )
+        if not self._pair.conservative:
+            return read_force_groups(system), None
+        if defining and self._native and self._pair.conservative_group != CONSERVATIVE_GROUP:
+            raise InputError(
+                f"force group {CONSERVATIVE_GROUP} holds the CustomNonbondedForce that defines "
+                "the conservative term, but the one-pass DPDPairForce does not name it its "
+                f"conservative group (a force serialized before version 4): call "
+                f"setConservativeGroup({CONSERVATIVE_GROUP}) on it, or build the System again "
+                "with openmm_dpd.build_system"
+            )
+        group = CONSERVATIVE_GROUP if defining else self._pair.conservative_group
+        return read_force_groups(system), group
+
+    def _integrated_groups(self, system: openmm.System) -> set[int]:
+        """Every group of the System's forces but the pair force's own: those the script reads,
+        the conservative group it integrates without reading (where the pair kernel evaluates
+        C), and those of the forces that act between steps."""
+        groups = {f.getForceGroup() for f in system.getForces()}
+        if self._pair is None:
+            return groups
+        groups.discard(PAIR_FORCE_GROUP)
+        if self._conservative_group is not None:
+            groups.add(self._conservative_group)
+        return groups
 
     def _lees_edwards(self, system: openmm.System, dt: float) -> LeesEdwards | None:
         """The shear of a System whose pair force shears (None otherwise), checked against
@@ -348,23 +384,25 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 "momentum (they are its frame of rest); remove the "
                 f"{what} from a System with walls"
             )
-        if barostats and self._pair is not None and self._pair.conservative:
-            if self._pair.route == "numba":
+        if barostats and self._pair is not None and self._conservative_group is None:
+            if self._pair.conservative:
                 raise InputError(
-                    f"{barostats[0]} on the fused pair path of the numba route: its Monte "
-                    "Carlo moves need the conservative energy, which the numba kernel does "
-                    "not report; build with fused=False (scene: fused_pairs = false), or "
-                    "install a C++ compiler and reinstall, so that the native plugin (which "
-                    "reports it) is built"
-                )
-            if self._pair.conservative_group is None:
-                raise InputError(
-                    f"{barostats[0]} with a fused DPDPairForce that reports its conservative "
-                    "part in no group of its own (a System serialized before it could): call "
-                    f"setConservativeGroup({CONSERVATIVE_GROUP}) on the force, or build the "
-                    "System again"
+                    f"{barostats[0]} with a one-pass DPD pair force whose conservative energy "
+                    "is in no group of its own, which the barostat's moves would need: a "
+                    "System without the CustomNonbondedForce that defines the conservative "
+                    f"term (group {CONSERVATIVE_GROUP}) whose pair force names no conservative "
+                    "group (serialized before version 4); build the System again with "
+                    f"openmm_dpd.build_system, or call setConservativeGroup({CONSERVATIVE_GROUP}) "
+                    "on the DPDPairForce"
                 )
         return [n for n in names if "Barostat" in n or n == "CMMotionRemover"], bool(barostats)
+
+    @property
+    def step_groups(self) -> set[int]:
+        """The force groups a step evaluates: the pair force's own and every other the script
+        reads (not the conservative group where the pair kernel evaluates that term itself).
+        A query of these groups sees what the step integrates."""
+        return set(self._groups) | ({PAIR_FORCE_GROUP} if self._pair is not None else set())
 
     @property
     def form(self) -> int:
@@ -374,10 +412,10 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         if not self._native:
             return 0
         return (
-            FORM_DECLARED
-            | (FORM_KERNEL_STEPS if self._kernel_predictor or self._kernel_steps else 0)
-            | (FORM_PAIR_ONLY if self._kernel_predictor else 0)
-            | (FORM_TRACKS_MOVES if self._moves else 0)
+            DECLARED_FORM
+            | (KERNEL_STEPS_FORM if self._kernel_predictor or self._kernel_steps else 0)
+            | (PAIR_ONLY_FORM if self._kernel_predictor else 0)
+            | (TRACKS_MOVES_FORM if self._moves else 0)
         )
 
     def _build_script(self) -> None:
@@ -655,13 +693,11 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         """Refuse a force the script would ignore: one in a force group it does not
         integrate, or one that acts between steps where the script has no update, as a
         force added after the integrator was made (and the Context reinitialised) is."""
-        integrated = set(self._groups) | ({PAIR_FORCE_GROUP} if self._pair is not None else set())
+        integrated = self.step_groups | self._integrated
         for force in system.getForces():
             name = type(force).__name__
             group = force.getForceGroup()
-            late_update = ("Barostat" in name or name == "CMMotionRemover") and (
-                name not in self._updates
-            )
+            late_update = acts_between_steps(force) and name not in self._updates
             if group not in integrated or late_update:
                 what = (
                     "acts between steps, which this integrator's script has no step for"

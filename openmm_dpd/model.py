@@ -15,9 +15,10 @@ from openmm import app, unit
 
 from . import _native
 from ._memory import check_bead_count
+from ._protocol import CONSERVATIVE_GROUP
 from .body_forces import BodyForce, body_force, check_body_forces
 from .errors import InputError
-from .forces import PairForce, _pair_force_index, bond_force, conservative_force
+from .forces import PairForce, bond_force, conservative_force, pair_force_of
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
 from .rigid import (
@@ -284,9 +285,12 @@ def build_system(
     if rigid is not None:
         body_of = np.full(len(bead_types), -1)
         body_of[rigid.site_particles] = rigid.site_body
+    # every System carries the force that defines the conservative term; where the pair kernel
+    # evaluates that term in its one pass, the integrator integrates its group without reading
+    # it (OpenMM's queries of energies, minimisers and barostats see it)
     conservative = conservative_force(params, bead_types, exclusions, body_of)
-    if not fused:
-        system.addForce(conservative)
+    conservative.setForceGroup(CONSERVATIVE_GROUP)
+    system.addForce(conservative)
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
@@ -332,8 +336,9 @@ def _evaluation(fused: bool | None) -> tuple[bool, str]:
         if _native.default_route() != "native":
             return False, (
                 "split: OpenMM's CustomNonbondedForce evaluates the conservative force, "
-                "because the native plugin was not built (the numba route's fused pass "
-                "reports no energy for minimisers and barostats)"
+                "because the native plugin was not built (the numba route's PythonForce is "
+                "not told which groups a query holds, so a query of every group would count "
+                "its one pass's conservative forces twice)"
             )
         fused = True
     if fused:
@@ -533,6 +538,22 @@ def standard_fluid(
     )
 
 
+def _step_sums_custom_nonbonded(system: openmm.System) -> bool:
+    """Whether a step of ``system`` evaluates a ``CustomNonbondedForce`` (OpenMM's CPU platform
+    sums one in an order that changes from run to run on more than one thread): not the one
+    that defines the conservative term where the pair kernel evaluates that term itself (it
+    is then evaluated only for OpenMM's own queries; a Monte Carlo barostat's energy is one,
+    whose rounding decides a move only where the move's energy change lies within ~1e-12 of
+    its threshold)."""
+    pair = pair_force_of(system)
+    fused = pair is not None and pair.conservative
+    return any(
+        isinstance(force, openmm.CustomNonbondedForce)
+        and not (fused and force.getForceGroup() == CONSERVATIVE_GROUP)
+        for force in system.getForces()
+    )
+
+
 def _platform_properties(
     system: openmm.System, platform: str, threads: int | None = None, deterministic: bool = True
 ) -> dict[str, str]:
@@ -542,9 +563,7 @@ def _platform_properties(
         return {}
     if threads is not None and threads < 1:
         raise InputError(f"threads = {threads}: must be at least 1 (or None: OpenMM's choice)")
-    summed_in_parallel = any(
-        isinstance(force, openmm.CustomNonbondedForce) for force in system.getForces()
-    )
+    summed_in_parallel = _step_sums_custom_nonbonded(system)
     if not (deterministic and summed_in_parallel):
         return {"Threads": str(threads)} if threads else {}
     if threads is not None and threads > 1:
@@ -559,54 +578,23 @@ def _platform_properties(
 
 
 class DPDSimulation(app.Simulation):
-    """The ``openmm.app.Simulation`` that :func:`create_simulation` returns, with one addition.
+    """The ``openmm.app.Simulation`` that :func:`create_simulation` returns: OpenMM's own, with
+    the model it was made from (``model``).
 
-    :meth:`minimizeEnergy` minimises the conservative energy on every path.  OpenMM's
-    ``LocalEnergyMinimizer`` minimises the integrator's integration groups, from which the
-    pair force's own group (31: its dissipative and random parts have no energy) is left
-    out.  On the split path they hold the conservative ``CustomNonbondedForce``; on the fused
-    native path the pair force reports its conservative part alone in the integrated group
-    :data:`openmm_dpd.forces.CONSERVATIVE_GROUP`, so OpenMM's minimiser (a C++ driver's too)
-    works on the Context itself.  The numba route's fused kernel reports no energy: there
-    the minimiser runs on a twin Context of the same System with the pair force replaced by
-    the model's own conservative ``CustomNonbondedForce`` (the same a w e), on the same
-    platform, and its positions come back (the next step then recomputes a(t)).
+    Its ``minimizeEnergy`` is OpenMM's: the ``LocalEnergyMinimizer`` minimises the
+    integrator's integration groups, which hold the ``CustomNonbondedForce`` that defines the
+    conservative term (group 29) and leave out the pair force's own group (31: its
+    dissipative and random parts have no energy), on every route and path.
     """
 
     def __init__(self, model: DPDModel, *args, **kwargs) -> None:
         super().__init__(model.topology, model.system, *args, **kwargs)
         self._model = model
 
-    def minimizeEnergy(
-        self,
-        tolerance=10 * unit.kilojoules_per_mole / unit.nanometer,
-        maxIterations: int = 0,
-        reporter=None,
-    ) -> None:
-        pair = self._model.pair
-        if pair is None or not pair.conservative or pair.conservative_group is not None:
-            super().minimizeEnergy(tolerance, maxIterations, reporter)
-            return
-        twin = openmm.XmlSerializer.clone(self.system)
-        twin.removeForce(_pair_force_index(twin))
-        conservative = openmm.XmlSerializer.clone(self._model.conservative)
-        twin.addForce(conservative)
-        integrator = openmm.VerletIntegrator(0.001)
-        groups = self.integrator.getIntegrationForceGroups()
-        integrator.setIntegrationForceGroups(groups | (1 << conservative.getForceGroup()))
-        platform = self.context.getPlatform()
-        # deterministic (its CustomNonbondedForce on one CPU thread: threaded sums change
-        # order from run to run, and with them the minimum the minimiser ends in), at the
-        # original's precision
-        properties = _platform_properties(twin, platform.getName())
-        if "Precision" in platform.getPropertyNames():
-            properties["Precision"] = platform.getPropertyValue(self.context, "Precision")
-        context = openmm.Context(twin, integrator, platform, properties)
-        state = self.context.getState(getPositions=True)
-        context.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
-        context.setPositions(state.getPositions())
-        openmm.LocalEnergyMinimizer.minimize(context, tolerance, maxIterations, reporter)
-        self.context.setPositions(context.getState(getPositions=True).getPositions())
+    @property
+    def model(self) -> DPDModel:
+        """The model this simulation runs."""
+        return self._model
 
 
 def create_simulation(

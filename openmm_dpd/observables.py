@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import openmm
 
+from ._protocol import STEP_PARAMETER
 from .errors import InputError
-from .forces import STEP_PARAMETER
 from .model import DPDModel, particle_masses
 from .shear import peculiar_velocities
 from .statistics import Estimate, estimate

@@ -27,8 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
+from ._protocol import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
 from .errors import InputError
-from .forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
+from .forces import read_force_groups
 from .model import particle_masses
 
 __all__ = [
@@ -198,9 +199,7 @@ class QuaternionRoute:
         self._free = np.array(
             [i for i, m in enumerate(self.masses) if m > 0 and i not in frame_set], dtype=np.int64
         )
-        self._others = sorted(
-            {f.getForceGroup() for f in model.system.getForces()} - {PAIR_FORCE_GROUP}
-        )
+        self._others = read_force_groups(model.system)
 
     def evaluate(
         self, positions: np.ndarray, predictor: np.ndarray, step: int

@@ -104,7 +104,7 @@ class StateRecorder:
         box = state.getPeriodicBoxVectors(asNumpy=True)._value.copy()
         shear = getattr(simulation.integrator, "shear", None)
         if shear is not None:
-            from .shear import SHEAR_RATE_PARAMETER
+            from ._protocol import SHEAR_RATE_PARAMETER
 
             positions, velocities = shear.continued(
                 self._positions[-1] if self._positions else None,
@@ -514,7 +514,7 @@ class VelocityProfile:
         return {"steps": steps, "periodic": False, "include": ["positions", "velocities"]}
 
     def report(self, simulation, state) -> None:
-        from .shear import SHEAR_RATE_PARAMETER
+        from ._protocol import SHEAR_RATE_PARAMETER
 
         rate = simulation.context.getParameter(SHEAR_RATE_PARAMETER) if self._sheared else 0.0
         ly = self.length_y

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ._protocol import SHEAR_RATE_PARAMETER, WRAP_INTERVAL
 from .errors import InputError
 
 __all__ = [
@@ -43,11 +44,9 @@ __all__ = [
     "peculiar_velocities",
 ]
 
-# the pair force's context parameter holding γ̇ (so a Context can change the rate)
-SHEAR_RATE_PARAMETER = "dpd_shear_rate"
-# particles are wrapped back into the box every this many steps (a fixed schedule, so that a
-# resumed run wraps where the uninterrupted one did); forces do not depend on it
-WRAP_INTERVAL = 10
+# the pair force's context parameter holding γ̇ (so a Context can change the rate), and the
+# wrap's schedule (every WRAP_INTERVAL steps, so a resumed run wraps where the uninterrupted one
+# did; forces do not depend on it): the step's protocol (openmm_dpd._protocol)
 # a sheared System's default box leans by this fraction of L_x: OpenCL and CUDA fix a Context's
 # box as rectangular or triclinic when it is made (a leaning box must be triclinic from the
 # start), and the integrator's first box update, before the first step, replaces it

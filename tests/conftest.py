@@ -41,6 +41,15 @@ def plain_verlet_integrator(dt: float) -> openmm.CustomIntegrator:
     return integrator
 
 
+def add_zero_force_in_group_0(system: openmm.System) -> None:
+    """A force that exerts nothing, in group 0, so that a barostat added there later (OpenMM's
+    default group) lands in a group the integrator integrates and only the form it declares
+    can tell that nothing notices the barostat's moves."""
+    nothing = openmm.CustomExternalForce("0")
+    nothing.setForceGroup(0)
+    system.addForce(nothing)
+
+
 def total_momentum(simulation, masses):
     _, velocities = state_arrays(simulation)
     return masses @ velocities

@@ -15,6 +15,7 @@ polymer solution and a suspension with polymers (bodies, sites and exclusions in
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import openmm
@@ -23,7 +24,7 @@ from test_parity import NATIVE
 
 import openmm_dpd as dpd
 from openmm_dpd import _native
-from openmm_dpd.forces import CONSERVATIVE_GROUP
+from openmm_dpd._protocol import CONSERVATIVE_GROUP
 from openmm_dpd.model import build_system, outside_bodies
 from openmm_dpd.rigid import place_bodies
 
@@ -66,8 +67,10 @@ def _forces_and_energy(model, platform: str, state: openmm.State):
     if model.pair.route == "numba":  # its PythonForce reads the velocities from its Context
         integrator.bind(context)
     context.setState(state)
-    everything = context.getState(getForces=True, getEnergy=True)
-    return everything.getForces(asNumpy=True)._value, everything.getPotentialEnergy()._value
+    # the groups the step evaluates: the one pass's kernel (with its conservative energy), the
+    # split path's CustomNonbondedForce and pair force
+    step = context.getState(getForces=True, getEnergy=True, groups=integrator.step_groups)
+    return step.getForces(asNumpy=True)._value, step.getPotentialEnergy()._value
 
 
 def _needs_plugin() -> None:
@@ -81,7 +84,12 @@ def test_the_one_pass_with_exclusions_gives_the_split_paths_forces(platform, bod
     _needs_plugin()
     one_pass = _model(bodies, fused=None)
     assert one_pass.pair.conservative and "one pass" in one_pass.evaluation
-    assert not any(isinstance(f, openmm.CustomNonbondedForce) for f in one_pass.system.getForces())
+    # one System shape: the CustomNonbondedForce that defines the conservative term is there,
+    # in its group, and defines the exclusions the kernel reads
+    defining = [
+        f for f in one_pass.system.getForces() if isinstance(f, openmm.CustomNonbondedForce)
+    ]
+    assert [f.getForceGroup() for f in defining] == [CONSERVATIVE_GROUP]
     state = _state(bodies)
     expected, expected_energy = _forces_and_energy(_model(bodies, fused=False), "Reference", state)
     forces, energy = _forces_and_energy(one_pass, platform, state)
@@ -91,7 +99,15 @@ def test_the_one_pass_with_exclusions_gives_the_split_paths_forces(platform, bod
     assert abs(energy - expected_energy) < 1e-12 * abs(expected_energy)
     # without its exclusions the one pass adds the bonded pairs' repulsion: the test can see it
     unexcluded = _model(bodies, fused=None)
-    unexcluded.pair.force.setExclusions([])
+    system = unexcluded.system
+    index = next(
+        k for k, f in enumerate(system.getForces()) if isinstance(f, openmm.CustomNonbondedForce)
+    )
+    # the kernel reads the definition's exclusions: a definition without them
+    xml = openmm.XmlSerializer.serialize(system.getForce(index))
+    xml = re.sub(r"<Exclusions>.*</Exclusions>", "<Exclusions/>", xml, flags=re.S)
+    system.removeForce(index)
+    system.addForce(openmm.XmlSerializer.deserialize(xml))
     forces, _ = _forces_and_energy(unexcluded, platform, state)
     assert np.abs(forces - expected).max() > 1e-3 * scale
 
@@ -124,7 +140,8 @@ def test_the_numba_routes_one_pass_excludes_the_same_pairs(platform):
     context.setVelocities(state.getVelocities())
     for name in context.getParameters():  # the numba route's force has fewer parameters
         context.setParameter(name, state.getParameters()[name])
-    forces = simulation.context.getState(getForces=True).getForces(asNumpy=True)._value
+    step = simulation.context.getState(getForces=True, groups=simulation.integrator.step_groups)
+    forces = step.getForces(asNumpy=True)._value
     assert np.abs(forces - expected).max() < 1e-12 * np.abs(expected).max()
 
 
@@ -171,21 +188,68 @@ def _finite_strain_virial(model, positions) -> np.ndarray:
     return virial
 
 
-@pytest.mark.parametrize("route", ["native", "numba"])
+# The CPU and OpenCL (mixed) platforms compute and sum forces in single precision, so a query
+# of every group and the sum of one query per group differ by rounding: 1e-5 of the largest
+# force (6e-7 measured on CPU, 1e-7 on OpenCL) against 1 for a term counted twice or missed;
+# in double precision (Reference) 1e-12
+QUERY_TOLERANCE = {"Reference": 1e-12, "CPU": 1e-5, "OpenCL": 1e-5}
+
+
+@pytest.mark.parametrize("platform", NATIVE)
 @pytest.mark.parametrize("fused", [None, False], ids=["one pass", "split"])
-def test_a_query_of_every_group_counts_the_conservative_term_once(route, fused):
-    # every group at once against the groups the step reads (the pair force's 31, the
-    # bonds' and, on the split path, the CustomNonbondedForce's): the same forces and energy
-    if route == "native":
-        _needs_plugin()
+def test_a_query_of_every_group_counts_the_conservative_term_once(platform, fused):
+    # every group at once (OpenMM's reporters) against the groups the step reads (the pair
+    # force's 31, the bonds' and, on the split path, the CustomNonbondedForce's 29), and the
+    # pair force's group alone against the one pass's: the same forces and energy
+    _needs_plugin()
     model = _model(False, fused=fused)
-    simulation = dpd.create_simulation(model, dt=0.01, platform="Reference", route=route)
+    simulation = dpd.create_simulation(model, dt=0.01, platform=platform)
     simulation.step(3)
-    read = {f.getForceGroup() for f in model.system.getForces()} - {CONSERVATIVE_GROUP}
-    parts = [simulation.context.getState(getForces=True, getEnergy=True, groups={g}) for g in read]
-    forces = sum(p.getForces(asNumpy=True)._value for p in parts)
-    energy = sum(p.getPotentialEnergy()._value for p in parts)
+    read = simulation.integrator.step_groups
+    assert (CONSERVATIVE_GROUP in read) == (fused is False)
+    forces, energy = _sum_of_groups(simulation.context, read)
     every = simulation.context.getState(getForces=True, getEnergy=True)
+    tolerance = QUERY_TOLERANCE[platform]
     scale = np.abs(forces).max()
-    assert np.abs(every.getForces(asNumpy=True)._value - forces).max() < 1e-12 * scale
-    assert abs(every.getPotentialEnergy()._value - energy) <= 1e-12 * abs(energy)
+    assert np.abs(every.getForces(asNumpy=True)._value - forces).max() < tolerance * scale
+    assert abs(every.getPotentialEnergy()._value - energy) <= tolerance * abs(energy)
+    # the conservative group alone: OpenMM's conservative term, which the one pass's kernel
+    # reports as its energy
+    defined = simulation.context.getState(getEnergy=True, groups={CONSERVATIVE_GROUP})
+    pair = simulation.context.getState(getEnergy=True, groups={dpd.forces.PAIR_FORCE_GROUP})
+    kernel_energy = pair.getPotentialEnergy()._value
+    if fused is None:
+        defined_energy = defined.getPotentialEnergy()._value
+        assert abs(kernel_energy - defined_energy) <= tolerance * abs(defined_energy)
+    else:
+        assert kernel_energy == 0.0
+
+
+def _sum_of_groups(context, groups):
+    parts = [context.getState(getForces=True, getEnergy=True, groups={g}) for g in groups]
+    forces = sum(p.getForces(asNumpy=True)._value for p in parts)
+    return forces, sum(p.getPotentialEnergy()._value for p in parts)
+
+
+@pytest.mark.parametrize("fused", [True, False], ids=["one pass", "split"])
+def test_the_numba_routes_query_of_every_group(fused):
+    # the numba route's PythonForce is not told which groups a query holds: its one pass
+    # counts the conservative term twice in the forces of a query of every group (its
+    # energy, which the numba kernel does not report, once); its split path once.  The step
+    # reads only its own groups either way.
+    model = _model(False, fused=fused)
+    simulation = dpd.create_simulation(model, dt=0.01, platform="Reference", route="numba")
+    simulation.step(3)
+    forces, energy = _sum_of_groups(simulation.context, simulation.integrator.step_groups)
+    every = simulation.context.getState(getForces=True, getEnergy=True)
+    defined = simulation.context.getState(
+        getForces=True, getEnergy=True, groups={CONSERVATIVE_GROUP}
+    )
+    # on the one pass the conservative group is not among the step's: its forces are the
+    # second count, its energy the only one
+    twice = defined.getForces(asNumpy=True)._value if fused else 0.0
+    once = defined.getPotentialEnergy()._value if fused else 0.0
+    scale = np.abs(forces).max()
+    assert np.abs(every.getForces(asNumpy=True)._value - (forces + twice)).max() < 1e-12 * scale
+    total = energy + once
+    assert abs(every.getPotentialEnergy()._value - total) <= 1e-12 * abs(total)

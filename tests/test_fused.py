@@ -7,6 +7,7 @@ import numpy as np
 import openmm
 
 from openmm_dpd import build_system, create_simulation, sphere, suspension
+from openmm_dpd._protocol import CONSERVATIVE_GROUP
 from openmm_dpd.observables import ObservableReporter, estimate
 from openmm_dpd.scene import IntegratorSpec, OutputSpec, PairSpec, Scene, TypeSpec, build
 
@@ -31,7 +32,13 @@ def _forces(model):
 
 def test_fused_and_split_give_the_same_forces():
     split, fused = build(_scene(False)).model, build(_scene(True)).model
-    assert not any(isinstance(f, openmm.CustomNonbondedForce) for f in fused.system.getForces())
+    # one System shape: both carry the CustomNonbondedForce that defines C, in its group
+    for model in (split, fused):
+        defining = [
+            f for f in model.system.getForces() if isinstance(f, openmm.CustomNonbondedForce)
+        ]
+        assert [f.getForceGroup() for f in defining] == [CONSERVATIVE_GROUP]
+    assert fused.pair.conservative and not split.pair.conservative
     f_split, x_split = _forces(split)
     f_fused, x_fused = _forces(fused)
     np.testing.assert_allclose(x_fused, x_split, rtol=0, atol=1e-9)  # the same 3 steps

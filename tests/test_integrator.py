@@ -10,6 +10,7 @@ from openmm_dpd import (
     DPDVerletIntegrator,
     PairForce,
     _native,
+    _protocol,
     build_system,
     particle_masses,
     standard_fluid,
@@ -52,7 +53,7 @@ def test_no_pair_force_and_no_predictor_when_gamma_is_zero():
 
 def test_pair_force_group_is_reserved():
     model = standard_fluid(box=5.0, fused=False)
-    model.conservative.setForceGroup(dpd_forces.PAIR_FORCE_GROUP)
+    model.conservative.setForceGroup(_protocol.PAIR_FORCE_GROUP)
     with pytest.raises(ValueError, match="force group 31 is reserved"):
         DPDVerletIntegrator(model.system, dt=0.04)
 
@@ -64,7 +65,7 @@ def test_the_state_group_is_reserved_on_the_native_route():
         pytest.skip("the native plugin is not built")
     model = standard_fluid(box=5.0, fused=False)
     model.pair.use_route(model.system, "native")
-    model.conservative.setForceGroup(dpd_forces.STATE_GROUP)
+    model.conservative.setForceGroup(_protocol.STATE_GROUP)
     with pytest.raises(ValueError, match="force group 28 is where the DPD integrator asks"):
         DPDVerletIntegrator(model.system, dt=0.04)
 
@@ -191,13 +192,13 @@ def test_queries_between_steps_do_not_change_the_trajectory():
     for _ in range(5):
         noisy.step(10)
         noisy.context.getState(getEnergy=True, getForces=True)
-        noisy.context.getState(getForces=True, groups={dpd_forces.PAIR_FORCE_GROUP})
+        noisy.context.getState(getForces=True, groups={_protocol.PAIR_FORCE_GROUP})
     assert np.array_equal(state_arrays(quiet)[0], state_arrays(noisy)[0])
 
 
 def test_re_evaluating_a_step_gives_the_same_pair_force(reference_fluid):
     _, simulation = reference_fluid
-    groups = {dpd_forces.PAIR_FORCE_GROUP}
+    groups = {_protocol.PAIR_FORCE_GROUP}
     first = simulation.context.getState(getForces=True, groups=groups).getForces(asNumpy=True)
     second = simulation.context.getState(getForces=True, groups=groups).getForces(asNumpy=True)
     assert np.array_equal(first, second)
@@ -239,7 +240,7 @@ def test_a_new_position_refreshes_the_saved_acceleration():
     _, fresh = small_simulation()
     fresh.context.setPositions(positions)
     fresh.context.setVelocities(velocities)
-    fresh.context.setParameter(dpd_forces.STEP_PARAMETER, 10)
+    fresh.context.setParameter(_protocol.STEP_PARAMETER, 10)
     fresh.step(3)
     assert np.array_equal(state_arrays(moved)[0], state_arrays(fresh)[0])
 

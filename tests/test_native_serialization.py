@@ -34,8 +34,9 @@ from test_native_shear import _lattice_gap
 
 import openmm_dpd as dpd
 from openmm_dpd import _kernels, _native
+from openmm_dpd._protocol import CONSERVATIVE_GROUP, PAIR_FORCE_GROUP
 from openmm_dpd.errors import InputError
-from openmm_dpd.forces import CONSERVATIVE_GROUP, PAIR_FORCE_GROUP, pair_force_of
+from openmm_dpd.forces import pair_force_of
 from openmm_dpd.model import _platform_properties
 
 
@@ -414,20 +415,30 @@ def test_older_versions_read_back_without_shear_walls_or_conservative_group():
         assert not force.getWalls() and force.getNumExclusions() == 0
         assert force.getConservativeGroup() == (CONSERVATIVE_GROUP if old is four else -1)
         assert force.getNumParticles() == model.n_particles
+    # a System of that time: the version 3 force and no CustomNonbondedForce
     system = openmm.XmlSerializer.clone(model.system)
     system.removeForce(_pair_index(system))
+    system.removeForce(_index_in(system, CONSERVATIVE_GROUP))
     system.addForce(openmm.XmlSerializer.deserialize(three))
     system.addForce(openmm.MonteCarloBarostat(394 * openmm.unit.bar, dpd.kelvin(1.0)))
-    with pytest.raises(InputError, match=r"setConservativeGroup\(29\)"):
+    with pytest.raises(InputError, match=r"barostat's moves would need.*setConservativeGroup"):
         dpd.DPDVerletIntegrator(system, 0.01)
+    # today's System with that force: the defining force is in group 29, which it does not name
+    hybrid = openmm.XmlSerializer.clone(model.system)
+    hybrid.removeForce(_pair_index(hybrid))
+    hybrid.addForce(openmm.XmlSerializer.deserialize(three))
+    with pytest.raises(InputError, match=r"does not name it.*setConservativeGroup\(29\)"):
+        dpd.DPDVerletIntegrator(hybrid, 0.01)
     with pytest.raises(openmm.OpenMMException, match="unsupported serialization version 6"):
         openmm.XmlSerializer.deserialize(xml.replace('version="5"', 'version="6"'))
 
 
 def _pair_index(system: openmm.System) -> int:
-    return next(
-        k for k, f in enumerate(system.getForces()) if f.getForceGroup() == PAIR_FORCE_GROUP
-    )
+    return _index_in(system, PAIR_FORCE_GROUP)
+
+
+def _index_in(system: openmm.System, group: int) -> int:
+    return next(k for k, f in enumerate(system.getForces()) if f.getForceGroup() == group)
 
 
 def _assert_the_same_runs(simulation, twin, leans):

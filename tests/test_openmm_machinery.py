@@ -10,6 +10,7 @@ dP/dρ = kT + 2 α a ρ (α = 0.101: 16.2 at ρ = 3, a = 25), and that is added 
 import numpy as np
 import openmm
 import pytest
+from conftest import add_zero_force_in_group_0
 from openmm import unit
 
 import openmm_dpd as dpd
@@ -102,12 +103,22 @@ def test_a_lower_target_pressure_expands_the_box(fused):
     assert abs(density.mean - (3.0 - 3.75 / DP_DRHO)) < 0.05  # the equation of state's slope
 
 
-def test_a_barostat_on_the_numba_routes_fused_path_is_refused_by_name():
-    """The numba kernel reports no conservative energy, which the Monte Carlo moves weigh."""
+def test_a_barostat_weighs_the_conservative_energy_on_the_numba_routes_one_pass():
+    """The numba kernel reports no energy, but the CustomNonbondedForce that defines the
+    conservative term is in an integrated group of every System: the energy a Monte Carlo
+    barostat weighs (that of the integration groups) is the conservative energy, and the
+    barostat runs."""
     model = dpd.standard_fluid(box=4.0, seed=6, fused=True)
-    model.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
-    with pytest.raises(InputError, match="fused pair path of the numba route"):
-        dpd.create_simulation(model, platform="CPU", route="numba")
+    model.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0), 2))
+    simulation = dpd.create_simulation(model, platform="CPU", route="numba")
+    groups = simulation.integrator.getIntegrationForceGroups()
+    weighed = simulation.context.getState(getEnergy=True, groups=groups).getPotentialEnergy()
+    alone = _conservative_alone(model, model.positions).getState(getEnergy=True)
+    # the CPU platform's CustomNonbondedForce in single precision against Reference's double
+    assert weighed._value == pytest.approx(alone.getPotentialEnergy()._value, rel=1e-5)
+    volume = simulation.context.getState().getPeriodicBoxVolume()._value
+    simulation.step(20)
+    assert simulation.context.getState().getPeriodicBoxVolume()._value != volume
 
 
 def test_the_cm_motion_remover_acts():
@@ -144,9 +155,10 @@ def test_a_force_added_after_the_integrator_is_refused_by_name(route):
         simulation.context.reinitialize(preserveState=True)
         with pytest.raises(InputError, match=refused):
             simulation.step(1)
-    # split: the barostat's group 0 is integrated, so only the script's declared form
-    # (native) or the step's check (numba) can tell that nothing notices its moves
+    # the barostat's group 0 integrated, so only the script's declared form (native) or the
+    # step's check (numba) can tell that nothing notices its moves
     late = dpd.standard_fluid(box=4.0, seed=2, fused=False)
+    add_zero_force_in_group_0(late.system)
     simulation = dpd.create_simulation(late, platform="CPU", route=route)
     late.system.addForce(openmm.MonteCarloBarostat(394 * unit.bar, dpd.kelvin(1.0)))
     simulation.context.reinitialize(preserveState=True)
@@ -200,45 +212,64 @@ def test_minimize_energy_minimizes_the_conservative_energy_only():
     openmm.LocalEnergyMinimizer.minimize(context, 1e-3)
     theirs = context.getState(getEnergy=True).getPotentialEnergy()._value
     assert ours == pytest.approx(theirs, rel=1e-6)
-    forces = simulation.context.getState(getForces=True, groups={0}).getForces(asNumpy=True)
+    # the conservative force alone: the CustomNonbondedForce that defines it
+    forces = simulation.context.getState(
+        getForces=True, groups={dpd.forces.CONSERVATIVE_GROUP}
+    ).getForces(asNumpy=True)
+    assert np.abs(forces._value).max() > 0
     assert np.sqrt(np.mean(forces._value**2)) < 1.0  # at a minimum of the conservative energy
 
 
 _FUSED_ROUTES = [("native", "Reference"), ("native", "CPU"), ("numba", "CPU")]
 
 
+# OpenMM's CPU platform sums a CustomNonbondedForce on several threads in an order that
+# changes from run to run, so the minimiser's path changes at the rounding level and may end
+# in a neighbouring local minimum (679.421 or 679.506 here, from 1502.3); there a result is
+# held to being a minimum: the RMS conservative force below MINIMUM_RMS_FORCE (0.0007-0.0033
+# measured over three runs of each route at the minimiser's tolerance 1e-3). On Reference
+# (one sum order, double precision) the minimum is the split path's to 1e-6.
+MINIMUM_RMS_FORCE = 0.01
+
+
+def _assert_a_minimum(model, positions, minimum: float | None) -> None:
+    """The conservative energy at ``positions`` is ``minimum``'s (None: any) to 1e-6, far
+    below the start's, and its RMS force below MINIMUM_RMS_FORCE."""
+    state = _conservative_alone(model, positions).getState(getEnergy=True, getForces=True)
+    energy = state.getPotentialEnergy()._value
+    start = _conservative_alone(model, model.positions).getState(getEnergy=True)
+    assert energy < 0.5 * start.getPotentialEnergy()._value
+    assert np.sqrt(np.mean(state.getForces(asNumpy=True)._value ** 2)) < MINIMUM_RMS_FORCE
+    if minimum is not None:
+        assert energy == pytest.approx(minimum, rel=1e-6)
+
+
 @pytest.mark.parametrize(("route", "platform"), _FUSED_ROUTES)
 def test_minimize_energy_works_on_the_fused_path_too(route, platform):
-    """The native fused force reports its conservative part alone in its integrated
-    conservative group, so OpenMM's minimiser works on the Context itself; the numba route's
-    kernel reports no energy, so there create_simulation's minimizeEnergy minimises a twin
-    with the conservative CustomNonbondedForce.  Either way the split path's minimum, far
-    below the start, and the run steps on from there.  (Not on OpenCL here: OpenMM's
-    minimiser crashes on PoCL's OpenCL even for a System of one CustomNonbondedForce.)"""
+    """Every System carries the CustomNonbondedForce that defines the conservative term in
+    an integrated group the one pass's script does not read, so OpenMM's minimiser works on
+    the Context itself on every route: a minimum far below the start (the split path's, on
+    Reference), and the run steps on from there.  (Not on OpenCL here: OpenMM's minimiser
+    crashes on PoCL's OpenCL even for a System of one CustomNonbondedForce.)"""
     if route == "native" and _native.availability(platform) is not None:
         pytest.skip("the native plugin is not built")
-
-    def conservative_energy(model, positions) -> float:
-        state = _conservative_alone(model, positions).getState(getEnergy=True)
-        return state.getPotentialEnergy()._value
-
-    energies = []
+    minimum = None
     for fused in (False, True):
         model = dpd.standard_fluid(box=4.0, seed=3, fused=fused)
         simulation = dpd.create_simulation(model, platform=platform, route=route)
         simulation.minimizeEnergy(tolerance=1e-3)
         x = simulation.context.getState(getPositions=True).getPositions(asNumpy=True)
-        energies.append(conservative_energy(model, x))
+        _assert_a_minimum(model, x, minimum if platform == "Reference" else None)
+        minimum = _conservative_alone(model, x).getState(getEnergy=True).getPotentialEnergy()
+        minimum = minimum._value
         simulation.step(2)
-    assert energies[1] == pytest.approx(energies[0], rel=1e-6)
-    assert energies[1] < 0.5 * conservative_energy(model, model.positions)
 
 
 @pytest.mark.parametrize("platform", ["Reference", "CPU"])
 def test_openmms_own_minimiser_minimises_a_fused_context(platform):
     """What a C++ driver does: LocalEnergyMinimizer on the Context itself, no DPDSimulation.
-    It reaches the conservative-only minimiser's energy from the same start, and the reported
-    potential energy is that conservative energy."""
+    It reaches a minimum (on Reference the conservative-only minimiser's from the same
+    start), and the reported potential energy is that conservative energy."""
     if _native.availability(platform) is not None:
         pytest.skip("the native plugin is not built")
     model = dpd.standard_fluid(box=4.0, seed=3, fused=True)
@@ -249,10 +280,15 @@ def test_openmms_own_minimiser_minimises_a_fused_context(platform):
     context = _conservative_alone(model, model.positions)
     openmm.LocalEnergyMinimizer.minimize(context, 1e-3)
     theirs = context.getState(getEnergy=True).getPotentialEnergy()._value
-    assert ours == pytest.approx(theirs, rel=1e-6)
+    _assert_a_minimum(
+        model, state.getPositions(asNumpy=True), theirs if platform == "Reference" else None
+    )
+    # the reported energy is the defining CustomNonbondedForce's: on the CPU platform in
+    # single precision (4e-8 of Reference's double measured), on Reference the same sum
     at_ours = _conservative_alone(model, state.getPositions(asNumpy=True))
+    rounding = 1e-6 if platform == "CPU" else 1e-12
     assert ours == pytest.approx(
-        at_ours.getState(getEnergy=True).getPotentialEnergy()._value, rel=1e-9
+        at_ours.getState(getEnergy=True).getPotentialEnergy()._value, rel=rounding
     )
 
 

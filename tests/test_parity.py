@@ -29,8 +29,8 @@ from test_native_shear import _lattice_gap
 
 import openmm_dpd as dpd
 from openmm_dpd import _native
+from openmm_dpd._protocol import CONSERVATIVE_GROUP
 from openmm_dpd.errors import InputError
-from openmm_dpd.forces import CONSERVATIVE_GROUP
 from openmm_dpd.model import build_system
 
 STEPS = 40
@@ -262,31 +262,40 @@ def test_the_fused_force_reports_the_conservative_part_as_the_split_path_does(fe
     CustomNonbondedForce at the same state, and its conservative group alone
     (CONSERVATIVE_GROUP: what a minimiser and a barostat evaluate) gives that force's forces;
     neither query disturbs the step's own forces, which later queries still get.  Tolerances:
-    1e-10 of the energy and of the largest force (both sums are in double precision, in
-    different orders)."""
+    the kernel's energy (its own group) 1e-10 (both sums in double precision, in different
+    orders); a query that holds the conservative group gets OpenMM's CustomNonbondedForce
+    there, which the CPU and OpenCL platforms compute in single precision: 1e-5 of the energy
+    and of the largest force (6e-8 of the energy measured on CPU), 1e-10 on Reference."""
     if _native.availability(platform) is not None:
         pytest.skip(f"the native plugin on {platform} is not built")
     model, simulation = _simulation(feature, "native", platform)
     simulation.step(12)
     context = simulation.context
-    step_forces = context.getState(getForces=True).getForces(asNumpy=True)._value
+    own = {dpd.forces.PAIR_FORCE_GROUP}  # the step's own evaluation, which the kernel keeps
+    step_forces = context.getState(getForces=True, groups=own).getForces(asNumpy=True)._value
     state = context.getState(getPositions=True, getEnergy=True, getForces=True)
     reference = _conservative_reference(model, state)
     want = reference.getState(getEnergy=True, getForces=True)
     energy = want.getPotentialEnergy()._value
-    assert state.getPotentialEnergy()._value == pytest.approx(energy, rel=1e-10)
-    np.testing.assert_array_equal(state.getForces(asNumpy=True)._value, step_forces)
+    rounding = 1e-10 if platform == "Reference" else 1e-5
+    kernel = context.getState(getEnergy=True, groups={dpd.forces.PAIR_FORCE_GROUP})
+    assert kernel.getPotentialEnergy()._value == pytest.approx(energy, rel=1e-10)
+    assert state.getPotentialEnergy()._value == pytest.approx(energy, rel=rounding)
     alone = context.getState(getEnergy=True, getForces=True, groups={CONSERVATIVE_GROUP})
-    assert alone.getPotentialEnergy()._value == pytest.approx(energy, rel=1e-10)
+    assert alone.getPotentialEnergy()._value == pytest.approx(energy, rel=rounding)
     forces = want.getForces(asNumpy=True)._value
     if model.bodies is not None:  # OpenMM hands a site's force to its frame
         forces = _handed_to_frames(model, state, forces)
     scale = np.abs(forces).max()
     np.testing.assert_allclose(
-        alone.getForces(asNumpy=True)._value, forces, rtol=0, atol=1e-10 * scale
+        alone.getForces(asNumpy=True)._value, forces, rtol=0, atol=rounding * scale
     )
-    again = context.getState(getForces=True).getForces(asNumpy=True)._value
+    again = context.getState(getForces=True, groups=own).getForces(asNumpy=True)._value
     np.testing.assert_array_equal(again, step_forces)
+    # a query of every group: the kernel's forces with OpenMM's C in place of its own
+    np.testing.assert_allclose(
+        state.getForces(asNumpy=True)._value, step_forces, rtol=0, atol=rounding * scale
+    )
 
 
 def _handed_to_frames(model, state, forces: np.ndarray) -> np.ndarray:

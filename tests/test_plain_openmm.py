@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import openmm
 import pytest
-from conftest import state_arrays
+from conftest import add_zero_force_in_group_0, state_arrays
 from openmm import app
 from test_parity import FEATURES, ROUTES
 
@@ -154,9 +154,9 @@ def test_the_numba_route_alone_needs_bind_and_says_so(platform):
 @pytest.mark.parametrize("platform", NATIVE)
 def test_a_late_barostat_is_refused_by_the_scripts_own_form_too(platform):
     # the RATTLE script's form declares no kernel steps, and is still checked (Declared);
-    # split, so that the barostat's group 0 is integrated and only the form can tell
     _needs("suspension")
     model = dpd.suspension(dpd.sphere(1.2, "W"), n_bodies=2, box=6.0, seed=1, fused=False)
+    add_zero_force_in_group_0(model.system)
     integrator = dpd.DPDVerletIntegrator(model.system, dt=0.01)
     model.system.addForce(openmm.MonteCarloBarostat(23.0, 120.0, 5))
     simulation = app.Simulation(

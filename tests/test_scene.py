@@ -8,7 +8,7 @@ import numpy as np
 import openmm
 import pytest
 
-from openmm_dpd.forces import PAIR_FORCE_GROUP
+from openmm_dpd._protocol import PAIR_FORCE_GROUP
 from openmm_dpd.integrator import DPDVerletIntegrator
 from openmm_dpd.scene import (
     BodySpec,
@@ -169,8 +169,9 @@ def test_no_constraint_steps_and_no_bonds_without_bodies_and_polymers():
     assert "constrain" not in _computations(DPDVerletIntegrator(model.system))
     kinds = {type(f).__name__ for f in model.system.getForces()}
     pair = "PythonForce" if model.pair.route == "numba" else "Force"  # the plugin's, untyped
-    # the one pass (the default wherever the plugin is built) holds no CustomNonbondedForce
-    assert kinds == ({pair} if model.pair.conservative else {"CustomNonbondedForce", pair})
+    # one System shape: the CustomNonbondedForce that defines C and the pair force, whoever
+    # evaluates C
+    assert kinds == {"CustomNonbondedForce", pair}
     full = build(_everything()).model
     assert "constrain-x" in _computations(DPDVerletIntegrator(full.system))
     assert "HarmonicBondForce" in {type(f).__name__ for f in full.system.getForces()}

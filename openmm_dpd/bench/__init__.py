@@ -552,7 +552,7 @@ def _profile_command(args: argparse.Namespace) -> int:
     rest is the integrator script's per-DOF passes and OpenMM's other per-step work (for the
     split path: beyond the conservative-only step)."""
     from .. import _kernels
-    from ..forces import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
+    from .._protocol import DT_PARAMETER, PAIR_FORCE_GROUP, STEP_PARAMETER
 
     box = round((args.n / 3.0) ** (1.0 / 3.0), 6)
     model, positions, velocities = _equilibrated(box, args.seed)
@@ -652,8 +652,9 @@ def _state_check(model, positions, velocities, dt: float):
     force's energy at the marks END and CHECK: the state kept, compared, no forces): what the
     check costs a step (the kernel's forms keep the state in their kick instead of the
     evaluation marked END).  None on the numba route, whose check runs in Python per call."""
-    from ..forces import (
+    from .._protocol import (
         CHECK_MARK,
+        CONSERVATIVE_GROUP,
         END_MARK,
         EVALUATION_PARAMETER,
         PAIR_FORCE_GROUP,
@@ -669,7 +670,7 @@ def _state_check(model, positions, velocities, dt: float):
     integrator = openmm.CustomIntegrator(dt)
     integrator.addGlobalVariable("steps_done", 0.0)
     integrator.addGlobalVariable("changed", 0.0)
-    integrator.setIntegrationForceGroups({PAIR_FORCE_GROUP})
+    integrator.setIntegrationForceGroups({PAIR_FORCE_GROUP, CONSERVATIVE_GROUP})
     for mark in (END_MARK, CHECK_MARK):
         integrator.addComputeGlobal(
             "steps_done", "steps_done + 1" if mark == END_MARK else "steps_done"
@@ -692,7 +693,7 @@ def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, ope
     runs a CustomIntegrator on the CPU platform with its Reference code, one thread, which
     draws a uniform and a Gaussian random number for every degree of freedom of every per-DOF
     step whether or not the expression uses them (ReferenceCustomDynamics)."""
-    from ..forces import PAIR_FORCE_GROUP
+    from .._protocol import PAIR_FORCE_GROUP
 
     fused = DPDVerletIntegrator(standard_fluid(box=4.0, fused=True).system, dt=dt)
     steps, depth = [], 0

@@ -17,8 +17,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from .._protocol import DT_PARAMETER, KT_PARAMETER, STEP_PARAMETER
 from ..errors import UnitsWarning
-from ..forces import DT_PARAMETER, KT_PARAMETER, STEP_PARAMETER
 from ..model import Constraints, DPDModel, create_simulation, particle_masses, suspension
 from ..quaternion import QuaternionRoute
 from ..rigid import sphere

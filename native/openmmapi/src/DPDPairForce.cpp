@@ -3,6 +3,7 @@
 #include "openmm_dpd/DPDPairForce.h"
 #include "openmm_dpd/internal/DPDPairForceImpl.h"
 #include "openmm/CustomIntegrator.h"
+#include "openmm/CustomNonbondedForce.h"
 #include "openmm/MonteCarloAnisotropicBarostat.h"
 #include "openmm/MonteCarloBarostat.h"
 #include "openmm/MonteCarloFlexibleBarostat.h"
@@ -258,12 +259,54 @@ static void checkIntegratedGroups(const System& system, const Integrator& integr
     }
 }
 
+/* The CustomNonbondedForce that defines the conservative term: the force in the pair force's
+   conservative group, which may hold no other (none: a System serialized before every System
+   carried one, whose pair force reports its conservative part there itself). */
+static const CustomNonbondedForce* conservativeDefinition(const System& system, const DPDPairForce& owner) {
+    int group = owner.getConservativeGroup();
+    const CustomNonbondedForce* found = nullptr;
+    for (int k = 0; k < system.getNumForces() && group >= 0; k++) {
+        const Force& force = system.getForce(k);
+        if (force.getForceGroup() != group || &force == &owner)
+            continue;
+        const CustomNonbondedForce* defining = dynamic_cast<const CustomNonbondedForce*>(&force);
+        if (defining == nullptr || found != nullptr)
+            throw OpenMMException("force group " + to_string(group) + " is the DPD pair force's conservative group, "
+                                  "which holds the CustomNonbondedForce that defines the conservative term and "
+                                  "nothing else; move the System's " + force.getName() + " to another group");
+        found = defining;
+    }
+    return found;
+}
+
+/* The conservative term's definition, read where the System has one (when the Context is made
+   and at updateParametersInContext): its exclusions become the kernel's. */
+void DPDPairForceImpl::readDefinition(const System& system) {
+    definingForce = conservativeDefinition(system, owner);
+    definedForce = std::make_unique<DPDPairForce>(owner);
+    if (definingForce == nullptr)
+        return;
+    if (definingForce->getNumParticles() != system.getNumParticles())
+        throw OpenMMException("the CustomNonbondedForce that defines the DPD conservative term has " +
+                              to_string(definingForce->getNumParticles()) + " particles, the System " +
+                              to_string(system.getNumParticles()) + ": give it every particle");
+    vector<int> pairs;
+    for (int e = 0; e < definingForce->getNumExclusions(); e++) {
+        int i, j;
+        definingForce->getExclusionParticles(e, i, j);
+        pairs.push_back(i);
+        pairs.push_back(j);
+    }
+    definedForce->setExclusions(pairs);
+}
+
 void DPDPairForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     owner.check(system.getNumParticles());
     checkIntegratedGroups(system, context.getIntegrator(), owner);
+    readDefinition(system);
     kernel_ = context.getPlatform().createKernel(CalcDPDPairForceKernel::Name(), context);
-    kernel().initialize(system, owner);
+    kernel().initialize(system, pairForce());
     initialCutoff = owner.getMaxCutoff();
     initialShearing = owner.getShearing();
     hostArrays = kernel().onHostArrays();
@@ -324,15 +367,16 @@ void DPDPairForceImpl::readForm(ContextImpl& context) {
     if (form >= 0)
         return;
     form = (int) context.getParameter(DPDPairForce::formParameter());
-    predicts = (form & DPDPairForce::KernelSteps) != 0;
-    ownsEveryForce = (form & DPDPairForce::PairOnly) != 0;
+    predicts = (form & DPDProtocol::KernelSteps) != 0;
+    ownsEveryForce = (form & DPDProtocol::PairOnly) != 0;
     const System& system = context.getSystem();
     const string late = ": it was added after the integrator was made; add every force before making the "
                         "DPDVerletIntegrator (or before create_simulation), then make the simulation again";
-    if (ownsEveryForce && (system.getNumForces() != 1 || !owner.getConservative()))
-        throw OpenMMException("the integrator's script takes the DPD pair force for the System's only force, "
-                              "but the System holds " + to_string(system.getNumForces()) + " forces" + late);
-    if ((form & DPDPairForce::Declared) != 0 && (form & DPDPairForce::TracksMoves) == 0 && hasBarostat(system))
+    int others = system.getNumForces() - 1 - (definingForce != nullptr ? 1 : 0);
+    if (ownsEveryForce && (others != 0 || !owner.getConservative()))
+        throw OpenMMException("the integrator's script takes the DPD pair force for the System's only integrated "
+                              "force, but the System holds " + to_string(others) + " other forces" + late);
+    if ((form & DPDProtocol::Declared) != 0 && (form & DPDProtocol::TracksMoves) == 0 && hasBarostat(system))
         throw OpenMMException("the System's barostat acts between steps, which the integrator's script has no "
                               "step for" + late);
 }
@@ -552,7 +596,8 @@ void DPDPairForceImpl::updateParametersInContext(ContextImpl& context) {
                               " them; the integrator's script was made for it: create a new Context");
     if (owner.getWalls())
         placeWalls(context.getSystem());
-    kernel().copyParametersToContext(context, owner);
+    readDefinition(context.getSystem());
+    kernel().copyParametersToContext(context, pairForce());
     context.systemChanged();
 }
 
@@ -575,8 +620,9 @@ bool DPDPairForceImpl::changedSinceStepEnd(ContextImpl& context) {
     return !kernel().leftAsStepEnded(context);
 }
 
-/* The force's own group: every term; else its conservative group (DPDPairForce::setConservativeGroup):
-   the conservative part alone. */
+/* The force's own group: every term, less the conservative part where the CustomNonbondedForce
+   that defines it is evaluated too (it counts once); else, without that CustomNonbondedForce,
+   its conservative group: the conservative part alone (DPDPairForce::setConservativeGroup). */
 double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeForces, bool includeEnergy, int groups) {
     bool own = (groups & (1 << owner.getForceGroup())) != 0;
     if (groups == 1 << DPDPairForce::stateGroup()) {
@@ -591,15 +637,25 @@ double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeF
         return 0.0;
     }
     int conservativeGroup = owner.getConservativeGroup();
-    bool conservativeOnly = !own && owner.getConservative() && conservativeGroup >= 0 &&
-                            (groups & (1 << conservativeGroup)) != 0;
+    bool conservativeAsked = conservativeGroup >= 0 && (groups & (1 << conservativeGroup)) != 0;
+    bool conservativeOnly = !own && owner.getConservative() && conservativeAsked && definingForce == nullptr;
     if (!own && !conservativeOnly)
         return 0.0;
     if (owner.getShearing() != initialShearing)  // DPDStepValues::read reads dpd_shear_rate by it
         throw OpenMMException(shearingChanged(initialShearing));
-    if (own)
-        return kernel().execute(context, owner, includeForces, includeEnergy);
-    return kernel().executeConservative(context, owner, includeForces);
+    if (conservativeOnly)
+        return kernel().executeConservative(context, owner, includeForces ? 1 : 0);
+    bool definedElsewhere = conservativeAsked && definingForce != nullptr && owner.getConservative();
+    if (definedElsewhere && !includeForces)
+        return 0.0;  // the energy is the CustomNonbondedForce's
+    double energy = kernel().execute(context, owner, includeForces, includeEnergy && !definedElsewhere);
+    if (!definedElsewhere)
+        return energy;
+    // the step's forces (a query gets those the step used) less the kernel's conservative part
+    // at the same positions: the CustomNonbondedForce's is the one counted
+    if (includeForces)
+        kernel().executeConservative(context, owner, -1);
+    return 0.0;
 }
 
 map<string, double> DPDPairForceImpl::getDefaultParameters() {

@@ -42,16 +42,16 @@ struct DPDStepValues {
         return (long long) context.getParameter(DPDPairForce::stepParameter());
     }
     /* Whether the evaluation forms the predictor velocity itself. */
-    bool predicts() const { return evaluation == DPDPairForce::Predicted; }
+    bool predicts() const { return evaluation == DPDProtocol::Predicted; }
     /* Marks of the integrator's update steps where the kernel makes the step's drift and
        kick itself, and of the energy evaluations that end a step whose script makes its own
        kick (after it and the velocity constraints: markStepEnd) and that start every step
        (whether the state is the one the last step left): DPDPairForce::Mark. */
-    static constexpr int DRIFT = DPDPairForce::Drift, KICK = DPDPairForce::Kick;
-    static constexpr int END = DPDPairForce::End, CHECK = DPDPairForce::Check;
+    static constexpr int DRIFT = DPDProtocol::Drift, KICK = DPDProtocol::Kick;
+    static constexpr int END = DPDProtocol::End, CHECK = DPDProtocol::Check;
     /* Whether its F/m is the integrator's next a(t). */
     bool keepsAcceleration() const {
-        return evaluation == DPDPairForce::Current || evaluation == DPDPairForce::Predicted;
+        return evaluation == DPDProtocol::Current || evaluation == DPDProtocol::Predicted;
     }
     /* The a(t) a predicted evaluation forms its velocities from: the one kept (`valid`) at
        `keptStep`, the step before; else the exception naming the stale mark. */
@@ -131,7 +131,7 @@ struct DPDLastEvaluation {
         energyKnown = energy != nullptr;
         if (energyKnown)
             this->energy = *energy;
-        answeredAt = now.evaluation == DPDPairForce::Plain ? AnsweredAt::OwnVelocities : AnsweredAt::None;
+        answeredAt = now.evaluation == DPDProtocol::Plain ? AnsweredAt::OwnVelocities : AnsweredAt::None;
         return answeredAt == AnsweredAt::OwnVelocities;
     }
     /* At the step's end (markStepEnd, the kick): the evaluation is answered at the state the
@@ -236,10 +236,11 @@ public:
     /* Every term of the force; returns the conservative energy where includeEnergy (0 on the
        split path). */
     virtual double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) = 0;
-    /* The conservative forces alone (added to the Context's where addForces) at the Context's
-       positions and box; returns their energy.  Leaves the last evaluation (the step's) as it
-       was (DPDPairForce::setConservativeGroup). */
-    virtual double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) = 0;
+    /* The conservative forces alone at the Context's positions and box, times forceSign added
+       to the Context's (0: none, the energy alone; -1: taken out of an evaluation whose groups
+       hold the CustomNonbondedForce that defines them); returns their energy.  Leaves the last
+       evaluation (the step's) as it was (DPDPairForce::setConservativeGroup). */
+    virtual double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, int forceSign) = 0;
     /* Takes the force's current particles, tables, frames and flags (see
        DPDPairForce::updateParametersInContext); forgets the last evaluation. */
     virtual void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) = 0;

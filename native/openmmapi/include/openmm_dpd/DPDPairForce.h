@@ -33,6 +33,7 @@
 #include "openmm/Context.h"
 #include "openmm/Force.h"
 #include "openmm/Vec3.h"
+#include "openmm_dpd/DPDProtocol.h"
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -41,76 +42,22 @@ namespace OpenMMDPD {
 
 class DPDPairForce : public OpenMM::Force {
 public:
-    static const char* stepParameter() { return "dpd_step"; }
-    static const char* seedParameter() { return "dpd_seed"; }
-    static const char* kTParameter() { return "dpd_kT"; }
-    static const char* dtParameter() { return "dpd_dt"; }
-    static const char* iterationParameter() { return "dpd_iteration"; }
-    static const char* shearRateParameter() { return "dpd_shear_rate"; }
-    /* What an evaluation is for (set by the integrator's script): 0 a plain one (a query
-       between steps, a minimiser); 1 a(t) of the current state, which the integrator keeps;
-       2 the step's own, at the predictor velocity v + lambda dt a(t) that the kernel forms
-       from the velocities it reads and the a(t) it kept (dpd_lambda is lambda).  1 and 2
-       keep F/m as the next a(t).  At the script's update steps, 3 and 4 mark where the kernel
-       makes the step's drift x <- x + dt (v + dt/2 a(t)) (before the evaluation marked 2)
-       and kick v <- v + dt/2 (a(t) + a(t + dt)) (after it) itself, so that the fused fluid's
-       step has one per-DOF pass.  Two marks of evaluations of the force's energy alone tie
-       the step to what happened between steps (evaluations of stateGroup(); the kernel's
-       kick does 5's part itself):
-       5 ends a step whose script kicks itself: the force keeps the positions and velocities
-       the step left (a query between steps at them gets the step's forces; one after
-       setVelocities is a new evaluation) and the integrator's count of steps
-       (stepsDoneParameter); its energy is 0.  6 starts a step: the energy is 1 where the
-       Context's positions or velocities are no longer those the last step left (setPositions,
-       setVelocities, a State, a minimiser: the integrator then recomputes a(t); new
-       parameters, box or tables carry it), else 0; 0
-       too where the count of steps is not the one kept (a checkpoint restored the
-       integrator's own a(t)) or no step has ended in this Context.  Neither computes forces.
-       The fused fluid's one-pass script has no 6: where the force owns every force, its
-       update step at the step's start checks the same and makes a(t) itself. */
-    static const char* evaluationParameter() { return "dpd_evaluation"; }
-    /* The marks of evaluationParameter, as described above: the only definition of them. */
-    enum Mark { Plain = 0, Current = 1, Predicted = 2, Drift = 3, Kick = 4, End = 5, Check = 6 };
-    static const char* lambdaParameter() { return "dpd_lambda"; }
-    /* 1 where the kernel's drift and kick may take the integrator's a(t) (marks 3 and 4 where
-       other forces act too) at the cost of a copy on the host: the Reference and CPU
-       platforms; 0 on OpenCL, CUDA and HIP, where that copy would cross to the host and back
-       (the integrator's script then runs its own per-DOF form there).  Set by the force when
-       a Context is made. */
-    static const char* kernelStepsParameter() { return "dpd_kernel_steps"; }
-    /* The integrator's count of the steps it made, which its script sets before a step ends
-       and before the evaluation marked 6 (a checkpoint restores the count, a State does
-       not: see evaluationParameter). */
-    static const char* stepsDoneParameter() { return "dpd_steps_done"; }
-    /* The form of the integrator's step, which its script declares by setting this parameter
-       first in every step (a sum of Form flags; 0, the default: an integrator that declares
-       none, which gets plain evaluations).  The force reads the form from here, never from the
-       script's text, the System's force count or the platform's name. */
-    static const char* formParameter() { return "dpd_form"; }
-    enum Form {
-        /* The kernel makes the step's drift and kick (update steps marked 3 and 4) and forms
-           the predictor (the evaluation marked 2). */
-        KernelSteps = 1,
-        /* The pair force's F/m is the whole a(t) (the fused fluid: no other force): the force
-           makes a(t) of a changed state itself in the step's first update step. */
-        PairOnly = 2,
-        /* The script recomputes a(t) after an update step moved the particles (a Monte Carlo
-           barostat's move): a System with a barostat needs it. */
-        TracksMoves = 4,
-        /* Set by every DPDVerletIntegrator script (whose other flags may all be 0): its form
-           is declared, and the System is checked against it. */
-        Declared = 8
-    };
-    /* The force group whose energy the integrator evaluates at the marks 5 and 6 (see
-       evaluationParameter): one that holds no force, which the force answers alone, so that
-       the evaluation runs none of the platform's neighbour-list work. */
-    static int stateGroup() { return 28; }
-    /* The integrator's per-DOF variable holding a(t): read where the kernel's own a(t) does
-       not belong to the Context's step and positions (a checkpoint loaded, a new Context). */
-    static const char* accelerationVariable() { return "a"; }
-    /* Under shear the particles that left the box are wrapped back every this many steps (a
-       fixed schedule of dpd_step, so a resumed run wraps where the uninterrupted one did). */
-    static int wrapInterval() { return 10; }
+    /* The step's protocol (context parameters, marks, form flags, reserved groups) is
+       defined in DPDProtocol.h; these return its values, for C++ and Python callers alike. */
+    static const char* stepParameter() { return DPDProtocol::StepParameter; }
+    static const char* seedParameter() { return DPDProtocol::SeedParameter; }
+    static const char* kTParameter() { return DPDProtocol::KTParameter; }
+    static const char* dtParameter() { return DPDProtocol::DtParameter; }
+    static const char* iterationParameter() { return DPDProtocol::IterationParameter; }
+    static const char* shearRateParameter() { return DPDProtocol::ShearRateParameter; }
+    static const char* evaluationParameter() { return DPDProtocol::EvaluationParameter; }
+    static const char* lambdaParameter() { return DPDProtocol::LambdaParameter; }
+    static const char* kernelStepsParameter() { return DPDProtocol::KernelStepsParameter; }
+    static const char* stepsDoneParameter() { return DPDProtocol::StepsDoneParameter; }
+    static const char* formParameter() { return DPDProtocol::FormParameter; }
+    static int stateGroup() { return DPDProtocol::StateGroup; }
+    static const char* accelerationVariable() { return DPDProtocol::AccelerationVariable; }
+    static int wrapInterval() { return DPDProtocol::WrapInterval; }
     /* The number of strip edges of the ziggurat tables (128 strips). */
     static int zigguratSize() { return 129; }
 
@@ -177,17 +124,21 @@ public:
     void setDefaultKT(double kT);
 
     /*
-     * The force group that sees the conservative part alone (-1, the default: none).  The
-     * dissipative and random terms have no energy and belong to a step; a fused force
-     * (getConservative) is one force with both.  An evaluation whose groups hold the force's
-     * own group computes all its terms (and reports the conservative energy); one whose groups
-     * hold conservativeGroup but not the force's own computes the conservative forces and
-     * energy alone, as the split path's conservative CustomNonbondedForce in that group would.
-     * So a minimiser or a Monte Carlo barostat, which evaluate the integrator's integration
-     * groups, see the conservative energy when conservativeGroup is integrated and the force's
-     * own group is not (as DPDVerletIntegrator arranges: its script reads the force's own
-     * group).  That conservative evaluation keeps the force's last evaluation (getLast, a query
-     * between steps) as it was.  Acts at once.
+     * The conservative group (-1, the default: none; DPDProtocol::ConservativeGroup as
+     * openmm_dpd builds a System).  Where the System holds a CustomNonbondedForce in it, that
+     * force *defines* the conservative term: its exclusions are the pair kernel's (read when a
+     * Context is made and at updateParametersInContext; its cutoff must be the force's largest),
+     * OpenMM evaluates it where its group is asked for (energies, a minimiser, a Monte Carlo
+     * barostat: the integration groups), and an evaluation whose groups hold both it and the
+     * pair force's own group leaves the kernel's conservative part out (its forces, from the
+     * step's evaluation, less the kernel's conservative pass at the same positions; no
+     * energy), so every query counts the conservative term once.  The pair force's own group
+     * alone gets all its terms, the conservative one included where getConservative (the one
+     * pass), with its energy.  Where the group holds no CustomNonbondedForce (a System
+     * serialized before every System carried one), an evaluation of it without the force's
+     * own group computes the fused force's conservative forces and energy alone.  That
+     * conservative evaluation keeps the force's last evaluation (getLast, a query between
+     * steps) as it was.  Acts at once.
      */
     void setConservativeGroup(int group);
     int getConservativeGroup() const { return conservativeGroup; }

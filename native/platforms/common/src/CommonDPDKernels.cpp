@@ -304,6 +304,7 @@ void CommonCalcDPDPairForceKernel::compile() {
     addKernel->addArg(cc.getPosq());
     addKernel->addArg(savedPosq);
     addKernel->addArg();  // keep the forces and positions (the step's evaluation)
+    addKernel->addArg();  // the sign of the forces added (-1: the conservative part taken out)
     addLastKernel->addArg(lastForce);
     addLastKernel->addArg(cc.getLongForceBuffer());
     addLastKernel->addArg(cc.getAtomIndexArray());
@@ -421,7 +422,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
         if (values.keepsAcceleration())
             keepAcceleration(values.step);
         if (includeEnergy && !last.energyKnown)
-            last.recordEnergy(executeConservative(context, force, false));
+            last.recordEnergy(executeConservative(context, force, 0));
         return includeEnergy ? last.energy : 0.0;
     }
     DPDBox box = DPDBox::of(boxA, boxB, boxC);
@@ -434,7 +435,7 @@ double CommonCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPair
     return energy;
 }
 
-double CommonCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force, bool addForces) {
+double CommonCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force, int forceSign) {
     ContextSelector selector(cc);
     if (!compiled)
         compile();
@@ -443,7 +444,7 @@ double CommonCalcDPDPairForceKernel::executeConservative(ContextImpl& context, c
     Vec3 boxA, boxB, boxC;
     cc.getPeriodicBoxVectors(boxA, boxB, boxC);
     return pairPass(DPDStepValues::read(context, force), DPDBox::of(boxA, boxB, boxC),
-                    Pass{false, false, true, false, addForces});
+                    Pass{false, false, true, false, forceSign != 0, forceSign});
 }
 
 /* A mixed-precision argument as the device takes it. */
@@ -509,6 +510,7 @@ double CommonCalcDPDPairForceKernel::pairPass(const DPDStepValues& values, const
     }
     if (pass.addForces || pass.keep) {
         addKernel->setArg(6, (int) pass.keep);
+        addKernel->setArg(7, pass.forceSign);
         addKernel->execute(cc.getNumAtoms());
     }
     if (!pass.energy || !(thermostat || conservative))

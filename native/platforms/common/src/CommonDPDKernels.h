@@ -25,7 +25,7 @@ public:
         : CalcDPDPairForceKernel(name, platform), cc(cc), rebuild(rebuild) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
-    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) override;
+    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, int forceSign) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
@@ -41,6 +41,7 @@ private:
        evaluation (kept for queries and getLast); whether its forces go into OpenMM's buffer. */
     struct Pass {
         bool thermostatTerms, virial, energy, keep, addForces;
+        int forceSign = 1;  // of the forces added to OpenMM's buffer
     };
     double pairPass(const DPDStepValues& values, const DPDBox& box, const Pass& pass);
     bool positionsDiffer(OpenMM::ComputeArray& saved);

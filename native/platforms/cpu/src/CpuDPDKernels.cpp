@@ -405,7 +405,7 @@ void CpuCalcDPDPairForceKernel::evaluate(int t, int numThreads, const vector<Vec
         const double* f = &forces[3 * slotOf[n]];
         const Vec3 force(f[0], f[1], f[2]);
         if (contextForces != nullptr)
-            (*contextForces)[beads[n]] += force;
+            (*contextForces)[beads[n]] += force * pass.forceSign;
         if (pass.keep)
             lastForce[beads[n]] = force;
     }
@@ -465,7 +465,7 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
         if (values.keepsAcceleration())
             stepAcceleration.keep(values.step, lastForce, masses, positions);
         if (includeEnergy && !last.energyKnown)
-            last.recordEnergy(executeConservative(context, force, false));
+            last.recordEnergy(executeConservative(context, force, 0));
         return includeEnergy ? last.energy : 0.0;
     }
     if (!frames.empty())
@@ -491,7 +491,7 @@ double CpuCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDPairFor
     return energy;
 }
 
-double CpuCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force, bool addForces) {
+double CpuCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force, int forceSign) {
     if (!conservative)
         return 0.0;
     ReferencePlatform::PlatformData& data = *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
@@ -500,8 +500,8 @@ double CpuCalcDPDPairForceKernel::executeConservative(ContextImpl& context, cons
     Vec3 boxA, boxB, boxC;
     context.getPeriodicBoxVectors(boxA, boxB, boxC);
     return run(CpuPlatform::getPlatformData(context).threads, *data.positions, *data.velocities,
-               addForces ? data.forces : nullptr, DPDBox::of(boxA, boxB, boxC), DPDStepValues::read(context, force),
-               Pass{false, false, true, false});
+               forceSign != 0 ? data.forces : nullptr, DPDBox::of(boxA, boxB, boxC), DPDStepValues::read(context, force),
+               Pass{false, false, true, false, (double) forceSign});
 }
 
 /* One pass over the pairs at positions x, velocities v: the cells of the box, then the

@@ -51,7 +51,7 @@ public:
         : CalcDPDPairForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
-    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) override;
+    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, int forceSign) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;
@@ -87,9 +87,11 @@ public:
 
     /* What one pass over the pairs computes: the thermostat's terms too (else the conservative
        alone), the virial, the conservative energy; whether it is the step's evaluation (its
-       forces by atom and positions kept as the last evaluation's). */
+       forces by atom and positions kept as the last evaluation's); the sign its forces are
+       added to the Context's with. */
     struct Pass {
         bool thermostatTerms, virial, energy, keep;
+        double forceSign = 1.0;
     };
 
 private:

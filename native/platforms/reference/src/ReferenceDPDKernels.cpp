@@ -228,7 +228,7 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
         if (values.keepsAcceleration())
             stepAcceleration.keep(values.step, lastForces, masses, positions);
         if (includeEnergy && !last.energyKnown)
-            last.recordEnergy(executeConservative(context, force, false));
+            last.recordEnergy(executeConservative(context, force, 0));
         return includeEnergy ? last.energy : 0.0;
     }
     if (!frames.empty())
@@ -259,7 +259,7 @@ double ReferenceCalcDPDPairForceKernel::execute(ContextImpl& context, const DPDP
 }
 
 double ReferenceCalcDPDPairForceKernel::executeConservative(ContextImpl& context, const DPDPairForce& force,
-                                                            bool addForces) {
+                                                            int forceSign) {
     ReferencePlatform::PlatformData& data = platformData(context);
     const vector<Vec3>& positions = *data.positions;
     if (!conservative)
@@ -271,9 +271,9 @@ double ReferenceCalcDPDPairForceKernel::executeConservative(ContextImpl& context
     double energy = 0.0;
     pairs(positions, *data.velocities, box, DPDStepValues::read(context, force), false, forces, nullptr, &energy);
     checkFinite(forces, DPDStepValues::stepOf(context));
-    if (addForces)
+    if (forceSign != 0)
         for (size_t i = 0; i < positions.size(); i++)
-            (*data.forces)[i] += forces[i];
+            (*data.forces)[i] += forces[i] * (double) forceSign;
     return energy;
 }
 

@@ -16,7 +16,7 @@ public:
         : CalcDPDPairForceKernel(name, platform) {}
     void initialize(const OpenMM::System& system, const DPDPairForce& force) override;
     double execute(OpenMM::ContextImpl& context, const DPDPairForce& force, bool includeForces, bool includeEnergy) override;
-    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, bool addForces) override;
+    double executeConservative(OpenMM::ContextImpl& context, const DPDPairForce& force, int forceSign) override;
     void copyParametersToContext(OpenMM::ContextImpl& context, const DPDPairForce& force) override;
     bool getLast(OpenMM::ContextImpl& context, long long& step, double* virial, std::vector<OpenMM::Vec3>* forces) override;
     bool hasStepAcceleration(OpenMM::ContextImpl& context) override;

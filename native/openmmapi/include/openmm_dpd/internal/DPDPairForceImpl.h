@@ -3,7 +3,9 @@
 
 #include "openmm_dpd/DPDKernels.h"
 #include "openmm/Kernel.h"
+#include "openmm/CustomNonbondedForce.h"
 #include "openmm/internal/ForceImpl.h"
+#include <memory>
 #include <map>
 #include <string>
 #include <vector>
@@ -27,10 +29,13 @@ public:
        a where other forces act too (the kick keeps the state it leaves, as the evaluation
        marked END does). */
     void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
-    /* The force's own group: every term; its conservative group: the conservative part
-       alone; DPDPairForce::stateGroup() alone, at the marks END and CHECK
-       (DPDPairForce::evaluationParameter): the step's end kept, or 1 returned where the
-       state changed since. */
+    /* The force's own group: every term, less the conservative part where the groups hold
+       the CustomNonbondedForce that defines it (DPDPairForce::setConservativeGroup: the
+       conservative term counted once); its conservative group alone: nothing where that
+       CustomNonbondedForce is there, else the conservative part alone;
+       DPDPairForce::stateGroup() alone, at the marks END and CHECK
+       (DPDPairForce::evaluationParameter): the step's end kept, or 1 returned where the state
+       changed since. */
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
     std::map<std::string, double> getDefaultParameters() override;
     std::vector<std::string> getKernelNames() override { return {CalcDPDPairForceKernel::Name()}; }
@@ -40,6 +45,12 @@ public:
     std::vector<double> wallMomentum() const { return std::vector<double>(wallImpulse, wallImpulse + 6); }
 
 private:
+    void readDefinition(const OpenMM::System& system);
+    /* The force as the kernel takes its tables (initialize, copyParametersToContext): the
+       owner, with the exclusions of the CustomNonbondedForce that defines the conservative
+       term where the System has one.  An evaluation takes the owner itself (what acts at
+       once: computeVirial). */
+    const DPDPairForce& pairForce() const { return *definedForce; }
     void recordStepEnd(OpenMM::ContextImpl& context);
     bool changedSinceStepEnd(OpenMM::ContextImpl& context);
     void keepStepAcceleration(OpenMM::ContextImpl& context);
@@ -50,6 +61,8 @@ private:
     void wrap(OpenMM::ContextImpl& context, double rate, const OpenMM::Vec3& boxA, const OpenMM::Vec3& boxB,
               const OpenMM::Vec3& boxC);
     const DPDPairForce& owner;
+    const OpenMM::CustomNonbondedForce* definingForce = nullptr;  // of the conservative term, in its group
+    std::unique_ptr<DPDPairForce> definedForce;  // see pairForce()
     OpenMM::Kernel kernel_;
     double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
     bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'

@@ -272,12 +272,12 @@ KERNEL void dpdPairs(GLOBAL const real4* RESTRICT posq, GLOBAL const mixed4* RES
    by original index with the positions they belong to (for a query between steps and getLast). */
 KERNEL void dpdAddForces(GLOBAL const mm_long* RESTRICT pairForce, GLOBAL mm_long* RESTRICT forceBuffer,
         GLOBAL const int* RESTRICT atomIndex, GLOBAL mm_long* RESTRICT lastForce, GLOBAL const real4* RESTRICT posq,
-        GLOBAL real4* RESTRICT savedPosq, int keep) {
+        GLOBAL real4* RESTRICT savedPosq, int keep, int forceSign) {
     for (int i = GLOBAL_ID; i < NUM_ATOMS; i += GLOBAL_SIZE) {
         int orig = atomIndex[i];
         for (int k = 0; k < 3; k++) {
             mm_long f = pairForce[i + k * PADDED_NUM_ATOMS];
-            forceBuffer[i + k * PADDED_NUM_ATOMS] += f;
+            forceBuffer[i + k * PADDED_NUM_ATOMS] += forceSign < 0 ? -f : f;
             if (keep)
                 lastForce[orig + k * PADDED_NUM_ATOMS] = f;
         }
