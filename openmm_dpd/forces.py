@@ -691,6 +691,38 @@ def pair_force_of(system: openmm.System) -> PairForce | None:
     return view
 
 
+def defined_by(force: openmm.Force) -> openmm.CustomNonbondedForce | None:
+    """The ``CustomNonbondedForce`` that ``force`` is, or that it holds as the one collective
+    variable of a ``CustomCVForce`` (the one pass's shape: see :func:`defining_force`); else
+    None."""
+    if isinstance(force, openmm.CustomNonbondedForce):
+        return force
+    if isinstance(force, openmm.CustomCVForce) and force.getNumCollectiveVariables() == 1:
+        inner = force.getCollectiveVariable(0)
+        return inner if isinstance(inner, openmm.CustomNonbondedForce) else None
+    return None
+
+
+def defining_force(conservative: openmm.CustomNonbondedForce, evaluated_by_kernel: bool):
+    """The force a System carries in :data:`CONSERVATIVE_GROUP` to define the conservative
+    term: ``conservative`` itself where OpenMM evaluates it every step (the split path), and
+    where the pair kernel does (the one pass) the one collective variable of a
+    ``CustomCVForce`` of energy C.  OpenMM's CPU platform keeps the neighbour list of every
+    ``CustomNonbondedForce`` of a Context up to date at every force evaluation, whichever
+    groups it holds (``CpuCalcForcesAndEnergyKernel::beginComputation``), which made the
+    one pass's step 5x slower at N = 24000 for a force it never evaluates; inside a
+    ``CustomCVForce`` the force lives in an inner Context that OpenMM evaluates only when
+    the group is asked for."""
+    if not evaluated_by_kernel:
+        conservative.setForceGroup(CONSERVATIVE_GROUP)
+        return conservative
+    wrapper = openmm.CustomCVForce("C")
+    wrapper.addCollectiveVariable("C", conservative)  # the wrapper owns it from here
+    wrapper.setName(conservative.getName())
+    wrapper.setForceGroup(CONSERVATIVE_GROUP)
+    return wrapper
+
+
 def acts_between_steps(force: openmm.Force) -> bool:
     """Whether ``force`` acts through the integrator's update step and exerts no force: a
     Monte Carlo barostat or a ``CMMotionRemover``."""

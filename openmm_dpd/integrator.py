@@ -67,6 +67,7 @@ from .forces import (
     UNBOUND,
     _pair_force_index,
     acts_between_steps,
+    defined_by,
     pair_force_of,
     read_force_groups,
 )
@@ -293,9 +294,7 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"forces to another group (0-{STATE_GROUP - 1} or 30)"
             )
         defining = [system.getForce(k) for k in in_group[CONSERVATIVE_GROUP]]
-        if defining and (
-            len(defining) > 1 or not isinstance(defining[0], openmm.CustomNonbondedForce)
-        ):
+        if defining and (len(defining) > 1 or defined_by(defining[0]) is None):
             raise InputError(
                 f"force group {CONSERVATIVE_GROUP} holds the CustomNonbondedForce that defines "
                 "the DPD conservative term, and nothing else; move the System's other forces "

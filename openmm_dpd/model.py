@@ -18,7 +18,14 @@ from ._memory import check_bead_count
 from ._protocol import CONSERVATIVE_GROUP
 from .body_forces import BodyForce, body_force, check_body_forces
 from .errors import InputError
-from .forces import PairForce, bond_force, conservative_force, pair_force_of
+from .forces import (
+    PairForce,
+    bond_force,
+    conservative_force,
+    defined_by,
+    defining_force,
+    pair_force_of,
+)
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
 from .rigid import (
@@ -289,8 +296,7 @@ def build_system(
     # evaluates that term in its one pass, the integrator integrates its group without reading
     # it (OpenMM's queries of energies, minimisers and barostats see it)
     conservative = conservative_force(params, bead_types, exclusions, body_of)
-    conservative.setForceGroup(CONSERVATIVE_GROUP)
-    system.addForce(conservative)
+    system.addForce(defining_force(conservative, fused))
     if bonds:
         system.addForce(bond_force(bonds, bond_k, bond_r0, bond_kind, bond_r_max))
     pair = None
@@ -548,7 +554,7 @@ def _step_sums_custom_nonbonded(system: openmm.System) -> bool:
     pair = pair_force_of(system)
     fused = pair is not None and pair.conservative
     return any(
-        isinstance(force, openmm.CustomNonbondedForce)
+        defined_by(force) is not None
         and not (fused and force.getForceGroup() == CONSERVATIVE_GROUP)
         for force in system.getForces()
     )

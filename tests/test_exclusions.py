@@ -86,9 +86,7 @@ def test_the_one_pass_with_exclusions_gives_the_split_paths_forces(platform, bod
     assert one_pass.pair.conservative and "one pass" in one_pass.evaluation
     # one System shape: the CustomNonbondedForce that defines the conservative term is there,
     # in its group, and defines the exclusions the kernel reads
-    defining = [
-        f for f in one_pass.system.getForces() if isinstance(f, openmm.CustomNonbondedForce)
-    ]
+    defining = [f for f in one_pass.system.getForces() if dpd.forces.defined_by(f) is not None]
     assert [f.getForceGroup() for f in defining] == [CONSERVATIVE_GROUP]
     state = _state(bodies)
     expected, expected_energy = _forces_and_energy(_model(bodies, fused=False), "Reference", state)
@@ -101,7 +99,7 @@ def test_the_one_pass_with_exclusions_gives_the_split_paths_forces(platform, bod
     unexcluded = _model(bodies, fused=None)
     system = unexcluded.system
     index = next(
-        k for k, f in enumerate(system.getForces()) if isinstance(f, openmm.CustomNonbondedForce)
+        k for k, f in enumerate(system.getForces()) if dpd.forces.defined_by(f) is not None
     )
     # the kernel reads the definition's exclusions: a definition without them
     xml = openmm.XmlSerializer.serialize(system.getForce(index))

@@ -4,10 +4,10 @@ split one (OpenMM's CustomNonbondedForce + the kernel): the same forces, the sam
 import dataclasses
 
 import numpy as np
-import openmm
 
 from openmm_dpd import build_system, create_simulation, sphere, suspension
 from openmm_dpd._protocol import CONSERVATIVE_GROUP
+from openmm_dpd.forces import defined_by
 from openmm_dpd.observables import ObservableReporter, estimate
 from openmm_dpd.scene import IntegratorSpec, OutputSpec, PairSpec, Scene, TypeSpec, build
 
@@ -34,11 +34,16 @@ def test_fused_and_split_give_the_same_forces():
     split, fused = build(_scene(False)).model, build(_scene(True)).model
     # one System shape: both carry the CustomNonbondedForce that defines C, in its group
     for model in (split, fused):
-        defining = [
-            f for f in model.system.getForces() if isinstance(f, openmm.CustomNonbondedForce)
-        ]
+        defining = [f for f in model.system.getForces() if defined_by(f) is not None]
         assert [f.getForceGroup() for f in defining] == [CONSERVATIVE_GROUP]
     assert fused.pair.conservative and not split.pair.conservative
+    # where the kernel evaluates C, the definition sits in a CustomCVForce, out of the reach
+    # of the CPU platform's neighbour-list upkeep at every evaluation (forces.defining_force)
+    shapes = [
+        {type(f).__name__ for f in m.system.getForces() if f.getForceGroup() == CONSERVATIVE_GROUP}
+        for m in (split, fused)
+    ]
+    assert shapes == [{"CustomNonbondedForce"}, {"CustomCVForce"}]
     f_split, x_split = _forces(split)
     f_fused, x_fused = _forces(fused)
     np.testing.assert_allclose(x_fused, x_split, rtol=0, atol=1e-9)  # the same 3 steps

@@ -169,9 +169,10 @@ def test_no_constraint_steps_and_no_bonds_without_bodies_and_polymers():
     assert "constrain" not in _computations(DPDVerletIntegrator(model.system))
     kinds = {type(f).__name__ for f in model.system.getForces()}
     pair = "PythonForce" if model.pair.route == "numba" else "Force"  # the plugin's, untyped
-    # one System shape: the CustomNonbondedForce that defines C and the pair force, whoever
-    # evaluates C
-    assert kinds == {"CustomNonbondedForce", pair}
+    # one System shape: the CustomNonbondedForce that defines C (in a CustomCVForce where the
+    # pair kernel evaluates C) and the pair force
+    defining = "CustomCVForce" if model.pair.conservative else "CustomNonbondedForce"
+    assert kinds == {defining, pair}
     full = build(_everything()).model
     assert "constrain-x" in _computations(DPDVerletIntegrator(full.system))
     assert "HarmonicBondForce" in {type(f).__name__ for f in full.system.getForces()}

@@ -2,6 +2,7 @@
 
 #include "openmm_dpd/DPDPairForce.h"
 #include "openmm_dpd/internal/DPDPairForceImpl.h"
+#include "openmm/CustomCVForce.h"
 #include "openmm/CustomIntegrator.h"
 #include "openmm/CustomNonbondedForce.h"
 #include "openmm/MonteCarloAnisotropicBarostat.h"
@@ -259,6 +260,18 @@ static void checkIntegratedGroups(const System& system, const Integrator& integr
     }
 }
 
+/* The CustomNonbondedForce that force is, or holds as the one collective variable of a
+   CustomCVForce (the one pass's shape: OpenMM's CPU platform keeps every CustomNonbondedForce's
+   neighbour list up to date at every force evaluation, whichever groups it holds; inside a
+   CustomCVForce the force lives in an inner Context evaluated only when its group is asked
+   for); else null. */
+static const CustomNonbondedForce* definedBy(const Force& force) {
+    const CustomCVForce* wrapper = dynamic_cast<const CustomCVForce*>(&force);
+    if (wrapper != nullptr && wrapper->getNumCollectiveVariables() == 1)
+        return dynamic_cast<const CustomNonbondedForce*>(&wrapper->getCollectiveVariable(0));
+    return dynamic_cast<const CustomNonbondedForce*>(&force);
+}
+
 /* The CustomNonbondedForce that defines the conservative term: the force in the pair force's
    conservative group, which may hold no other (none: a System serialized before every System
    carried one, whose pair force reports its conservative part there itself). */
@@ -269,7 +282,7 @@ static const CustomNonbondedForce* conservativeDefinition(const System& system, 
         const Force& force = system.getForce(k);
         if (force.getForceGroup() != group || &force == &owner)
             continue;
-        const CustomNonbondedForce* defining = dynamic_cast<const CustomNonbondedForce*>(&force);
+        const CustomNonbondedForce* defining = definedBy(force);
         if (defining == nullptr || found != nullptr)
             throw OpenMMException("force group " + to_string(group) + " is the DPD pair force's conservative group, "
                                   "which holds the CustomNonbondedForce that defines the conservative term and "
