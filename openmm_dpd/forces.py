@@ -723,6 +723,113 @@ def defining_force(conservative: openmm.CustomNonbondedForce, evaluated_by_kerne
     return wrapper
 
 
+# a definition is the DPD form where its pair energies at these fractions of the pair's r_c
+# are 0.5 a r_c (1 - r/r_c)^2 of the pair force's tables (0 beyond r_c) to this tolerance of
+# 0.5 a r_c: both are evaluated in double precision, so only rounding parts them
+_PROBE_FRACTIONS = (0.25, 0.75, 1.1)
+_FORM_TOLERANCE = 1e-9
+
+
+def check_definition(defining: openmm.CustomNonbondedForce, pair: PairForce) -> None:
+    """Refuse a ``CustomNonbondedForce`` in the conservative group that is not the DPD form of
+    ``pair``'s tables where the pair kernel evaluates C in its one pass (it computes the DPD
+    form from its own tables and takes only the definition's exclusions; a conservative term
+    of one's own needs OpenMM's evaluation, ``fused=False``).  Each type pair's energy is
+    probed at a few distances, with the definition's own expression, parameters and cutoff,
+    in a two-particle Reference Context."""
+    if (
+        defining.getNonbondedMethod() != openmm.CustomNonbondedForce.CutoffPeriodic
+        or defining.getUseLongRangeCorrection()
+        or defining.getNumInteractionGroups()
+    ):
+        _not_the_form(
+            "it is not a periodic cutoff force without a long-range correction or interaction "
+            "groups"
+        )
+    computation = pair._computation
+    beads = (
+        np.arange(defining.getNumParticles())
+        if computation.beads is None
+        else np.asarray(computation.beads)
+    )
+    probe, context = _probe_context(defining)
+    for t1, t2, first, second in _type_pair_representatives(computation, beads):
+        for k, particle in enumerate((first, second)):
+            probe.setParticleParameters(k, defining.getParticleParameters(int(particle)))
+        probe.updateParametersInContext(context)
+        a, r_cut = computation.a[t1, t2], computation.r_cut[t1, t2]
+        for fraction in _PROBE_FRACTIONS:
+            r = fraction * r_cut
+            context.setPositions([openmm.Vec3(0, 0, 0), openmm.Vec3(r, 0, 0)])
+            energy = context.getState(getEnergy=True).getPotentialEnergy()._value
+            expected = 0.5 * a * r_cut * (1 - r / r_cut) ** 2 if r < r_cut else 0.0
+            if abs(energy - expected) > _FORM_TOLERANCE * max(0.5 * a * r_cut, 1.0):
+                _not_the_form(
+                    f"for bead types {t1} and {t2} at r = {r:.4g} its energy is {energy:.6g}, "
+                    f"the DPD form 0.5 a r_c (1 - r/r_c)^2 of the pair force's a = {a:g}, "
+                    f"r_c = {r_cut:g} gives {expected:.6g}"
+                )
+
+
+def _not_the_form(why: str):
+    raise InputError(
+        f"the CustomNonbondedForce in force group {CONSERVATIVE_GROUP} is not the DPD "
+        f"conservative term of the pair force's tables ({why}); the one-pass pair kernel "
+        "evaluates the DPD form from its own tables, so a conservative term of your own needs "
+        "OpenMM's evaluation: build the System with fused=False (scene: "
+        "integrator.fused_pairs = false)"
+    )
+
+
+def _probe_context(defining: openmm.CustomNonbondedForce):
+    """Two particles under ``defining``'s expression, parameters, functions and cutoff."""
+    probe = openmm.CustomNonbondedForce(defining.getEnergyFunction())
+    for k in range(defining.getNumPerParticleParameters()):
+        probe.addPerParticleParameter(defining.getPerParticleParameterName(k))
+    for k in range(defining.getNumGlobalParameters()):
+        probe.addGlobalParameter(
+            defining.getGlobalParameterName(k), defining.getGlobalParameterDefaultValue(k)
+        )
+    for k in range(defining.getNumTabulatedFunctions()):
+        probe.addTabulatedFunction(
+            defining.getTabulatedFunctionName(k),
+            openmm.XmlSerializer.clone(defining.getTabulatedFunction(k)),
+        )
+    for k in range(defining.getNumComputedValues()):
+        probe.addComputedValue(*defining.getComputedValueParameters(k))
+    probe.setNonbondedMethod(openmm.CustomNonbondedForce.CutoffNonPeriodic)
+    probe.setCutoffDistance(defining.getCutoffDistance())
+    probe.setUseSwitchingFunction(defining.getUseSwitchingFunction())
+    probe.setSwitchingDistance(defining.getSwitchingDistance())
+    zeros = [0.0] * defining.getNumPerParticleParameters()
+    system = openmm.System()
+    for _ in range(2):
+        system.addParticle(1.0)
+        probe.addParticle(zeros)
+    system.addForce(probe)
+    context = openmm.Context(
+        system, openmm.VerletIntegrator(0.01), openmm.Platform.getPlatformByName("Reference")
+    )
+    return probe, context
+
+
+def _type_pair_representatives(computation, beads: np.ndarray):
+    """(t1, t2, particle of t1, particle of t2) for each pair of the bead types present: two
+    particles not inside one rigid body (whose internal pairs both evaluations skip)."""
+    types = np.asarray(computation.type_index)
+    bodies = np.asarray(computation.body_index)
+    present = sorted(set(types.tolist()))
+    for a, t1 in enumerate(present):
+        first = int(np.flatnonzero(types == t1)[0])
+        for t2 in present[a:]:
+            partners = np.flatnonzero(
+                (types == t2) & (np.arange(len(types)) != first)
+                & ((bodies < 0) | (bodies != bodies[first]))
+            )  # fmt: skip
+            if len(partners):
+                yield t1, t2, beads[first], beads[int(partners[0])]
+
+
 def acts_between_steps(force: openmm.Force) -> bool:
     """Whether ``force`` acts through the integrator's update step and exerts no force: a
     Monte Carlo barostat or a ``CMMotionRemover``."""

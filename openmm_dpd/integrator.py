@@ -67,6 +67,7 @@ from .forces import (
     UNBOUND,
     _pair_force_index,
     acts_between_steps,
+    check_definition,
     defined_by,
     pair_force_of,
     read_force_groups,
@@ -310,6 +311,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"setConservativeGroup({CONSERVATIVE_GROUP}) on it, or build the System again "
                 "with openmm_dpd.build_system"
             )
+        if defining:
+            check_definition(defined_by(defining[0]), self._pair)
         group = CONSERVATIVE_GROUP if defining else self._pair.conservative_group
         return read_force_groups(system), group
 

@@ -4,10 +4,21 @@ split one (OpenMM's CustomNonbondedForce + the kernel): the same forces, the sam
 import dataclasses
 
 import numpy as np
+import openmm
+import pytest
 
-from openmm_dpd import build_system, create_simulation, sphere, suspension
+from openmm_dpd import (
+    DPDParameters,
+    DPDVerletIntegrator,
+    build_system,
+    create_simulation,
+    sphere,
+    standard_fluid,
+    suspension,
+)
 from openmm_dpd._protocol import CONSERVATIVE_GROUP
-from openmm_dpd.forces import defined_by
+from openmm_dpd.errors import InputError
+from openmm_dpd.forces import check_definition, defined_by, defining_force
 from openmm_dpd.observables import ObservableReporter, estimate
 from openmm_dpd.scene import IntegratorSpec, OutputSpec, PairSpec, Scene, TypeSpec, build
 
@@ -88,3 +99,50 @@ def test_fused_path_keeps_temperature_and_pressure():
     for name in ("kT", "pressure"):
         a, b = results[False][name], results[True][name]
         assert abs(a.mean - b.mean) < 4 * np.hypot(a.stderr, b.stderr), name
+
+
+def _with_definition(model, change) -> openmm.System:
+    """``model``'s System with its defining CustomNonbondedForce changed by ``change``, in
+    the shape the one pass carries it (forces.defining_force)."""
+    system = openmm.XmlSerializer.clone(model.system)
+    index = next(
+        k for k, f in enumerate(system.getForces()) if f.getForceGroup() == CONSERVATIVE_GROUP
+    )
+    own = openmm.XmlSerializer.clone(defined_by(system.getForce(index)))
+    change(own)
+    system.removeForce(index)
+    system.addForce(defining_force(own, evaluated_by_kernel=True))
+    return system
+
+
+def test_a_conservative_term_of_ones_own_is_refused_on_the_one_pass():
+    # the one pass computes the DPD form from the pair force's tables: a definition that is
+    # not that form would be a silently wrong answer, so it is refused by name
+    model = standard_fluid(box=4.0, seed=1, fused=True)
+    cubic = _with_definition(model, lambda f: f.setEnergyFunction("8.3*(1-r)^3"))
+    with pytest.raises(InputError, match=r"not the DPD conservative term.*fused=False"):
+        DPDVerletIntegrator(cubic, dt=0.04)
+    stronger = _with_definition(model, lambda f: f.setEnergyFunction("13.0*(1-r)^2"))
+    with pytest.raises(InputError, match=r"a = 25, r_c = 1 gives"):
+        DPDVerletIntegrator(stronger, dt=0.04)
+    corrected = _with_definition(model, lambda f: f.setUseLongRangeCorrection(True))
+    with pytest.raises(InputError, match="long-range correction"):
+        DPDVerletIntegrator(corrected, dt=0.04)
+
+
+def test_the_packages_own_definitions_are_the_dpd_form():
+    # one type (a constant), a few (one-hot sums, two cutoffs), many (tables), bodies (their
+    # internal pairs skipped): each passes the probe; 0.5 a r_c = 12.5 at most here
+    params = DPDParameters(kT=1.0)
+    names = ["A", "B", "C", "D", "E"]
+    for k, name in enumerate(names):
+        params.add_type(name, mass=1.0)
+        for other in names[: k + 1]:
+            params[name, other] = dict(a=25.0 + 3 * k, gamma=4.5, r_cut=0.9 if k % 2 else 1.0)
+    rng = np.random.default_rng(2)
+    for used in (names[:1], names[:3], names):
+        beads = [used[k % len(used)] for k in range(300)]
+        model = build_system(params, beads, 5.0, 1, positions=rng.random((300, 3)) * 5, fused=True)
+        check_definition(defined_by(model.system.getForce(0)), model.pair)
+    bodies = suspension(sphere(1.0, "W"), 2, box=6.0, seed=3, fused=True)
+    check_definition(bodies.conservative, bodies.pair)
