@@ -229,9 +229,9 @@ def test_bench_effects_keeps_each_scenes_best_round(tmp_path):
     argv = ["effects", "--box", "8", "--steps", "4", "--repeats", "2", "--json", str(path)]
     assert bench(argv) == 0
     result = json.loads(path.read_text())
-    from openmm_dpd.bench import _effect_scenes
+    from openmm_dpd.bench.effects import scenes as effect_scenes
 
-    scenes = _effect_scenes(8.0)
+    scenes = effect_scenes(8.0)
     # 14 scenes, 12 where the plugin (and so walls) is missing
     assert result["repeats"] == 2 and len(result["rows"]) == len(scenes) >= 12
     assert [row["effect"] for row in result["rows"]] == [label for label, _ in scenes]
