@@ -31,8 +31,6 @@ from __future__ import annotations
 import functools
 import importlib
 import json
-import sys
-import types
 from pathlib import Path
 
 import numpy as np
@@ -116,7 +114,10 @@ def _load():
             f"OpenMM {running} is running (their C++ ABIs differ); {_REINSTALL}"
         )
     try:
-        module = _import_module(where)
+        # by name: an installed package holds it, an editable install's finder maps it to
+        # the build; a checkout run over a wheel installed elsewhere does not see it (then
+        # the error below says to install the checkout itself)
+        module = importlib.import_module(_MODULE)
     except ImportError as error:
         raise SetupError(
             f"the native DPD plugin is built but its Python module {_MODULE} does not load "
@@ -127,20 +128,6 @@ def _load():
         if (where / name).exists() and platform in _openmm_platforms():
             openmm.Platform.loadPluginLibrary(str(where / name))
     return module
-
-
-def _import_module(where: Path):
-    """The SWIG module, by name; where this ``openmm_dpd`` is a checkout run over an installed
-    build (``_lib`` in site-packages, not beside this file), from ``where`` itself."""
-    try:
-        return importlib.import_module(_MODULE)
-    except ModuleNotFoundError as error:
-        if error.name not in (_PACKAGE, _MODULE):
-            raise
-    package = types.ModuleType(_PACKAGE)
-    package.__path__ = [str(where)]
-    sys.modules[_PACKAGE] = package
-    return importlib.import_module(_MODULE)
 
 
 def load() -> bool:
