@@ -77,6 +77,9 @@ from .units import particle_masses, to_reduced, warn_if_unusual
 
 __all__ = ["PREDICTORS", "SCHEMES", "DPDVerletIntegrator"]
 
+# the pair force's acceleration, which the script reads by its group alone
+PAIR_ACCELERATION = f"f{PAIR_FORCE_GROUP}/m"
+
 # "lambda": Groot & Warren's predictor; "self-consistent": the dissipative force iterated to
 # the end-of-step velocity it belongs to (one more pair evaluation per iteration)
 SCHEMES = ("lambda", "self-consistent")
@@ -420,122 +423,170 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             | (TRACKS_MOVES_FORM if self._moves else 0)
         )
 
+    def _substeps(self) -> tuple[str, ...]:
+        """The step as a sequence of the substeps below (each a ``_substep_NAME`` method), the
+        form the physics of this System needs: the kernel's own step where the pair force
+        owns every force; the kernel's step beside the script's own where other forces act
+        (the kernel's on the host platforms, the script's on the device ones:
+        ``dpd_kernel_steps``); else the script's own, whose drift is the walls' or RATTLE's
+        where the System has them."""
+        start = ("declare", "check", "update", "recompute")
+        if self._kernel_predictor:
+            return (*start, "kernel_step")
+        if self._constrained:
+            drift = "rattle_drift"
+        else:
+            drift = "walls_drift" if self._walls else "drift"
+        script = (drift, "evaluate_and_kick", "constrain_velocities", "end")
+        if self._kernel_steps:
+            return (
+                *start,
+                "on_host",
+                "kernel_step",
+                "end_block",
+                "on_device",
+                *script,
+                "end_block",
+            )
+        return (*start, *script)
+
     def _build_script(self) -> None:
-        has_pair = self._pair is not None
-        pair = f"f{PAIR_FORCE_GROUP}/m"
+        for name in self._substeps():
+            getattr(self, f"_substep_{name}")()
+
+    def _substep_declare(self) -> None:
+        """The step's values for the force: its form first (the force reads it before
+        anything the step asks of it), Δt, λ and the count of steps."""
         if self._native:
-            # first: the force reads the form before anything the step asks of it
             self.addComputeGlobal(FORM_PARAMETER, str(self.form))
-        if has_pair:
+        if self._pair is not None:
             self.addComputeGlobal(DT_PARAMETER, "dt")
         if self._kernel_predictor or self._kernel_steps:
             self.addComputeGlobal(LAMBDA_PARAMETER, "lambda_")
         if self._native:
             self.addComputeGlobal(STEPS_DONE_PARAMETER, "steps_done")
+
+    def _substep_check(self) -> None:
+        """Whether the state changed between steps (setPositions, setVelocities, a State or a
+        minimiser since), so that a(t) is that of the current state."""
         if self._kernel_predictor:
             # a recomputed a(t) is kept; the force makes it itself in its update step where
             # the state changed between steps
             self.addComputeGlobal(EVALUATION_PARAMETER, str(CURRENT_MARK))
         elif self._native:
-            # the pair force says whether the state is still the one the last step left (its
-            # energy at this mark): setPositions, setVelocities, a State or a minimiser since
-            # make a(t) that of the current state
+            # the pair force's answer is its energy at this mark
             self.addComputeGlobal(EVALUATION_PARAMETER, str(CHECK_MARK))
             self.addComputeGlobal("changed", f"energy{STATE_GROUP}")
             self.addComputeGlobal("moved", "max(moved, changed)")
             self.addComputeGlobal(EVALUATION_PARAMETER, str(PLAIN_MARK))
-        if (self._updates or self._native) and not self._walls:
-            # barostats, CMMotionRemover and the native pair force (the shear's box and wrap,
-            # the kernel's a(t)) act here; a Monte Carlo move that was accepted moved the
-            # particles, and then a(t) belongs to the old positions
-            self.addUpdateContextState()
-            if self._moves:
-                self.addComputeSum("moved_by_update", "(x - xlast)^2")
-                self.addComputeGlobal("moved", "max(moved, 1 - step(-moved_by_update))")
+
+    def _substep_update(self) -> None:
+        """Barostats, CMMotionRemover and the native pair force (the shear's box and wrap, the
+        kernel's a(t)) act here; a Monte Carlo move that was accepted moved the particles,
+        and then a(t) belongs to the old positions.  (The walls' update comes mid-step.)"""
+        if not (self._updates or self._native) or self._walls:
+            return
+        self.addUpdateContextState()
+        if self._moves:
+            self.addComputeSum("moved_by_update", "(x - xlast)^2")
+            self.addComputeGlobal("moved", "max(moved, 1 - step(-moved_by_update))")
+
+    def _substep_recompute(self) -> None:
+        """a(t) anew where the state changed (a fresh Context's first step, a move)."""
+        pair = PAIR_ACCELERATION
         self.beginIfBlock("moved > 0")
         self.addComputeGlobal("moved", "0")
-        if has_pair and self._keeps_pair_acceleration:
+        if self._pair is not None and self._keeps_pair_acceleration:
             self.addComputePerDof("a_pair", pair)
             self.addComputePerDof("a", self._total("a_pair", self._non_pair_forces()))
-        elif has_pair:
+        elif self._pair is not None:
             self.addComputePerDof("a", pair)
         else:
             self.addComputePerDof("a", "f/m")
         self.endBlock()
-        if self._kernel_predictor:
-            self._kernel_step(pair)
-            return
-        if self._kernel_steps:
-            self.beginIfBlock(f"{KERNEL_STEPS_PARAMETER} > 0.5")
-            self._kernel_step(pair)
-            self.endBlock()
-            self.beginIfBlock(f"{KERNEL_STEPS_PARAMETER} < 0.5")
-        if self._walls and not self._constrained:
-            # the walls move on and bounce back the beads that crossed them (v is then the
-            # mid-step velocity, which a bounce-back reverses) before the predictor
-            self.addComputePerDof("v", "v + 0.5*dt*a")
-            self.addComputePerDof("x", "x + dt*v")
+
+    def _substep_on_host(self) -> None:
+        self.beginIfBlock(f"{KERNEL_STEPS_PARAMETER} > 0.5")
+
+    def _substep_on_device(self) -> None:
+        self.beginIfBlock(f"{KERNEL_STEPS_PARAMETER} < 0.5")
+
+    def _substep_end_block(self) -> None:
+        self.endBlock()
+
+    def _substep_drift(self) -> None:
+        """x(t + Δt) and the predictor v(t) + λ Δt a(t), equal to (x(t+Δt) − x(t))/Δt +
+        (λ − ½) Δt a(t); without a pair force, just the half kick."""
+        self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
+        self.addComputePerDof("v", "v + lambda_*dt*a" if self._pair is not None else "v + 0.5*dt*a")
+
+    def _substep_walls_drift(self) -> None:
+        """The walls move on and bounce back the beads that crossed them (v is then the
+        mid-step velocity, which a bounce-back reverses) before the predictor."""
+        self.addComputePerDof("v", "v + 0.5*dt*a")
+        self.addComputePerDof("x", "x + dt*v")
+        self.addUpdateContextState()
+        self.addComputePerDof("v", "v + (lambda_ - 0.5)*dt*a")
+
+    def _substep_rattle_drift(self) -> None:
+        """The drift, RATTLE's position half, and the predictor: the correction makes v the
+        average velocity of the constrained step, (x(t+Δt) − x(t))/Δt, to which the
+        predictor adds (λ − ½) Δt a(t).  With walls, they act on the constrained positions
+        and that velocity (OpenCL and CUDA hold the drift as a pending delta until the
+        constraint step)."""
+        self.addComputePerDof("v", "v + 0.5*dt*a")
+        self.addComputePerDof("x", "x + dt*v")
+        self.addComputePerDof("x1", "x")
+        self.addConstrainPositions()
+        predictor = " + (lambda_ - 0.5)*dt*a" if self._pair is not None else ""
+        if self._walls:
+            self.addComputePerDof("v", "v + (x - x1)/dt")
+            if self._record:
+                self.addComputePerDof("dx_constraint", "x - x1")
             self.addUpdateContextState()
-            self.addComputePerDof("v", "v + (lambda_ - 0.5)*dt*a")
-        elif self._constrained:
-            self.addComputePerDof("v", "v + 0.5*dt*a")
-            self.addComputePerDof("x", "x + dt*v")
-            self.addComputePerDof("x1", "x")
-            self.addConstrainPositions()
-            # the correction makes v the average velocity of the constrained step,
-            # (x(t+dt) - x(t))/dt; the predictor adds (lambda - 1/2) dt a(t) to it
-            predictor = " + (lambda_ - 0.5)*dt*a" if has_pair else ""
-            if self._walls:
-                # the walls act on the constrained positions and that velocity (OpenCL and
-                # CUDA hold the drift as a pending delta until the constraint step)
-                self.addComputePerDof("v", "v + (x - x1)/dt")
-                if self._record:
-                    self.addComputePerDof("dx_constraint", "x - x1")
-                self.addUpdateContextState()
-                self.addComputePerDof("v", f"v{predictor}")
-            else:
-                self.addComputePerDof("v", f"v + (x - x1)/dt{predictor}")
-                if self._record:
-                    self.addComputePerDof("dx_constraint", "x - x1")
+            self.addComputePerDof("v", f"v{predictor}")
         else:
-            self.addComputePerDof("x", "x + dt*(v + 0.5*dt*a)")
-            # v(t) + lambda dt a(t): the predictor, equal to (x(t+dt) - x(t))/dt + (lambda -
-            # 1/2) dt a(t); without a pair force, just the half kick
-            self.addComputePerDof("v", "v + lambda_*dt*a" if has_pair else "v + 0.5*dt*a")
-        if has_pair:
-            # the pair force is evaluated alone (its group first) while v holds v~; then v
-            # goes back to v(t + dt/2) and takes the second half kick
-            self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
-            if self._iterate:
-                self.addComputeGlobal(ITERATION_PARAMETER, "0")
-            acceleration = pair
-            if self._keeps_pair_acceleration:
-                # first: on Reference and CPU the pair force places the rigid bodies' sites
-                # for the step (OpenMM's CustomIntegrator places them at its end only), which
-                # the other groups' forces on the sites need
-                self.addComputePerDof("a_pair", pair)
-                acceleration = "a_pair"
-            rest = self._non_pair_forces()
-            if self._iterate:
-                self._self_consistent_velocity(pair, rest)
-            else:
-                total = self._total(acceleration, rest)
-                self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*({total})")
-            self.addComputePerDof("a", self._total(acceleration, rest))
-        else:
+            self.addComputePerDof("v", f"v + (x - x1)/dt{predictor}")
+            if self._record:
+                self.addComputePerDof("dx_constraint", "x - x1")
+
+    def _substep_evaluate_and_kick(self) -> None:
+        """The pair force evaluated alone (its group first) while v holds ṽ; then v goes back
+        to v(t + Δt/2) and takes the second half kick, and a holds a(t + Δt)."""
+        pair = PAIR_ACCELERATION
+        if self._pair is None:
             self.addComputePerDof("a", "f/m")
             self.addComputePerDof("v", "v + 0.5*dt*a")
-        if self._constrained:
-            if self._record:
-                self.addComputePerDof("v_unconstrained", "v")
-            self.addConstrainVelocities()
-            if self._record:
-                self.addComputePerDof("dv_constraint", "v - v_unconstrained")
-        self._end_of_step()
-        if self._kernel_steps:
-            self.endBlock()
+            return
+        self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
+        if self._iterate:
+            self.addComputeGlobal(ITERATION_PARAMETER, "0")
+        acceleration = pair
+        if self._keeps_pair_acceleration:
+            # first: on Reference and CPU the pair force places the rigid bodies' sites for
+            # the step (OpenMM's CustomIntegrator places them at its end only), which the
+            # other groups' forces on the sites need
+            self.addComputePerDof("a_pair", pair)
+            acceleration = "a_pair"
+        rest = self._non_pair_forces()
+        if self._iterate:
+            self._self_consistent_velocity(pair, rest)
+        else:
+            total = self._total(acceleration, rest)
+            self.addComputePerDof("v", f"v + (0.5 - lambda_)*dt*a + 0.5*dt*({total})")
+        self.addComputePerDof("a", self._total(acceleration, rest))
 
-    def _end_of_step(self) -> None:
+    def _substep_constrain_velocities(self) -> None:
+        """RATTLE's velocity half (the constraint forces' record around it, if asked)."""
+        if not self._constrained:
+            return
+        if self._record:
+            self.addComputePerDof("v_unconstrained", "v")
+        self.addConstrainVelocities()
+        if self._record:
+            self.addComputePerDof("dv_constraint", "v - v_unconstrained")
+
+    def _substep_end(self) -> None:
         """The end of a step the script kicks itself: the native pair force keeps the state
         the step left (its energy at this mark, 0), at which a query between steps gets the
         step's own forces and the next step's check starts (the kernel's kick does it in its
@@ -554,10 +605,11 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
         self.addComputeGlobal("steps_done", "steps_done + 1")
         self.addComputeGlobal(STEPS_DONE_PARAMETER, "steps_done")
 
-    def _kernel_step(self, pair: str) -> None:
+    def _substep_kernel_step(self) -> None:
         """The step whose drift and kick the kernel makes (update steps marked DRIFT_MARK and
         KICK_MARK) and whose predictor it forms (the evaluation marked 2); the script keeps
         a(t + dt) in a, which the force takes back for the kick where other forces act."""
+        pair = PAIR_ACCELERATION
         self.addComputeGlobal(EVALUATION_PARAMETER, str(DRIFT_MARK))
         self.addUpdateContextState()
         self.addComputeGlobal(STEP_PARAMETER, f"{STEP_PARAMETER} + 1")
@@ -749,6 +801,15 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
     def shear(self) -> LeesEdwards | None:
         """The Lees–Edwards shear this integrator drives (None: the System does not shear)."""
         return self._shear
+
+    @property
+    def substeps(self) -> tuple[str, ...]:
+        """The step as the sequence of substeps its script is assembled from (its form, by
+        name: ``declare``, ``check``, ``update``, ``recompute``, then the kernel's step, the
+        script's own (``drift``, ``walls_drift`` or ``rattle_drift``, ``evaluate_and_kick``,
+        ``constrain_velocities``, ``end``), or both, the kernel's ``on_host`` and the
+        script's ``on_device``)."""
+        return self._substeps()
 
     def per_dof_passes(self) -> dict[str, int]:
         """The per-DOF passes (``ComputePerDof`` steps) the script runs in a step that carries

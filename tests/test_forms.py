@@ -77,5 +77,25 @@ def test_every_form_and_its_passes_stand_in_the_architecture_page(name):
     assert _page_rows()[name] == row
 
 
+def _page_substeps() -> dict[str, tuple[str, ...]]:
+    rows = {}
+    for line in PAGE.read_text().splitlines():
+        match = re.match(r"\| (.+?) \| (`[a-z_]+`(?: → `[a-z_]+`)*) \|$", line)
+        if match:
+            rows[match[1]] = tuple(re.findall(r"`([a-z_]+)`", match[2]))
+    return rows
+
+
+@pytest.mark.parametrize("name", list(SYSTEMS))
+def test_every_forms_substeps_stand_in_the_architecture_page(name):
+    # the script is assembled from one table of substeps, in the sequence the page lists
+    if _native.availability("Reference") is not None:
+        pytest.skip("the forms are the native route's (the numba route's script is its own)")
+    factory, options = SYSTEMS[name]
+    integrator = dpd.DPDVerletIntegrator(factory().system, dt=0.01, **options)
+    assert _page_substeps()[name] == integrator.substeps
+    assert all(hasattr(integrator, f"_substep_{step}") for step in integrator.substeps)
+
+
 def test_the_page_lists_no_form_the_test_does_not_build():
-    assert set(_page_rows()) == set(SYSTEMS)
+    assert set(_page_rows()) == set(SYSTEMS) == set(_page_substeps())

@@ -14,7 +14,7 @@ import numpy as np
 import openmm
 
 from .. import _native
-from ..integrator import DPDVerletIntegrator
+from ..integrator import PAIR_ACCELERATION, DPDVerletIntegrator
 from ..model import build_system, create_simulation, standard_fluid
 from ._timing import equilibrated, machine, peer_context, round_robin
 
@@ -167,8 +167,6 @@ def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, ope
     runs a CustomIntegrator on the CPU platform with its Reference code, one thread, which
     draws a uniform and a Gaussian random number for every degree of freedom of every per-DOF
     step whether or not the expression uses them (ReferenceCustomDynamics)."""
-    from .._protocol import PAIR_FORCE_GROUP
-
     fused = DPDVerletIntegrator(standard_fluid(box=4.0, fused=True).system, dt=dt)
     steps, depth = [], 0
     for k in range(fused.getNumComputations()):
@@ -178,7 +176,7 @@ def _script_passes(n: int, box, dt: float) -> tuple[openmm.CustomIntegrator, ope
         elif kind == openmm.CustomIntegrator.BlockEnd:
             depth -= 1
         elif kind == openmm.CustomIntegrator.ComputePerDof and depth == 0:
-            steps.append((variable, expression.replace(f"f{PAIR_FORCE_GROUP}/m", "b")))
+            steps.append((variable, expression.replace(PAIR_ACCELERATION, "b")))
     system = openmm.System()
     for _ in range(n):
         system.addParticle(1.0)
