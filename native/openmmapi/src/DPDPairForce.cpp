@@ -397,12 +397,12 @@ void DPDPairForceImpl::readForm(ContextImpl& context) {
 void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInvalid) {
     readForm(context);
     int mark = (int) context.getParameter(DPDPairForce::evaluationParameter());
-    if (predicts && (mark == DPDStepValues::DRIFT || mark == DPDStepValues::KICK)) {
+    if (predicts && (mark == DPDProtocol::Drift || mark == DPDProtocol::Kick)) {
         // other forces: a(t) before the drift, a(t + dt) after the script summed it
         if (!ownsEveryForce)
             takeIntegratorAcceleration(context);
         DPDStepValues values = DPDStepValues::read(context, owner);
-        if (mark == DPDStepValues::DRIFT)
+        if (mark == DPDProtocol::Drift)
             kernel().drift(context, values);
         else {
             kernel().kick(context, values);  // which keeps the state it leaves (markStepEnd)
@@ -414,7 +414,7 @@ void DPDPairForceImpl::updateContextState(ContextImpl& context, bool& forcesInva
     if (predicts && ownsEveryForce) {
         // the step's start (mark 1): where the state changed since the last step ended, a(t)
         // of the current state, which the force alone makes (an evaluation of its own
-        // group, which keeps F/m), in place of the script's check (the evaluation marked CHECK)
+        // group, which keeps F/m), in place of the script's check (the evaluation marked Check)
         if (changedSinceStepEnd(context)) {
             context.calcForcesAndEnergy(true, false, 1 << owner.getForceGroup());
             forcesInvalid = true;
@@ -621,7 +621,7 @@ void DPDPairForceImpl::recordStepEnd(ContextImpl& context) {
 }
 
 /* Whether the integrator's a(t) no longer belongs to the Context's state (the evaluation marked
-   CHECK): not where no step has ended in this Context (a new one, whose integrator computes
+   Check): not where no step has ended in this Context (a new one, whose integrator computes
    a(t) at its first step, or holds one from a checkpoint) or where the integrator's count of
    steps is not the one kept (a checkpoint restored the integrator, its a(t) and the state it
    belongs to); else where the positions or the velocities changed since.  A new dt, kT,
@@ -640,12 +640,12 @@ double DPDPairForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeF
     bool own = (groups & (1 << owner.getForceGroup())) != 0;
     if (groups == 1 << DPDPairForce::stateGroup()) {
         int mark = (int) context.getParameter(DPDPairForce::evaluationParameter());
-        if (mark == DPDStepValues::END) {
+        if (mark == DPDProtocol::End) {
             kernel().markStepEnd(context);
             recordStepEnd(context);
             return 0.0;
         }
-        if (mark == DPDStepValues::CHECK)
+        if (mark == DPDProtocol::Check)
             return changedSinceStepEnd(context) ? 1.0 : 0.0;
         return 0.0;
     }

@@ -43,12 +43,6 @@ struct DPDStepValues {
     }
     /* Whether the evaluation forms the predictor velocity itself. */
     bool predicts() const { return evaluation == DPDProtocol::Predicted; }
-    /* Marks of the integrator's update steps where the kernel makes the step's drift and
-       kick itself, and of the energy evaluations that end a step whose script makes its own
-       kick (after it and the velocity constraints: markStepEnd) and that start every step
-       (whether the state is the one the last step left): DPDPairForce::Mark. */
-    static constexpr int DRIFT = DPDProtocol::Drift, KICK = DPDProtocol::Kick;
-    static constexpr int END = DPDProtocol::End, CHECK = DPDProtocol::Check;
     /* Whether its F/m is the integrator's next a(t). */
     bool keepsAcceleration() const {
         return evaluation == DPDProtocol::Current || evaluation == DPDProtocol::Predicted;
@@ -252,8 +246,8 @@ public:
        host kernels' answer; a device kernel's is false. */
     virtual bool onHostArrays() const { return true; }
     virtual void setStepAcceleration(OpenMM::ContextImpl& context, const std::vector<OpenMM::Vec3>& acceleration) = 0;
-    /* The step's drift and kick (update steps marked DPDStepValues::DRIFT, before dpd_step is
-       raised, and KICK): the integrator's script has the kernel move the particles (x <- x +
+    /* The step's drift and kick (update steps marked DPDProtocol::Drift, before dpd_step is
+       raised, and Kick): the integrator's script has the kernel move the particles (x <- x +
        dt (v + dt/2 a(t))) and kick them (v <- v + dt/2 (a(t) + a(t + dt))) on the platform's
        own arrays, from the a(t) and a(t + dt) it kept (where the pair force owns every force)
        or was given (setStepAcceleration, from the integrator's a). */
@@ -261,7 +255,7 @@ public:
     /* The kick also keeps the velocities it leaves, as markStepEnd does. */
     virtual void kick(OpenMM::ContextImpl& context, const DPDStepValues& values) = 0;
     /* Keeps the Context's positions and velocities as those the step left (the evaluation
-       marked DPDStepValues::END).  A query between steps at the last evaluation's step,
+       marked DPDProtocol::End).  A query between steps at the last evaluation's step,
        parameters, box and positions gets that evaluation's forces while the velocities are
        these (or those it was itself evaluated at, outside a step); at others (setVelocities)
        it is a new evaluation, as a fresh Context's would be. */

@@ -24,16 +24,16 @@ public:
        integrator's carried a(t): the wrap moves particles by lattice vectors (the forces do
        not change), and the box leans for the evaluation to come.  With walls, the walls'
        beads move on and the beads that crossed them are reflected (called after the drift).
-       At the update steps marked DRIFT and KICK (DPDStepValues; a script whose kernel forms
+       At the update steps marked Drift and Kick (DPDProtocol::Mark; a script whose kernel forms
        the predictor), the kernel's drift and kick of the step instead, from the integrator's
        a where other forces act too (the kick keeps the state it leaves, as the evaluation
-       marked END does). */
+       marked End does). */
     void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) override;
     /* The force's own group: every term, less the conservative part where the groups hold
        the CustomNonbondedForce that defines it (DPDPairForce::setConservativeGroup: the
        conservative term counted once); its conservative group alone: nothing where that
        CustomNonbondedForce is there, else the conservative part alone;
-       DPDPairForce::stateGroup() alone, at the marks END and CHECK
+       DPDPairForce::stateGroup() alone, at the marks End and Check
        (DPDPairForce::evaluationParameter): the step's end kept, or 1 returned where the state
        changed since. */
     double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups) override;
