@@ -222,6 +222,19 @@ struct DPDTables {
     double pairA(int t, int i, int j) const { return exclusions.empty() || !exclusions.excludes(i, j) ? a[t] : 0.0; }
 };
 
+/* The pair force's kernel.  Two calls into the Context from inside an evaluation, and what
+   makes them safe:
+   - the host kernels (Reference, CPU) call ContextImpl::computeVirtualSites before reading
+     the positions of a System with rigid bodies: OpenMM's CustomIntegrator places the sites
+     only at the step's end, and the step's evaluation is mid-step.  computeVirtualSites is
+     ContextImpl's public call for this; it writes only the sites' positions, as a function of
+     their frames' (which no evaluation changes), so it is idempotent and changes nothing an
+     evaluation of another force in the same call has read or will read.  A kernel that read
+     stale sites would part from the quaternion route, which places them itself
+     (tests/test_crosscheck.py), and from the numba route (tests/test_parity.py's suspension
+     rows; checked: with the call removed both fail).
+   - the common kernel (OpenCL, CUDA, HIP) has the platform's neighbour list rebuilt after it
+     wrapped or leaned the box (rebuildNeighbourListOf in CommonDPDKernels.h): see there. */
 class CalcDPDPairForceKernel : public OpenMM::KernelImpl {
 public:
     static std::string Name() { return "CalcDPDPairForce"; }

@@ -101,8 +101,14 @@ private:
 };
 
 /* The neighbour list of a platform's ComputeContext (Context: OpenCLContext, CudaContext,
-   HipContext) rebuilds at the next evaluation (setAtomBlockRange(0, 1) is the range of a
-   Context's one device: it changes nothing else). */
+   HipContext) rebuilds at the next evaluation.  NonbondedUtilities has no public "rebuild"
+   call; setAtomBlockRange is its public call for the share of atom blocks a device computes,
+   and in the OpenMM this package pins (8.6) every call sets it to rebuild its list (its
+   forceRebuildNeighborList; OpenMM's own multi-device split relies on that).
+   (0, 1) is the whole range, a one-device Context's own, so nothing else changes.  Were a
+   later OpenMM to stop rebuilding there, a wrapped or leaned box would keep a stale list:
+   tests/test_native_shear.py::test_the_neighbour_list_follows_a_box_that_leans_further fails
+   (checked: with this call removed it fails on both paths). */
 template <class Context>
 void rebuildNeighbourListOf(OpenMM::ComputeContext& cc) {
     dynamic_cast<Context&>(cc).getNonbondedUtilities().setAtomBlockRange(0.0, 1.0);
