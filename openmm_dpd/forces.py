@@ -258,6 +258,15 @@ class _PairComputation:
         return context
 
     # -- the force evaluation ---------------------------------------------------------------
+    # OpenMM's PythonForce hands the computation a State of positions, box and parameters
+    # but no velocities, so it reads them (and, with rigid bodies, places the sites) through
+    # its own Context mid-evaluation.  What makes that safe: on the Reference and CPU
+    # platforms (the only ones this route runs on, bind() refuses others) forces are
+    # computed synchronously on the calling thread, and getState(getPositions/getVelocities)
+    # and computeVirtualSites read or write those arrays without evaluating any force (no
+    # getForces or getEnergy is asked here, which would recurse).  Were either to change, the
+    # numba route would part from the native one: tests/test_parity.py runs every feature on
+    # both and holds them to each other.
     def __call__(self, state: openmm.State):
         values = state.getParameters()
         step = int(values[STEP_PARAMETER])
