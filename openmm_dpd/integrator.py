@@ -306,7 +306,9 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
             )
         if not self._pair.conservative:
             return read_force_groups(system), None
-        if defining and self._native and self._pair.conservative_group != CONSERVATIVE_GROUP:
+        if not defining:
+            return read_force_groups(system), self._pair.conservative_group
+        if self._native and self._pair.conservative_group != CONSERVATIVE_GROUP:
             raise InputError(
                 f"force group {CONSERVATIVE_GROUP} holds the CustomNonbondedForce that defines "
                 "the conservative term, but the one-pass DPDPairForce does not name it its "
@@ -314,10 +316,8 @@ class DPDVerletIntegrator(openmm.CustomIntegrator):
                 f"setConservativeGroup({CONSERVATIVE_GROUP}) on it, or build the System again "
                 "with openmm_dpd.build_system"
             )
-        if defining:
-            check_definition(defined_by(defining[0]), self._pair)
-        group = CONSERVATIVE_GROUP if defining else self._pair.conservative_group
-        return read_force_groups(system), group
+        check_definition(defined_by(defining[0]), self._pair)
+        return read_force_groups(system), CONSERVATIVE_GROUP
 
     def _integrated_groups(self, system: openmm.System) -> set[int]:
         """Every group of the System's forces but the pair force's own: those the script reads,

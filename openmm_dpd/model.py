@@ -15,7 +15,6 @@ from openmm import app, unit
 
 from . import _native
 from ._memory import check_bead_count
-from ._protocol import CONSERVATIVE_GROUP
 from .body_forces import BodyForce, body_force, check_body_forces
 from .errors import InputError
 from .forces import (
@@ -24,7 +23,7 @@ from .forces import (
     conservative_force,
     defined_by,
     defining_force,
-    pair_force_of,
+    read_force_groups,
 )
 from .integrator import DPDVerletIntegrator
 from .params import DPDParameters
@@ -551,11 +550,9 @@ def _step_sums_custom_nonbonded(system: openmm.System) -> bool:
     is then evaluated only for OpenMM's own queries; a Monte Carlo barostat's energy is one,
     whose rounding decides a move only where the move's energy change lies within ~1e-12 of
     its threshold)."""
-    pair = pair_force_of(system)
-    fused = pair is not None and pair.conservative
+    read = set(read_force_groups(system))
     return any(
-        defined_by(force) is not None
-        and not (fused and force.getForceGroup() == CONSERVATIVE_GROUP)
+        defined_by(force) is not None and force.getForceGroup() in read
         for force in system.getForces()
     )
 

@@ -65,12 +65,16 @@ def _page_rows() -> dict[str, tuple[int, int, int]]:
     return rows
 
 
-@pytest.mark.parametrize("name", list(SYSTEMS))
-def test_every_form_and_its_passes_stand_in_the_architecture_page(name):
+def _integrator(name: str) -> dpd.DPDVerletIntegrator:
     if _native.availability("Reference") is not None:
         pytest.skip("the forms are the native route's (the numba route's script is its own)")
     factory, options = SYSTEMS[name]
-    integrator = dpd.DPDVerletIntegrator(factory().system, dt=0.01, **options)
+    return dpd.DPDVerletIntegrator(factory().system, dt=0.01, **options)
+
+
+@pytest.mark.parametrize("name", list(SYSTEMS))
+def test_every_form_and_its_passes_stand_in_the_architecture_page(name):
+    integrator = _integrator(name)
     passes = integrator.per_dof_passes()
     row = (integrator.form, passes["host"], passes["device"])
     print(f"| {name} | {row[0]} | {row[1]} | {row[2]} |")
@@ -89,10 +93,7 @@ def _page_substeps() -> dict[str, tuple[str, ...]]:
 @pytest.mark.parametrize("name", list(SYSTEMS))
 def test_every_forms_substeps_stand_in_the_architecture_page(name):
     # the script is assembled from one table of substeps, in the sequence the page lists
-    if _native.availability("Reference") is not None:
-        pytest.skip("the forms are the native route's (the numba route's script is its own)")
-    factory, options = SYSTEMS[name]
-    integrator = dpd.DPDVerletIntegrator(factory().system, dt=0.01, **options)
+    integrator = _integrator(name)
     assert _page_substeps()[name] == integrator.substeps
     assert all(hasattr(integrator, f"_substep_{step}") for step in integrator.substeps)
 

@@ -296,13 +296,14 @@ static const CustomNonbondedForce* conservativeDefinition(const System& system, 
    and at updateParametersInContext): its exclusions become the kernel's. */
 void DPDPairForceImpl::readDefinition(const System& system) {
     definingForce = conservativeDefinition(system, owner);
-    definedForce = std::make_unique<DPDPairForce>(owner);
+    definedForce.reset();
     if (definingForce == nullptr)
         return;
     if (definingForce->getNumParticles() != system.getNumParticles())
         throw OpenMMException("the CustomNonbondedForce that defines the DPD conservative term has " +
                               to_string(definingForce->getNumParticles()) + " particles, the System " +
                               to_string(system.getNumParticles()) + ": give it every particle");
+    definedForce = std::make_unique<DPDPairForce>(owner);
     vector<int> pairs;
     for (int e = 0; e < definingForce->getNumExclusions(); e++) {
         int i, j;

@@ -127,7 +127,8 @@ public:
      * The conservative group (-1, the default: none; DPDProtocol::ConservativeGroup as
      * openmm_dpd builds a System).  Where the System holds a CustomNonbondedForce in it, that
      * force *defines* the conservative term: its exclusions are the pair kernel's (read when a
-     * Context is made and at updateParametersInContext; its cutoff must be the force's largest),
+     * Context is made and at updateParametersInContext; openmm_dpd's integrator checks that its
+     * energy is the DPD form of this force's tables),
      * OpenMM evaluates it where its group is asked for (energies, a minimiser, a Monte Carlo
      * barostat: the integration groups), and an evaluation whose groups hold both it and the
      * pair force's own group leaves the kernel's conservative part out (its forces, from the

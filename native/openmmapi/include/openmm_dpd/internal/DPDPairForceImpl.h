@@ -47,10 +47,10 @@ public:
 private:
     void readDefinition(const OpenMM::System& system);
     /* The force as the kernel takes its tables (initialize, copyParametersToContext): the
-       owner, with the exclusions of the CustomNonbondedForce that defines the conservative
-       term where the System has one.  An evaluation takes the owner itself (what acts at
-       once: computeVirial). */
-    const DPDPairForce& pairForce() const { return *definedForce; }
+       owner, or where the System has the CustomNonbondedForce that defines the conservative
+       term a copy of it with that force's exclusions.  An evaluation takes the owner itself
+       (what acts at once: computeVirial). */
+    const DPDPairForce& pairForce() const { return definedForce ? *definedForce : owner; }
     void recordStepEnd(OpenMM::ContextImpl& context);
     bool changedSinceStepEnd(OpenMM::ContextImpl& context);
     void keepStepAcceleration(OpenMM::ContextImpl& context);
@@ -62,7 +62,7 @@ private:
               const OpenMM::Vec3& boxC);
     const DPDPairForce& owner;
     const OpenMM::CustomNonbondedForce* definingForce = nullptr;  // of the conservative term, in its group
-    std::unique_ptr<DPDPairForce> definedForce;  // see pairForce()
+    std::unique_ptr<DPDPairForce> definedForce;  // null without a defining force: see pairForce()
     OpenMM::Kernel kernel_;
     double initialCutoff = 0.0;  // the largest cutoff at initialize: the neighbour list's
     bool initialShearing = false;  // the shearing at initialize: the Context's parameters' and kernels'
