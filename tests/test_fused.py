@@ -101,10 +101,11 @@ def test_fused_path_keeps_temperature_and_pressure():
         assert abs(a.mean - b.mean) < 4 * np.hypot(a.stderr, b.stderr), name
 
 
-def _with_definition(model, change) -> openmm.System:
-    """``model``'s System with its defining CustomNonbondedForce changed by ``change``, in
-    the shape the one pass carries it (forces.defining_force)."""
-    system = openmm.XmlSerializer.clone(model.system)
+def _with_definition(change) -> openmm.System:
+    """A one-pass fluid's System with its defining CustomNonbondedForce changed by
+    ``change``, in the shape the one pass carries it (forces.defining_force); changed in place
+    (a copy of a numba-route System cannot run)."""
+    system = standard_fluid(box=4.0, seed=1, fused=True).system
     index = next(
         k for k, f in enumerate(system.getForces()) if f.getForceGroup() == CONSERVATIVE_GROUP
     )
@@ -118,14 +119,13 @@ def _with_definition(model, change) -> openmm.System:
 def test_a_conservative_term_of_ones_own_is_refused_on_the_one_pass():
     # the one pass computes the DPD form from the pair force's tables: a definition that is
     # not that form would be a silently wrong answer, so it is refused by name
-    model = standard_fluid(box=4.0, seed=1, fused=True)
-    cubic = _with_definition(model, lambda f: f.setEnergyFunction("8.3*(1-r)^3"))
+    cubic = _with_definition(lambda f: f.setEnergyFunction("8.3*(1-r)^3"))
     with pytest.raises(InputError, match=r"not the DPD conservative term.*fused=False"):
         DPDVerletIntegrator(cubic, dt=0.04)
-    stronger = _with_definition(model, lambda f: f.setEnergyFunction("13.0*(1-r)^2"))
+    stronger = _with_definition(lambda f: f.setEnergyFunction("13.0*(1-r)^2"))
     with pytest.raises(InputError, match=r"a = 25, r_c = 1 gives"):
         DPDVerletIntegrator(stronger, dt=0.04)
-    corrected = _with_definition(model, lambda f: f.setUseLongRangeCorrection(True))
+    corrected = _with_definition(lambda f: f.setUseLongRangeCorrection(True))
     with pytest.raises(InputError, match="long-range correction"):
         DPDVerletIntegrator(corrected, dt=0.04)
 
