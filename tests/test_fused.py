@@ -37,7 +37,11 @@ def _scene(fused, **changes):
 def _forces(model):
     simulation = create_simulation(model, dt=0.04, platform="Reference")
     simulation.step(3)
-    state = simulation.context.getState(getForces=True, getPositions=True)
+    # the groups the step reads (a query of every group on the numba route's one pass counts
+    # C twice: tests/test_exclusions.py holds that apart)
+    state = simulation.context.getState(
+        getForces=True, getPositions=True, groups=simulation.integrator.step_groups
+    )
     return state.getForces(asNumpy=True)._value, state.getPositions(asNumpy=True)._value
 
 

@@ -211,8 +211,11 @@ def test_the_split_path_shears_like_the_fused_one():
     for context in (split.context, fused_sim.context):
         context.setParameter("dpd_step", 100)
         context.setParameter("dpd_dt", 0.02)
-    want = split.context.getState(getForces=True).getForces(asNumpy=True)._value
-    got = fused_sim.context.getState(getForces=True).getForces(asNumpy=True)._value
+    # the groups each step reads (a query of every group on the numba route's one pass
+    # counts C twice: tests/test_exclusions.py holds that apart)
+    want = split.context.getState(getForces=True, groups=split.integrator.step_groups)
+    got = fused_sim.context.getState(getForces=True, groups=fused_sim.integrator.step_groups)
+    want, got = (s.getForces(asNumpy=True)._value for s in (want, got))
     assert np.abs(got - want).max() < 1e-9 * np.abs(want).max()
 
 
